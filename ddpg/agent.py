@@ -1,0 +1,34 @@
+"""The interface every agent offers the training loops: a bundle of pure functions.
+
+Both loops (the MJX scan and the dm_control host loop) call only these, so one agent
+runs unchanged on both backends. The state is one pytree (params, targets, optimiser
+states, replay memory, exploration state, rng, step).
+"""
+from __future__ import annotations
+
+from typing import Any, Callable, NamedTuple
+
+
+class Agent(NamedTuple):
+    init: Callable[[Any], Any]
+    """init(key) -> state."""
+    explore: Callable[[Any, Any], tuple]
+    """explore(state, obs) -> (action, state): the behaviour policy (noise, epsilon)."""
+    greedy: Callable[[Any, Any], Any]
+    """greedy(state, obs) -> action: the deterministic test policy."""
+    env_action: Callable[[Any], Any]
+    """env_action(action) -> the continuous action the environment applies."""
+    end_episode: Callable[[Any, Any], Any]
+    """end_episode(state, done) -> state: where `done`, restart exploration (the OU noise
+    returns to zero). Takes a flag so that a jitted loop never selects whole states."""
+    store: Callable[[Any, Any], Any]
+    """store(state, transition) -> state: put one transition in the memory, count it."""
+    learn: Callable[[Any], tuple]
+    """learn(state) -> (state, metrics): draw a minibatch and `update` on it."""
+    update: Callable[[Any, Any], tuple]
+    """update(state, batch) -> (state, metrics): one gradient step and target update."""
+    example_action: Any
+    """An action of the right shape and dtype (to lay out the replay memory)."""
+    learning_starts: int
+    """`learn` follows every `store` that brings the count of stored transitions to at
+    least this: max(warmup_steps + 1, batch_size)."""

@@ -1,0 +1,262 @@
+"""Frozen configurations of the agents; their defaults are the thesis's Table 4.1.
+
+A config is never mutated: `with_overrides` returns a new, validated one. Every
+error names the field and what it allows.
+"""
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import typing
+from typing import Any, Mapping
+
+BATCH_NORM_MODES = ("off", "canonical", "ddpg_paper")
+NOISE_KINDS = ("ou", "none")
+WARMUP_POLICIES = ("initial", "uniform")
+
+
+@dataclasses.dataclass(frozen=True)
+class DDPGConfig:
+    """DDPG (the thesis's Algorithm 2). Defaults are its Table 4.1.
+
+    Attributes:
+      batch_size: minibatch size m.
+      actor_learning_rate: Adam step size of the policy network.
+      critic_learning_rate: Adam step size of the action-value network.
+      actor_weight_decay: L2 cost per policy parameter (0.5 * c * sum p^2 in the loss).
+      critic_weight_decay: L2 cost per critic parameter.
+      target_update_rate: tau of the low-pass target update; 1 means no target network.
+      replay_capacity: transitions kept; older ones are discarded.
+      use_replay: False trains on the last `batch_size` transitions, in order.
+      noise: ``ou`` (Ornstein-Uhlenbeck exploration noise) or ``none``.
+      noise_sigma: OU diffusion sigma.
+      noise_theta: OU reversion rate theta.
+      noise_dt: OU time step; 0.01 s (the control step) gives the thesis's variance 0.13.
+      discount: reward discount gamma.
+      warmup_steps: environment steps that only fill the replay memory before training.
+      warmup_policy: how to act during the warm-up: ``initial`` (the initial policy plus
+        noise, as the thesis) or ``uniform`` (uniformly random actions, as stable-baselines3).
+      actor_hidden: hidden layer sizes of the policy network.
+      critic_hidden: hidden layer sizes of the critic; the action enters the second layer.
+      final_layer_init: final layers' weights and biases are drawn from U(-x, x).
+      batch_norm: ``off``, ``canonical`` (before every hidden non-linearity of both
+        networks) or ``ddpg_paper`` (the state input and every actor layer, and the
+        critic's layers before the action enters).
+    """
+
+    batch_size: int = 32
+    actor_learning_rate: float = 1e-4
+    critic_learning_rate: float = 1e-3
+    actor_weight_decay: float = 0.0
+    critic_weight_decay: float = 1e-2
+    target_update_rate: float = 1e-3
+    replay_capacity: int = 500_000
+    use_replay: bool = True
+    noise: str = "ou"
+    noise_sigma: float = 0.2
+    noise_theta: float = 0.15
+    noise_dt: float = 0.01
+    discount: float = 0.99
+    warmup_steps: int = 50_000
+    warmup_policy: str = "initial"
+    actor_hidden: tuple[int, ...] = (400, 300)
+    critic_hidden: tuple[int, ...] = (400, 300)
+    final_layer_init: float = 3e-3
+    batch_norm: str = "off"
+
+    def __post_init__(self):
+        _check_types(self)
+        _positive(self, "batch_size", "actor_learning_rate", "critic_learning_rate",
+                  "replay_capacity", "noise_dt", "final_layer_init")
+        _non_negative(self, "actor_weight_decay", "critic_weight_decay", "noise_sigma",
+                      "noise_theta", "warmup_steps")
+        _in_unit_interval(self, "target_update_rate", open_left=True)
+        _in_unit_interval(self, "discount")
+        _choice(self, "batch_norm", BATCH_NORM_MODES)
+        _choice(self, "noise", NOISE_KINDS)
+        _choice(self, "warmup_policy", WARMUP_POLICIES)
+        _layers(self, "actor_hidden")
+        _layers(self, "critic_hidden")
+        if len(self.critic_hidden) < 2:
+            raise ValueError("critic_hidden: needs at least 2 layers (the action enters the "
+                             f"second), got {self.critic_hidden!r}")
+        _batch_fits(self)
+
+    @property
+    def memory_capacity(self) -> int:
+        """Transitions the memory actually keeps: the last batch without replay."""
+        return self.replay_capacity if self.use_replay else self.batch_size
+
+
+@dataclasses.dataclass(frozen=True)
+class DQNConfig:
+    """DQN (the thesis's Algorithm 1) on a discretised action set.
+
+    The thesis gives no DQN hyperparameters; these follow Table 4.1 where it applies
+    (batch, critic learning rate, tau, memory, discount, warm-up).
+
+    Attributes:
+      batch_size: minibatch size m.
+      learning_rate: Adam step size.
+      weight_decay: L2 cost per parameter.
+      target_update_rate: tau of the low-pass target LP(theta); 1 means no target network.
+      replay_capacity: transitions kept.
+      use_replay: False trains on the last `batch_size` transitions.
+      discount: reward discount gamma.
+      warmup_steps: environment steps that only fill the replay memory.
+      hidden: hidden layer sizes of the Q-network (one output per action).
+      num_actions: the actions are `num_actions` evenly spaced values in [-1, 1].
+      epsilon_start: exploration probability at step 0.
+      epsilon_end: exploration probability after `epsilon_decay_steps`.
+      epsilon_decay_steps: steps of the linear decay of epsilon.
+    """
+
+    batch_size: int = 32
+    learning_rate: float = 1e-3
+    weight_decay: float = 0.0
+    target_update_rate: float = 1e-3
+    replay_capacity: int = 500_000
+    use_replay: bool = True
+    discount: float = 0.99
+    warmup_steps: int = 50_000
+    hidden: tuple[int, ...] = (400, 300)
+    num_actions: int = 5
+    epsilon_start: float = 1.0
+    epsilon_end: float = 0.1
+    epsilon_decay_steps: int = 100_000
+
+    def __post_init__(self):
+        _check_types(self)
+        _positive(self, "batch_size", "learning_rate", "replay_capacity", "epsilon_decay_steps")
+        _non_negative(self, "weight_decay", "warmup_steps")
+        _in_unit_interval(self, "target_update_rate", open_left=True)
+        _in_unit_interval(self, "discount")
+        _in_unit_interval(self, "epsilon_start")
+        _in_unit_interval(self, "epsilon_end")
+        _layers(self, "hidden")
+        if self.num_actions < 2:
+            raise ValueError(f"num_actions: must be >= 2, got {self.num_actions!r}")
+        _batch_fits(self)
+
+    @property
+    def memory_capacity(self) -> int:
+        return self.replay_capacity if self.use_replay else self.batch_size
+
+
+CONFIGS = {"ddpg": DDPGConfig, "dqn": DQNConfig}
+
+
+def config_class(algorithm: str):
+    if algorithm not in CONFIGS:
+        raise ValueError(f"algorithm: unknown {algorithm!r}; allowed: {', '.join(CONFIGS)}")
+    return CONFIGS[algorithm]
+
+
+def with_overrides(config, overrides: Mapping[str, Any]):
+    """A new config with `overrides` applied; strings (from a command line) are parsed
+    to the field's type. Unknown fields fail with the allowed ones and a suggestion."""
+    fields = {f.name: f for f in dataclasses.fields(config)}
+    parsed = {}
+    for name, value in overrides.items():
+        if name not in fields:
+            close = difflib.get_close_matches(name, fields, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise ValueError(f"{type(config).__name__}: unknown field {name!r}{hint}; "
+                             f"allowed: {', '.join(fields)}")
+        parsed[name] = _parse(name, _field_type(type(config), name), value)
+    return dataclasses.replace(config, **parsed)
+
+
+def to_dict(config) -> dict:
+    return {k: (list(v) if isinstance(v, tuple) else v)
+            for k, v in dataclasses.asdict(config).items()}
+
+
+# --- validation helpers -------------------------------------------------------------
+
+def _field_type(cls, name):
+    return typing.get_type_hints(cls)[name]
+
+
+def _parse(name, kind, value):
+    """Parse a command-line string to `kind`; leave typed values to `_check_types`."""
+    if not isinstance(value, str):
+        if kind == tuple[int, ...] and isinstance(value, list):
+            return tuple(value)
+        return value
+    try:
+        if kind is bool:
+            lowered = value.lower()
+            if lowered not in ("true", "false", "1", "0", "yes", "no"):
+                raise ValueError
+            return lowered in ("true", "1", "yes")
+        if kind is int:
+            return int(value.replace("_", ""))
+        if kind is float:
+            return float(value)
+        if kind == tuple[int, ...]:
+            return tuple(int(v) for v in value.split(",") if v.strip())
+        return value
+    except ValueError:
+        raise ValueError(f"{name}: cannot read {value!r} as {_type_name(kind)}") from None
+
+
+def _type_name(kind) -> str:
+    if kind == tuple[int, ...]:
+        return "a comma-separated list of integers"
+    return {bool: "a boolean (true/false)", int: "an integer", float: "a number",
+            str: "a string"}.get(kind, str(kind))
+
+
+def _check_types(config):
+    hints = typing.get_type_hints(type(config))
+    for f in dataclasses.fields(config):
+        value, kind = getattr(config, f.name), hints[f.name]
+        if kind is float and isinstance(value, int) and not isinstance(value, bool):
+            object.__setattr__(config, f.name, float(value))
+            continue
+        ok = {
+            bool: lambda v: isinstance(v, bool),
+            int: lambda v: isinstance(v, int) and not isinstance(v, bool),
+            float: lambda v: isinstance(v, float),
+            str: lambda v: isinstance(v, str),
+        }.get(kind, lambda v: isinstance(v, tuple) and all(
+            isinstance(x, int) and not isinstance(x, bool) for x in v))(value)
+        if not ok:
+            raise ValueError(f"{f.name}: must be {_type_name(kind)}, got {value!r}")
+
+
+def _positive(config, *names):
+    for name in names:
+        if getattr(config, name) <= 0:
+            raise ValueError(f"{name}: must be > 0, got {getattr(config, name)!r}")
+
+
+def _non_negative(config, *names):
+    for name in names:
+        if getattr(config, name) < 0:
+            raise ValueError(f"{name}: must be >= 0, got {getattr(config, name)!r}")
+
+
+def _in_unit_interval(config, name, open_left=False):
+    value = getattr(config, name)
+    if not ((0 < value) if open_left else (0 <= value)) or value > 1:
+        interval = "(0, 1]" if open_left else "[0, 1]"
+        raise ValueError(f"{name}: must be in {interval}, got {value!r}")
+
+
+def _choice(config, name, allowed):
+    if getattr(config, name) not in allowed:
+        raise ValueError(f"{name}: unknown {getattr(config, name)!r}; allowed: {', '.join(allowed)}")
+
+
+def _layers(config, name):
+    value = getattr(config, name)
+    if not value or any(v < 1 for v in value):
+        raise ValueError(f"{name}: must be a non-empty list of positive sizes, got {value!r}")
+
+
+def _batch_fits(config):
+    if config.use_replay and config.batch_size > config.replay_capacity:
+        raise ValueError(f"batch_size: {config.batch_size} is larger than replay_capacity "
+                         f"{config.replay_capacity}; allowed: batch_size <= replay_capacity")

@@ -1,0 +1,151 @@
+"""DDPG, the thesis's Algorithm 2, as pure functions over one state pytree.
+
+Line by line: line 5 is `explore` (pi(s) + M_t), lines 6-7 the loop and `store`,
+line 8 `learn` (minibatch), line 9 `losses.td_target` with the target networks,
+line 10 the critic step, line 11 the actor step (using the critic just updated, in the
+algorithm's order), lines 12-13 the soft target updates (`optax.incremental_update`).
+"""
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import haiku as hk
+import jax
+import jax.numpy as jnp
+import optax
+
+from ddpg import losses, networks, noise, replay
+from ddpg.agent import Agent
+from ddpg.config import DDPGConfig
+
+
+class Network(NamedTuple):
+    params: hk.Params
+    state: hk.State  # batch norm statistics; {} without batch norm
+
+
+class DDPGState(NamedTuple):
+    actor: Network
+    critic: Network
+    actor_target: Network
+    critic_target: Network
+    actor_opt: optax.OptState
+    critic_opt: optax.OptState
+    replay: replay.Replay
+    noise: jax.Array   # the OU process M_t, (action_size,)
+    rng: jax.Array
+    step: jax.Array    # transitions stored so far, int32
+
+
+def copy_tree(tree):
+    return jax.tree_util.tree_map(jnp.copy, tree)
+
+
+def soft_update(target: Network, online: Network, rate: float) -> Network:
+    """theta' <- tau theta + (1 - tau) theta' (lines 12-13); rate 1 copies.
+    Batch-norm statistics are filtered the same way as the weights."""
+    return jax.tree_util.tree_map(lambda t, o: optax.incremental_update(o, t, rate), target, online)
+
+
+def make_ddpg(config: DDPGConfig, observation_size: int, action_size: int = 1) -> Agent:
+    actor_net = networks.make_actor(config.actor_hidden, action_size, config.batch_norm,
+                                    config.final_layer_init)
+    critic_net = networks.make_critic(config.critic_hidden, config.batch_norm,
+                                      config.final_layer_init)
+    actor_opt = optax.adam(config.actor_learning_rate)
+    critic_opt = optax.adam(config.critic_learning_rate)
+    example_obs = jnp.zeros((observation_size,), jnp.float32)
+    example_action = jnp.zeros((action_size,), jnp.float32)
+
+    def init(key) -> DDPGState:
+        k_actor, k_critic, k_rest = jax.random.split(key, 3)
+        a_params, a_state = actor_net.init(k_actor, example_obs[None], True)
+        c_params, c_state = critic_net.init(k_critic, example_obs[None], example_action[None], True)
+        actor, critic = Network(a_params, a_state), Network(c_params, c_state)
+        example = replay.Transition(example_obs, example_action, jnp.zeros((), jnp.float32),
+                                    example_obs)
+        return DDPGState(
+            # Targets start as copies (theta' <- theta), in buffers of their own.
+            actor=actor, critic=critic, actor_target=copy_tree(actor), critic_target=copy_tree(critic),
+            actor_opt=actor_opt.init(a_params), critic_opt=critic_opt.init(c_params),
+            replay=replay.init(config.memory_capacity, example),
+            noise=jnp.zeros((action_size,), jnp.float32), rng=k_rest,
+            step=jnp.zeros((), jnp.int32))
+
+    def policy(network: Network, obs):
+        action, _ = actor_net.apply(network.params, network.state, obs[None], False)
+        return action[0]
+
+    def greedy(state: DDPGState, obs):
+        return policy(state.actor, obs)
+
+    def explore(state: DDPGState, obs):
+        rng, k_noise, k_uniform = jax.random.split(state.rng, 3)
+        if config.noise == "ou":
+            m = noise.ou_step(state.noise, k_noise, config.noise_sigma, config.noise_theta,
+                              config.noise_dt)
+        else:
+            m = state.noise
+        action = jnp.clip(policy(state.actor, obs) + m, -1.0, 1.0)
+        if config.warmup_policy == "uniform":
+            uniform = jax.random.uniform(k_uniform, action.shape, action.dtype, -1.0, 1.0)
+            action = jnp.where(state.step < config.warmup_steps, uniform, action)
+        return action, state._replace(noise=m, rng=rng)
+
+    def end_episode(state: DDPGState, done):
+        return state._replace(noise=jnp.where(done, jnp.zeros_like(state.noise), state.noise))
+
+    def store(state: DDPGState, transition: replay.Transition):
+        return state._replace(replay=replay.add(state.replay, transition), step=state.step + 1)
+
+    def update(state: DDPGState, batch: replay.Transition):
+        # Line 9: targets from the target networks, in inference mode.
+        next_action, _ = actor_net.apply(state.actor_target.params, state.actor_target.state,
+                                         batch.next_obs, False)
+        q_t, _ = critic_net.apply(state.critic_target.params, state.critic_target.state,
+                                  batch.next_obs, next_action, False)
+        y = losses.td_target(batch.reward, config.discount, q_t)
+
+        # Line 10: gradient descent on the mean squared TD error (+ L2 weight decay).
+        def critic_loss(params):
+            q_tm1, bn_state = critic_net.apply(params, state.critic.state, batch.obs,
+                                               batch.action, True)
+            loss = losses.mean_squared_td_error(q_tm1, y)
+            return loss + losses.l2_penalty(params, config.critic_weight_decay), (loss, q_tm1, bn_state)
+
+        grads, (td_loss, q_tm1, c_bn) = jax.grad(critic_loss, has_aux=True)(state.critic.params)
+        updates, c_opt = critic_opt.update(grads, state.critic_opt, state.critic.params)
+        critic = Network(optax.apply_updates(state.critic.params, updates), c_bn)
+
+        # Line 11: gradient ascent on Q(s, pi(s)) with respect to the actor.
+        def actor_loss(params):
+            a, bn_state = actor_net.apply(params, state.actor.state, batch.obs, True)
+            q, _ = critic_net.apply(critic.params, critic.state, batch.obs, a, True)
+            loss = losses.deterministic_policy_loss(q)
+            return loss + losses.l2_penalty(params, config.actor_weight_decay), (loss, bn_state)
+
+        grads, (pi_loss, a_bn) = jax.grad(actor_loss, has_aux=True)(state.actor.params)
+        updates, a_opt = actor_opt.update(grads, state.actor_opt, state.actor.params)
+        actor = Network(optax.apply_updates(state.actor.params, updates), a_bn)
+
+        # Lines 12-13: low-pass target networks.
+        tau = config.target_update_rate
+        new_state = state._replace(
+            actor=actor, critic=critic, actor_opt=a_opt, critic_opt=c_opt,
+            actor_target=soft_update(state.actor_target, actor, tau),
+            critic_target=soft_update(state.critic_target, critic, tau))
+        metrics = {"critic_loss": td_loss, "actor_loss": pi_loss, "q_mean": jnp.mean(q_tm1)}
+        return new_state, metrics
+
+    def learn(state: DDPGState):
+        rng, key = jax.random.split(state.rng)
+        if config.use_replay:
+            batch = replay.sample(state.replay, key, config.batch_size)
+        else:
+            batch = replay.latest(state.replay, config.batch_size)
+        return update(state._replace(rng=rng), batch)
+
+    return Agent(init=init, explore=explore, greedy=greedy, env_action=lambda a: a,
+                 end_episode=end_episode, store=store, learn=learn, update=update,
+                 example_action=example_action,
+                 learning_starts=max(config.warmup_steps + 1, config.batch_size))

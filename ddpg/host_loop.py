@@ -1,0 +1,116 @@
+"""The host loop: the same agent functions, on dm_control's reference environment.
+
+MuJoCo C steps the physics on the host; `explore`, and `store` followed by `learn`,
+are each one jitted call per step. Seeds run one after another. The result has the
+layout of the fast path's, so the two backends are interchangeable downstream.
+"""
+from __future__ import annotations
+
+import functools
+import math
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ddpg.agent import Agent
+from ddpg.fast_loop import seed_keys
+from ddpg.replay import Transition
+from ddpg.result import TrainResult
+from ddpg.run_config import RunConfig
+from tasks.cartpole_dm import make_environment
+from tasks.config import TaskConfig
+
+
+def _seed_int(key) -> int:
+    """A NumPy seed for dm_control's RandomState, drawn from a JAX key."""
+    return int(jax.random.randint(key, (), 0, 2**31 - 1))
+
+
+def evaluate_dm(agent: Agent, agent_state, task: TaskConfig, episodes: int, seed: int):
+    """Test episodes of the deterministic policy; the same starts for the same seed."""
+    env = make_environment(task, seed=seed)
+    greedy = jax.jit(lambda s, o: agent.env_action(agent.greedy(s, o)))
+    returns, first = [], None
+    for e in range(episodes):
+        ts = env.reset()
+        total, rows = 0.0, []
+        while not ts.last():
+            s = env.task.state(env.physics)
+            a = np.asarray(greedy(agent_state, jnp.asarray(ts.observation)))
+            ts = env.step(a)
+            total += ts.reward
+            rows.append((float(np.clip(a[0], -1, 1)), s[0], s[1] / math.pi))
+        returns.append(total)
+        if e == 0:
+            first = np.asarray(rows, np.float32)
+    return np.asarray(returns, np.float32), first
+
+
+def train_dm_control(agent: Agent, task: TaskConfig, run: RunConfig,
+                     progress: Callable[[int], None] | None = None) -> TrainResult:
+    # Donating the state lets XLA update the replay memory in place, not copy it each step.
+    explore = jax.jit(agent.explore, donate_argnums=0)
+    end_episode = jax.jit(agent.end_episode, donate_argnums=0)
+
+    @functools.partial(jax.jit, donate_argnums=0)
+    def store_and_learn(state, transition):
+        return agent.learn(agent.store(state, transition))
+
+    store = jax.jit(agent.store, donate_argnums=0)
+    per_seed = []
+    for seed in run.seeds:
+        k_agent, k_env, k_eval = seed_keys(seed)
+        env = make_environment(task, seed=_seed_int(k_env))
+        eval_seed = _seed_int(k_eval)
+        state = agent.init(k_agent)
+        test_returns, trajs, train_returns, metrics = [], [], [], []
+        r, tr = evaluate_dm(agent, state, task, run.eval_episodes, eval_seed)
+        test_returns.append(r)
+        trajs.append(tr)
+        ts = env.reset()
+        episode_return, chunk_metrics = 0.0, []
+        for t in range(run.total_steps):
+            obs = jnp.asarray(ts.observation)
+            action, state = explore(state, obs)
+            ts = env.step(np.asarray(agent.env_action(action)))
+            transition = Transition(obs, action, jnp.float32(ts.reward),
+                                    jnp.asarray(ts.observation))
+            if t + 1 >= agent.learning_starts:
+                state, m = store_and_learn(state, transition)
+                chunk_metrics.append(m)
+            else:
+                state = store(state, transition)
+            episode_return += ts.reward
+            if ts.last():
+                train_returns.append(episode_return)
+                episode_return = 0.0
+                state = end_episode(state, True)
+                ts = env.reset()
+            if (t + 1) % run.eval_every == 0:
+                metrics.append(_chunk_means(chunk_metrics, agent, state))
+                chunk_metrics = []
+                r, tr = evaluate_dm(agent, state, task, run.eval_episodes, eval_seed)
+                test_returns.append(r)
+                trajs.append(tr)
+                if progress is not None:
+                    progress(run.eval_every)
+        per_seed.append((test_returns, trajs, train_returns, metrics, jax.device_get(state)))
+
+    names = per_seed[0][3][0].keys()
+    return TrainResult(
+        eval_steps=np.arange(run.num_evaluations) * run.eval_every,
+        test_returns=np.stack([np.stack(p[0]) for p in per_seed]),
+        test_trajectories=np.stack([np.stack(p[1]) for p in per_seed]),
+        train_returns=np.asarray([p[2] for p in per_seed], np.float32),
+        train_metrics={k: np.asarray([[m[k] for m in p[3]] for p in per_seed], np.float32)
+                       for k in names},
+        final_state=jax.tree_util.tree_map(lambda *xs: np.stack(xs), *[p[4] for p in per_seed]))
+
+
+def _chunk_means(chunk_metrics, agent, state):
+    if chunk_metrics:
+        return {k: float(np.mean([float(m[k]) for m in chunk_metrics])) for k in chunk_metrics[0]}
+    shapes = jax.eval_shape(lambda s: agent.learn(s)[1], state)
+    return {k: float("nan") for k in shapes}

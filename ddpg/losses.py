@@ -1,0 +1,39 @@
+"""The losses of the thesis's algorithms, as small pure functions.
+
+Names follow rlax's time-index style: `q_tm1` is Q(s_{t}, a_t) of the transition's
+first state, `r_t` its reward, `discount_t` gamma, `q_t` the target network's value of
+the next state. We write these few lines ourselves rather than take rlax's, whose
+Q-learning loss is a Huber TD error and not the thesis's mean squared error.
+"""
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+
+def td_target(r_t, discount_t, q_t):
+    """y_j = r_j + gamma Q'(s_{j+1}, .): Algorithm 2 line 9 (Algorithm 1 line 9 with
+    q_t = max_a Q'). No gradient flows into the target."""
+    return jax.lax.stop_gradient(r_t + discount_t * q_t)
+
+
+def dqn_target(r_t, discount_t, q_t_all):
+    """y_j = r_j + gamma max_a Q(s_{j+1}, a | theta'): Algorithm 1 line 9."""
+    return td_target(r_t, discount_t, jnp.max(q_t_all, axis=-1))
+
+
+def mean_squared_td_error(q_tm1, target):
+    """C = 1/m sum_j (y_j - Q(s_j, a_j))^2: Algorithm 1 line 10, Algorithm 2 line 10."""
+    return jnp.mean((target - q_tm1) ** 2)
+
+
+def deterministic_policy_loss(q_of_policy):
+    """C(xi | theta) = -Q(s_j, pi(s_j | xi) | theta), averaged: Algorithm 2 line 11."""
+    return -jnp.mean(q_of_policy)
+
+
+def l2_penalty(params, weight_decay: float):
+    """The L2 cost of Table 4.1's weight decay: 0.5 c sum p^2 over every parameter."""
+    if weight_decay == 0:
+        return jnp.zeros(())
+    return 0.5 * weight_decay * sum(jnp.sum(p**2) for p in jax.tree_util.tree_leaves(params))

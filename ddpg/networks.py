@@ -1,0 +1,95 @@
+"""The networks of the thesis's Figure 4.2, in Haiku; the only module that builds them.
+
+Every network is `hk.without_apply_rng(hk.transform_with_state(...))`, so that batch
+normalization's running statistics live in the Haiku state (an empty dict when batch
+norm is off) and ``is_training`` is a Python bool chosen at trace time.
+
+Initialisation follows the DDPG paper: hidden layers U(-1/sqrt(fan_in), 1/sqrt(fan_in)),
+final layers U(-3e-3, 3e-3), so the initial policy and Q-values are near zero.
+"""
+from __future__ import annotations
+
+import haiku as hk
+import jax
+import jax.numpy as jnp
+
+# U(-1/sqrt(fan_in), 1/sqrt(fan_in)): variance scaling with scale 1/3 (limit = sqrt(3 s / fan_in)).
+_HIDDEN_INIT = hk.initializers.VarianceScaling(1.0 / 3.0, "fan_in", "uniform")
+
+
+def _final_init(scale):
+    return hk.initializers.RandomUniform(-scale, scale)
+
+
+def _batch_norm(name):
+    # Decay 0.99 and eps 1e-3: TensorFlow's defaults, which the thesis's code used.
+    return hk.BatchNorm(create_scale=True, create_offset=True, decay_rate=0.99, eps=1e-3,
+                        name=name)
+
+
+def _linear(size, name):
+    return hk.Linear(size, w_init=_HIDDEN_INIT, b_init=_HIDDEN_INIT, name=name)
+
+
+def make_actor(hidden=(400, 300), action_size=1, batch_norm="off", final_layer_init=3e-3):
+    """pi(s | xi): state -> tanh action in [-1, 1]^action_size.
+
+    batch_norm ``canonical`` normalises each hidden pre-activation; ``ddpg_paper`` also
+    normalises the state input (the paper: "all layers of the actor").
+    """
+
+    def actor(obs, is_training):
+        x = obs
+        if batch_norm == "ddpg_paper":
+            x = _batch_norm("bn_input")(x, is_training)
+        for i, size in enumerate(hidden):
+            x = _linear(size, f"hidden_{i}")(x)
+            if batch_norm != "off":
+                x = _batch_norm(f"bn_{i}")(x, is_training)
+            x = jax.nn.relu(x)
+        w_init = _final_init(final_layer_init)
+        return jnp.tanh(hk.Linear(action_size, w_init=w_init, b_init=w_init, name="action")(x))
+
+    return hk.without_apply_rng(hk.transform_with_state(actor))
+
+
+def make_critic(hidden=(400, 300), batch_norm="off", final_layer_init=3e-3):
+    """Q(s, a | theta): the action joins the state features at the second layer.
+
+    batch_norm ``canonical`` normalises every hidden pre-activation; ``ddpg_paper``
+    normalises the state input and the first layer, the layers before the action.
+    """
+
+    def critic(obs, action, is_training):
+        x = obs
+        if batch_norm == "ddpg_paper":
+            x = _batch_norm("bn_input")(x, is_training)
+        for i, size in enumerate(hidden):
+            if i == 1:
+                x = jnp.concatenate([x, action], axis=-1)  # the action enters here
+            x = _linear(size, f"hidden_{i}")(x)
+            if batch_norm == "canonical" or (batch_norm == "ddpg_paper" and i == 0):
+                x = _batch_norm(f"bn_{i}")(x, is_training)
+            x = jax.nn.relu(x)
+        w_init = _final_init(final_layer_init)
+        return hk.Linear(1, w_init=w_init, b_init=w_init, name="q")(x)[..., 0]
+
+    return hk.without_apply_rng(hk.transform_with_state(critic))
+
+
+def make_q_network(hidden=(400, 300), num_actions=5, final_layer_init=3e-3):
+    """DQN's Q(s, . | theta): state -> one value per discrete action (the thesis's Figure 3.1)."""
+
+    def q_network(obs, is_training):
+        del is_training  # same signature as the others; no batch norm here
+        x = obs
+        for i, size in enumerate(hidden):
+            x = jax.nn.relu(_linear(size, f"hidden_{i}")(x))
+        w_init = _final_init(final_layer_init)
+        return hk.Linear(num_actions, w_init=w_init, b_init=w_init, name="q")(x)
+
+    return hk.without_apply_rng(hk.transform_with_state(q_network))
+
+
+def count_parameters(params) -> int:
+    return sum(int(p.size) for p in jax.tree_util.tree_leaves(params))

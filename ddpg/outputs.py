@@ -1,0 +1,70 @@
+"""Writing a run's results to a folder, atomically.
+
+Everything is written into a temporary sibling folder, which is renamed into place
+only when complete; a killed run leaves at most a ``.tmp-*`` folder, never a folder
+that looks finished. A complete folder holds ``config.json``, ``metrics.npz``,
+``final_params.npz`` and ``manifest.json`` with ``"status": "complete"``.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from ddpg.result import TrainResult
+
+
+def is_complete(folder: Path) -> bool:
+    try:
+        return json.loads((Path(folder) / "manifest.json").read_text())["status"] == "complete"
+    except (OSError, ValueError, KeyError):
+        return False
+
+
+def flatten_params(tree) -> dict[str, np.ndarray]:
+    """Name -> array for the networks of an agent state (replay and optimisers left out)."""
+    out = {}
+    for name in ("actor", "critic", "q"):
+        network = getattr(tree, name, None)
+        if network is None:
+            continue
+        leaves = jax.tree_util.tree_flatten_with_path(network)[0]
+        for path, leaf in leaves:
+            key = name + "/" + "/".join(str(getattr(p, "key", getattr(p, "name", p))) for p in path)
+            out[key] = np.asarray(leaf)
+    return out
+
+
+def write_run(folder: Path, config: dict, result: TrainResult, manifest: dict) -> Path:
+    """Write a complete run folder atomically; an existing folder is replaced."""
+    folder = Path(folder)
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=folder.name + ".tmp-", dir=folder.parent))
+    try:
+        (tmp / "config.json").write_text(json.dumps(config, indent=2, sort_keys=True))
+        np.savez(tmp / "metrics.npz", **result.arrays())
+        if result.final_state is not None:
+            np.savez(tmp / "final_params.npz", **flatten_params(result.final_state))
+        (tmp / "manifest.json").write_text(json.dumps({**manifest, "status": "complete"},
+                                                      indent=2, sort_keys=True))
+        if folder.exists():
+            old = folder.with_name(folder.name + f".old-{os.getpid()}")
+            folder.rename(old)
+            tmp.rename(folder)
+            shutil.rmtree(old)
+        else:
+            tmp.rename(folder)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return folder
+
+
+def read_metrics(folder: Path) -> dict[str, np.ndarray]:
+    with np.load(Path(folder) / "metrics.npz") as data:
+        return {k: data[k] for k in data.files}

@@ -1,0 +1,55 @@
+"""A replay memory as a pytree: a ring buffer of transitions, jit- and vmap-friendly.
+
+Without replay (the thesis's Figure 5.5) the memory holds only the last `batch_size`
+transitions and `latest` returns exactly those, oldest first.
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+
+class Transition(NamedTuple):
+    obs: jax.Array       # s_t
+    action: jax.Array    # a_t (a vector for DDPG, an index for DQN)
+    reward: jax.Array    # r_t
+    next_obs: jax.Array  # s_{t+1}
+
+
+class Replay(NamedTuple):
+    data: Transition   # each leaf (capacity, ...)
+    position: jax.Array  # where the next transition goes, int32
+    size: jax.Array      # transitions stored, int32, at most capacity
+
+
+def init(capacity: int, example: Transition) -> Replay:
+    data = jax.tree_util.tree_map(
+        lambda x: jnp.zeros((capacity,) + jnp.shape(x), jnp.asarray(x).dtype), example)
+    return Replay(data, jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32))
+
+
+def capacity(replay: Replay) -> int:
+    return jax.tree_util.tree_leaves(replay.data)[0].shape[0]
+
+
+def add(replay: Replay, transition: Transition) -> Replay:
+    """Store one transition, overwriting the oldest when full."""
+    n = capacity(replay)
+    data = jax.tree_util.tree_map(
+        lambda buf, x: buf.at[replay.position].set(jnp.asarray(x, buf.dtype)),
+        replay.data, transition)
+    return Replay(data, (replay.position + 1) % n, jnp.minimum(replay.size + 1, n))
+
+
+def sample(replay: Replay, key, batch_size: int) -> Transition:
+    """A uniform random minibatch (with replacement) of the stored transitions."""
+    idx = jax.random.randint(key, (batch_size,), 0, jnp.maximum(replay.size, 1))
+    return jax.tree_util.tree_map(lambda buf: buf[idx], replay.data)
+
+
+def latest(replay: Replay, batch_size: int) -> Transition:
+    """The last `batch_size` stored transitions, oldest first."""
+    idx = (replay.position - batch_size + jnp.arange(batch_size)) % capacity(replay)
+    return jax.tree_util.tree_map(lambda buf: buf[idx], replay.data)
