@@ -1,0 +1,80 @@
+"""The two training loops: warm-up without updates, then one update per step; both
+backends give results of the same layout; the fast path is deterministic."""
+import jax
+import numpy as np
+import pytest
+
+from ddpg.config import DDPGConfig, DQNConfig
+from ddpg.ddpg_agent import make_ddpg
+from ddpg.dqn_agent import make_dqn
+from ddpg.fast_loop import make_functions, seed_keys, train_mjx
+from ddpg.host_loop import train_dm_control
+from ddpg.run_config import RunConfig
+from tasks.cartpole_mjx import CartPoleMJX
+from tasks.config import TaskConfig
+
+TASK = TaskConfig(episode_length=10)
+TINY = dict(actor_hidden=(16, 16), critic_hidden=(16, 16), batch_size=8, replay_capacity=100,
+            warmup_steps=20)
+
+
+def _adam_count(opt_state):
+    return int(np.asarray(opt_state[0].count).ravel()[0])
+
+
+def _leaves(tree):
+    return [np.asarray(x) for x in jax.tree_util.tree_leaves(tree)]
+
+
+def test_fast_path_warmup_does_not_update_then_updates_every_step():
+    agent = make_ddpg(DDPGConfig(**TINY), TASK.observation_size)
+    run = RunConfig(total_steps=30, seeds=(0, 1), eval_every=10, eval_episodes=1)
+    init, chunk, _ = make_functions(agent, CartPoleMJX(TASK), run)
+    keys = jax.numpy.stack([seed_keys(s) for s in run.seeds])
+    carry = init(keys[:, 0], keys[:, 1])
+    initial = jax.device_get(carry.agent)
+    for t0 in (0, 10):
+        carry, (_, metrics) = chunk(carry, np.int32(t0))
+        assert np.isnan(np.asarray(metrics["critic_loss"])).all()
+    warm = jax.device_get(carry.agent)
+    for a, b in zip(_leaves(initial.actor) + _leaves(initial.critic) + _leaves(initial.critic_target),
+                    _leaves(warm.actor) + _leaves(warm.critic) + _leaves(warm.critic_target)):
+        np.testing.assert_array_equal(a, b)
+    assert np.asarray(warm.step).tolist() == [20, 20] and int(warm.replay.size[0]) == 20
+    carry, (_, metrics) = chunk(carry, np.int32(20))
+    trained = jax.device_get(carry.agent)
+    # Transitions 21..30 each trigger exactly one update.
+    assert _adam_count(trained.critic_opt) == 10 and _adam_count(trained.actor_opt) == 10
+    assert np.isfinite(np.asarray(metrics["critic_loss"])).all()
+    assert any(not np.array_equal(a, b) for a, b in zip(_leaves(warm.actor), _leaves(trained.actor)))
+
+
+def test_host_loop_warmup_and_layout():
+    agent = make_ddpg(DDPGConfig(**TINY), TASK.observation_size)
+    run = RunConfig(total_steps=30, seeds=(0,), eval_every=10, eval_episodes=2, backend="dm_control")
+    result = train_dm_control(agent, TASK, run)
+    assert _adam_count(result.final_state.critic_opt) == 10
+    assert result.test_returns.shape == (1, 4, 2)
+    assert result.test_trajectories.shape == (1, 4, 10, 3)
+    assert result.train_returns.shape == (1, 3)
+    assert np.isnan(result.train_metrics["critic_loss"][0, :2]).all()
+    assert np.isfinite(result.train_metrics["critic_loss"][0, 2])
+
+
+def test_fast_path_layout_determinism_and_dqn():
+    run = RunConfig(total_steps=40, seeds=(0, 3), eval_every=20, eval_episodes=2)
+    env = CartPoleMJX(TaskConfig(episode_length=10))
+    agent = make_dqn(DQNConfig(hidden=(16,), batch_size=8, replay_capacity=100, warmup_steps=10),
+                     env.observation_size)
+    first = train_mjx(agent, env, run)
+    second = train_mjx(agent, env, run)
+    assert first.test_returns.shape == (2, 3, 2)
+    assert first.test_trajectories.shape == (2, 3, 10, 3)
+    assert first.train_returns.shape == (2, 4)
+    for name, value in first.arrays().items():
+        np.testing.assert_array_equal(value, second.arrays()[name], err_msg=name)
+    # Different seeds are different trials.
+    assert not np.array_equal(first.train_returns[0], first.train_returns[1])
+    # Trajectories hold actions in [-1, 1] and the normalised angle in [-1, 1).
+    traj = first.test_trajectories
+    assert np.all(np.abs(traj[..., 0]) <= 1) and np.all(np.abs(traj[..., 2]) <= 1)
