@@ -1,0 +1,23 @@
+# Jupyter Book 1.x configuration. It sits at the repository root: `jupyter-book build book/`
+# finds it from there and writes the HTML to _build/html.
+title: "Deep RL for Continuous Control: an executable reproduction"
+author: The ddpg-thesis authors
+copyright: "2026"
+only_build_toc_files: true
+
+execute:
+  # Chapters run when their source changed; results are cached in _build/.jupyter_cache.
+  execute_notebooks: cache
+  timeout: 900
+  allow_errors: false
+
+parse:
+  myst_enable_extensions:
+    - amsmath
+    - dollarmath
+    - colon_fence
+
+sphinx:
+  config:
+    nb_execution_raise_on_error: true
+    nb_execution_show_tb: true

@@ -1,0 +1,88 @@
+"""Cross-check: our DDPG set up as stable-baselines3's DDPG defaults, on dm_control's
+own cart-pole swing-up (its reward, its 5-d cos/sin observation, 1000-step episodes).
+
+A silent defect in our DDPG must not pass for a finding about the thesis. A stock
+DDPG learns this task within tens of thousands of steps (stable-baselines3 2.9.2 here:
+test returns 503 and 516 after 25k steps on two of three seeds, 721 after 50k on one;
+the third seed sat at ~74), so ours, configured the same way, must too.
+
+Settings, as stable-baselines3's DDPG: batch 256, Adam 1e-3 for both networks, tau
+0.005, no L2, 1M memory, uniform random actions for the first 100 steps then learning
+every step, OU noise sigma 0.2 / theta 0.15 / dt 0.01, 400-300 networks.
+
+Each seed is one run written to its own file when done, so an interrupted check
+resumes by skipping the seeds already finished. Prints the mean test return (2
+episodes of the deterministic policy) at 25k and 50k steps.
+
+    python benchmarks/crosscheck_sb3_defaults.py [--steps 50000] [--seeds 0 1 2] [--out DIR]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ddpg import manifest
+from ddpg.config import DDPGConfig, to_dict
+from ddpg.run_config import RunConfig
+from ddpg.train import train
+from tasks.config import TaskConfig
+
+SB3_DEFAULTS = DDPGConfig(batch_size=256, actor_learning_rate=1e-3, critic_learning_rate=1e-3,
+                          critic_weight_decay=0.0, target_update_rate=0.005,
+                          replay_capacity=1_000_000, warmup_steps=100, warmup_policy="uniform")
+TASK = TaskConfig(reward="swingup", observation="dm_control", start="swingup", episode_length=1000)
+
+
+def run_seed(seed: int, steps: int, eval_every: int, out: Path) -> dict:
+    path = out / f"seed_{seed}.json"
+    if path.exists():
+        return json.loads(path.read_text())
+    run = RunConfig(total_steps=steps, seeds=(seed,), eval_every=eval_every, eval_episodes=2)
+    start = time.time()
+    result = train(SB3_DEFAULTS, TASK, run)
+    record = {"seed": seed, "eval_steps": result.eval_steps.tolist(),
+              "test_returns": result.test_returns[0].mean(-1).tolist(),
+              "wall_time_s": round(time.time() - start, 1)}
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(record, indent=2))
+    os.replace(tmp, path)
+    return record
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--steps", type=int, default=50_000)
+    parser.add_argument("--eval-every", type=int, default=5_000)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--out", type=Path, default=Path("runs/crosscheck_sb3_defaults"))
+    args = parser.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    started = manifest.now()
+    records = [run_seed(s, args.steps, args.eval_every, args.out) for s in args.seeds]
+    steps = records[0]["eval_steps"]
+    returns = np.array([r["test_returns"] for r in records])  # (seeds, evaluations)
+    print(f"our DDPG at stable-baselines3's defaults, dm_control cartpole swingup, "
+          f"{len(records)} seeds")
+    for point in (25_000, 50_000):
+        if point in steps:
+            i = steps.index(point)
+            per_seed = ", ".join(f"{v:.0f}" for v in returns[:, i])
+            print(f"  after {point:>6} steps: mean {returns[:, i].mean():.0f} (seeds: {per_seed})")
+    summary = {"config": to_dict(SB3_DEFAULTS), "task": TASK.to_dict(), "records": records,
+               "git_commit": manifest.git_commit(), "packages": manifest.package_versions(),
+               "device": manifest.device_description(), "started": started,
+               "finished": manifest.now(), "command": " ".join(sys.argv)}
+    tmp = args.out / "summary.json.tmp"
+    tmp.write_text(json.dumps(summary, indent=2))
+    os.replace(tmp, args.out / "summary.json")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
