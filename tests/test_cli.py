@@ -1,0 +1,81 @@
+"""The command line: bad input fails at once and writes nothing; a run writes a
+complete, atomic output folder."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from ddpg import outputs
+from ddpg.cli import main
+
+TINY = ["--set", "actor_hidden=16,16", "--set", "critic_hidden=16,16", "--set", "batch_size=8",
+        "--set", "replay_capacity=200", "--set", "warmup_steps=20", "--episode-length", "20",
+        "--eval-every", "40", "--eval-episodes", "1", "--no-progress"]
+
+
+@pytest.mark.parametrize("args,message", [
+    (["--reward", "foo"], "reward: unknown name 'foo'; allowed: handcrafted, sparse, swingup"),
+    (["--steps", "-5"], "total_steps: must be an integer >= 1, got -5"),
+    (["--set", "batchsize=3"], "unknown field 'batchsize' (did you mean 'batch_size'?)"),
+    (["--set", "batch_size=64", "--set", "replay_capacity=32"],
+     "batch_size: 64 is larger than replay_capacity 32"),
+    (["--reward-param", "k=4", "--reward", "sparse"], "unknown parameter 'k' for reward 'sparse'"),
+    (["--reward-param", "magnitude=four", "--reward", "sparse"], "must be a number"),
+    (["--algorithm", "ppo"], "algorithm: unknown 'ppo'; allowed: ddpg, dqn"),
+    (["--backend", "tpu"], "backend: unknown 'tpu'; allowed: mjx, dm_control"),
+    (["--start", "upright"], "start: unknown 'upright'"),
+])
+def test_bad_input_fails_before_anything_is_written(tmp_path, capsys, args, message):
+    out = tmp_path / "run"
+    argv = ["train", "--steps", "1000", "--eval-every", "1000", "--out", str(out)]
+    code = main(argv + args)
+    assert code == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_train_writes_a_complete_run_and_refuses_to_overwrite_it(tmp_path, capsys):
+    out = tmp_path / "run"
+    argv = ["train", "--backend", "dm_control", "--steps", "80", "--seeds", "0", "1",
+            "--out", str(out)] + TINY
+    assert main(argv) == 0
+    assert outputs.is_complete(out)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]  # no temporary left
+    config = json.loads((out / "config.json").read_text())
+    assert config["agent"]["batch_size"] == 8 and config["task"]["episode_length"] == 20
+    assert config["run"]["seeds"] == [0, 1]
+    manifest = json.loads((out / "manifest.json").read_text())
+    for key in ("git_commit", "packages", "device", "started", "finished", "wall_time_s", "command"):
+        assert key in manifest
+    metrics = outputs.read_metrics(out)
+    assert metrics["test_returns"].shape == (2, 3, 1)
+    assert metrics["train_returns"].shape == (2, 4)
+    params = np.load(out / "final_params.npz")
+    assert any(k.startswith("actor/") for k in params.files)
+    capsys.readouterr()
+    assert main(argv) == 2
+    assert "already holds a complete run" in capsys.readouterr().err
+
+
+def test_python_dash_m_ddpg_help():
+    done = subprocess.run([sys.executable, "-m", "ddpg", "train", "--help"], capture_output=True,
+                          text=True, check=True)
+    assert "--reward-param" in done.stdout and "--backend" in done.stdout
+
+
+def test_interrupted_write_leaves_nothing_that_looks_complete(tmp_path, monkeypatch):
+    from ddpg.result import TrainResult
+
+    result = TrainResult(np.arange(2), np.zeros((1, 2, 1)), np.zeros((1, 2, 5, 3)),
+                         np.zeros((1, 1)), {})
+
+    def boom(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(np, "savez", boom)
+    with pytest.raises(KeyboardInterrupt):
+        outputs.write_run(tmp_path / "run", {}, result, {})
+    assert list(tmp_path.iterdir()) == []
+    assert not outputs.is_complete(tmp_path / "run")
