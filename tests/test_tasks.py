@@ -1,4 +1,5 @@
 """The dm_control task and its MJX twin: state, starts, episode length, agreement."""
+import functools
 import math
 
 import jax
@@ -69,6 +70,21 @@ def test_observation_sizes():
         assert env.observe(env.reset(jax.random.PRNGKey(0))).shape == (size,)
 
 
+@functools.lru_cache(maxsize=None)
+def _mjx_rollout(reward, params):
+    """One compiled MJX rollout per reward (compiling MJX takes seconds)."""
+    mjx_env = CartPoleMJX(TaskConfig(reward=reward, reward_params=dict(params)))
+
+    @jax.jit
+    def roll(state, actions):
+        def body(s, a):
+            s, _, r, _ = mjx_env.step(s, a)
+            return s, (mjx_env.state(s), r)
+        return jax.lax.scan(body, state, actions)[1]
+
+    return mjx_env, roll
+
+
 def _rollout_both(config, qpos, qvel, actions):
     """Step both backends from the same state with the same actions."""
     env = make_environment(config, seed=0)
@@ -82,15 +98,7 @@ def _rollout_both(config, qpos, qvel, actions):
         dm_states.append(env.task.state(env.physics))
         dm_rewards.append(ts.reward)
 
-    mjx_env = CartPoleMJX(config)
-
-    @jax.jit
-    def roll(state, actions):
-        def body(s, a):
-            s, _, r, _ = mjx_env.step(s, a)
-            return s, (mjx_env.state(s), r)
-        return jax.lax.scan(body, state, actions)[1]
-
+    mjx_env, roll = _mjx_rollout(config.reward, tuple(sorted(config.reward_params.items())))
     mjx_states, mjx_rewards = roll(mjx_env.from_qpos_qvel(qpos, qvel), jnp.asarray(actions))
     return (np.array(dm_states), np.array(dm_rewards),
             np.asarray(mjx_states), np.asarray(mjx_rewards))
