@@ -8,7 +8,11 @@ the third seed sat at ~74), so ours, configured the same way, must too.
 
 Settings, as stable-baselines3's DDPG: batch 256, Adam 1e-3 for both networks, tau
 0.005, no L2, 1M memory, uniform random actions for the first 100 steps then learning
-every step, OU noise sigma 0.2 / theta 0.15 / dt 0.01, 400-300 networks.
+every step, OU noise sigma 0.2 / theta 0.15 / dt 0.01, 400-300 networks with the action
+entering the critic at its input and PyTorch's default initialisation, U(+-1/sqrt(fan_in)),
+for every layer (the DDPG paper's U(+-3e-3) final layers make the critic nearly flat in the
+action; Adam then turns its tiny, same-signed action gradient into full steps, and at
+actor learning rate 1e-3 the policy saturates at one rail within a thousand updates).
 
 Each seed is one run written to its own file when done, so an interrupted check
 resumes by skipping the seeds already finished. Prints the mean test return (2
@@ -35,7 +39,8 @@ from tasks.config import TaskConfig
 
 SB3_DEFAULTS = DDPGConfig(batch_size=256, actor_learning_rate=1e-3, critic_learning_rate=1e-3,
                           critic_weight_decay=0.0, target_update_rate=0.005,
-                          replay_capacity=1_000_000, warmup_steps=100, warmup_policy="uniform")
+                          replay_capacity=1_000_000, warmup_steps=100, warmup_policy="uniform",
+                          critic_action_layer=0, final_layer_init=300**-0.5)
 TASK = TaskConfig(reward="swingup", observation="dm_control", start="swingup", episode_length=1000)
 
 

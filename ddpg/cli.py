@@ -1,4 +1,4 @@
-"""Command line: ``python -m ddpg train ...``.
+"""Command line: ``python -m ddpg train|run|status|cancel ...``.
 
 Everything is validated before anything runs or is written: an unknown reward, a
 mistyped config field, a negative step count or a batch larger than the memory fails
@@ -58,7 +58,62 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--out", type=Path, required=True, help="output folder")
     t.add_argument("--overwrite", action="store_true", help="replace a complete output folder")
     t.add_argument("--no-progress", action="store_true")
+    r = sub.add_parser("run", help="run declared experiments (experiments.yaml), one job each")
+    r.add_argument("names", nargs="*", help="experiment names (or --all)")
+    r.add_argument("--all", action="store_true", help="every declared experiment")
+    r.add_argument("--profile", default="smoke", help="a profile of experiments.yaml")
+    r.add_argument("--executor", default="inline",
+                   help="inline (here, one after another), local (subprocess jobs) or slurm")
+    r.add_argument("--partition", default=None, help="SLURM partition")
+    r.add_argument("--time", type=int, default=24 * 60, help="job time limit, minutes")
+    r.add_argument("--gpus", type=int, default=0, help="GPUs per SLURM job")
+    r.add_argument("--experiments", type=Path, default=None, help="another experiments file")
+    s = sub.add_parser("status", help="list every declared run: state, progress, wall time")
+    s.add_argument("--profile", default=None, help="only this profile")
+    s.add_argument("--experiments", type=Path, default=None)
+    c = sub.add_parser("cancel", help="cancel the submitted job of an experiment")
+    c.add_argument("name")
+    c.add_argument("--profile", default="smoke")
+    c.add_argument("--experiments", type=Path, default=None)
     return parser
+
+
+def run_command(args) -> int:
+    from ddpg import jobs
+    from ddpg.experiments import load_registry
+
+    registry = load_registry(args.experiments)
+    if args.all == bool(args.names):
+        raise ValueError("run: give experiment names or --all, not both or neither")
+    names = registry.names if args.all else args.names
+    options = jobs.SlurmOptions(partition=args.partition, time_minutes=args.time, gpus=args.gpus)
+    records = jobs.submit(names, args.profile, args.executor, options, registry)
+    for record in records:
+        print(f"submitted {record['experiment']} [{record['profile']}]: "
+              f"{record['executor']} job {record['job_id']}")
+    if args.executor == "inline":
+        print(jobs.format_table(jobs.status_table([args.profile], registry)))
+    return 0
+
+
+def status_command(args) -> int:
+    from ddpg import jobs
+    from ddpg.experiments import load_registry
+
+    registry = load_registry(args.experiments)
+    profiles = [args.profile] if args.profile else None
+    if args.profile and args.profile not in registry.profiles:
+        raise ValueError(f"--profile: unknown {args.profile!r}; allowed: {', '.join(registry.profiles)}")
+    print(jobs.format_table(jobs.status_table(profiles, registry)))
+    return 0
+
+
+def cancel_command(args) -> int:
+    from ddpg import jobs
+    from ddpg.experiments import load_registry
+
+    print(jobs.cancel(args.name, args.profile, load_registry(args.experiments)))
+    return 0
 
 
 def resolve_train(args):
@@ -99,8 +154,9 @@ def train_command(args) -> int:
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        if args.command == "train":
-            return train_command(args)
+        commands = {"train": train_command, "run": run_command, "status": status_command,
+                    "cancel": cancel_command}
+        return commands[args.command](args)
     except ValueError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2

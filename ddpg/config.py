@@ -37,8 +37,11 @@ class DDPGConfig:
       warmup_policy: how to act during the warm-up: ``initial`` (the initial policy plus
         noise, as the thesis) or ``uniform`` (uniformly random actions, as stable-baselines3).
       actor_hidden: hidden layer sizes of the policy network.
-      critic_hidden: hidden layer sizes of the critic; the action enters the second layer.
-      final_layer_init: final layers' weights and biases are drawn from U(-x, x).
+      critic_hidden: hidden layer sizes of the critic.
+      critic_action_layer: the hidden layer the action enters: 1 (the second, as the thesis
+        and the DDPG paper) or 0 (with the state at the input, as stable-baselines3).
+      final_layer_init: final layers' weights and biases are drawn from U(-x, x) (3e-3 as
+        the DDPG paper; 1/sqrt(fan_in) is PyTorch's default, which stable-baselines3 uses).
       batch_norm: ``off``, ``canonical`` (before every hidden non-linearity of both
         networks) or ``ddpg_paper`` (the state input and every actor layer, and the
         critic's layers before the action enters).
@@ -61,6 +64,7 @@ class DDPGConfig:
     warmup_policy: str = "initial"
     actor_hidden: tuple[int, ...] = (400, 300)
     critic_hidden: tuple[int, ...] = (400, 300)
+    critic_action_layer: int = 1
     final_layer_init: float = 3e-3
     batch_norm: str = "off"
 
@@ -77,9 +81,10 @@ class DDPGConfig:
         _choice(self, "warmup_policy", WARMUP_POLICIES)
         _layers(self, "actor_hidden")
         _layers(self, "critic_hidden")
-        if len(self.critic_hidden) < 2:
-            raise ValueError("critic_hidden: needs at least 2 layers (the action enters the "
-                             f"second), got {self.critic_hidden!r}")
+        if not 0 <= self.critic_action_layer < len(self.critic_hidden):
+            raise ValueError(f"critic_action_layer: must be a hidden layer of critic_hidden "
+                             f"{self.critic_hidden!r}: 0 to {len(self.critic_hidden) - 1}, "
+                             f"got {self.critic_action_layer!r}")
         _batch_fits(self)
 
     @property

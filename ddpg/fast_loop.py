@@ -1,8 +1,9 @@
 """The fast path: a whole training run on the MJX twin, compiled, seeds vmapped.
 
 A chunk of `eval_every` steps is one `lax.scan`; inside it the seeds are vmapped at
-every step, so that the warm-up test (`lax.cond` on the step shared by all seeds)
-stays a real branch and the warm-up runs without computing any update. The host
+every step, so that the tests on the step shared by all seeds (still warming up? end
+of an episode?) stay real branches (`lax.cond`): the warm-up computes no update and
+no step computes a reset it does not use. The host
 only sees chunk boundaries: there it evaluates, reports progress and could checkpoint.
 """
 from __future__ import annotations
@@ -25,12 +26,7 @@ class SeedCarry(NamedTuple):
     agent: Any
     env: EnvState
     obs: jax.Array
-    episode_return: jax.Array
     rng: jax.Array  # for the environment's resets
-
-
-def _tree_where(flag, a, b):
-    return jax.tree_util.tree_map(lambda x, y: jnp.where(flag, x, y), a, b)
 
 
 def seed_keys(seed: int):
@@ -48,21 +44,20 @@ def make_functions(agent: Agent, env: CartPoleMJX, run: RunConfig):
     def init_one(k_agent, k_env):
         k_env, k_reset = jax.random.split(k_env)
         env_state = env.reset(k_reset)
-        return SeedCarry(agent.init(k_agent), env_state, env.observe(env_state),
-                         jnp.zeros((), jnp.float32), k_env)
+        return SeedCarry(agent.init(k_agent), env_state, env.observe(env_state), k_env)
 
     def act_one(carry: SeedCarry):
-        """Algorithm lines 5-7: act, step the environment, store; restart finished episodes."""
+        """Algorithm lines 5-7: act, step the environment, store the transition."""
         action, agent_state = agent.explore(carry.agent, carry.obs)
-        env_state, next_obs, reward, done = env.step(carry.env, agent.env_action(action))
+        env_state, next_obs, reward, _ = env.step(carry.env, agent.env_action(action))
         agent_state = agent.store(agent_state, Transition(carry.obs, action, reward, next_obs))
+        return SeedCarry(agent_state, env_state, next_obs, carry.rng), reward
+
+    def restart_one(carry: SeedCarry):
+        """A new episode: a fresh start state, and the exploration noise back to zero."""
         rng, k_reset = jax.random.split(carry.rng)
-        fresh = env.reset(k_reset)
-        env_state = _tree_where(done, fresh, env_state)
-        obs = jnp.where(done, env.observe(fresh), next_obs)
-        agent_state = agent.end_episode(agent_state, done)
-        episode_return = jnp.where(done, 0.0, carry.episode_return + reward)
-        return SeedCarry(agent_state, env_state, obs, episode_return, rng), reward
+        env_state = env.reset(k_reset)
+        return SeedCarry(agent.end_episode(carry.agent, True), env_state, env.observe(env_state), rng)
 
     # The structure of `learn`'s metrics, for the branch that does not learn.
     metric_shapes = jax.eval_shape(
@@ -75,6 +70,9 @@ def make_functions(agent: Agent, env: CartPoleMJX, run: RunConfig):
     def chunk(carry, t0):
         def body(c, t):
             c, reward = jax.vmap(act_one)(c)
+            # Episodes have one constant length and start together, so every seed ends
+            # its episode at the same step: the restart is a branch, not a select.
+            c = jax.lax.cond((t + 1) % episode_length == 0, jax.vmap(restart_one), lambda x: x, c)
             # t + 1 transitions are now stored; learn (lines 8-13) once they reach
             # learning_starts. The step is shared by all seeds, so this is a real branch.
             learning = t + 1 >= agent.learning_starts
@@ -115,30 +113,49 @@ def make_functions(agent: Agent, env: CartPoleMJX, run: RunConfig):
     return init, chunk, evaluate
 
 
+class History(NamedTuple):
+    """What a run has gathered so far, one entry per evaluation or chunk."""
+    test_returns: list
+    test_trajectories: list
+    train_returns: list
+    metrics: list
+
+
 def train_mjx(agent: Agent, env: CartPoleMJX, run: RunConfig,
-              progress: Callable[[int], None] | None = None) -> TrainResult:
-    """Train one trial per seed, all seeds at once, and test at every `eval_every` steps."""
+              progress: Callable[[int], None] | None = None, checkpointer=None) -> TrainResult:
+    """Train one trial per seed, all seeds at once, and test every `eval_every` steps.
+
+    With a `checkpointer` (see `ddpg.store.Checkpointer`) the run saves its carry and
+    history at chunk boundaries and resumes from the last save; on the CPU a resumed run
+    ends bit-identical to an uninterrupted one."""
     init, chunk, evaluate = make_functions(agent, env, run)
     keys = jnp.stack([seed_keys(s) for s in run.seeds])  # (S, 3, 2)
-    carry = init(keys[:, 0], keys[:, 1])
     eval_keys = keys[:, 2]
-    returns, trajs = evaluate(carry, eval_keys)
-    test_returns, test_trajs, train_returns, metrics = [returns], [trajs], [], []
-    for i in range(run.total_steps // run.eval_every):
+    carry = init(keys[:, 0], keys[:, 1])
+    restored = checkpointer.load(carry) if checkpointer is not None else None
+    if restored is not None:
+        done_chunks, carry, history = restored
+        if progress is not None:
+            progress(done_chunks * run.eval_every)
+    else:
+        done_chunks = 0
+        returns, trajs = evaluate(carry, eval_keys)
+        history = History([np.asarray(returns)], [np.asarray(trajs)], [], [])
+    for i in range(done_chunks, run.total_steps // run.eval_every):
         carry, (chunk_returns, chunk_metrics) = chunk(carry, jnp.int32(i * run.eval_every))
         returns, trajs = evaluate(carry, eval_keys)
-        test_returns.append(returns)
-        test_trajs.append(trajs)
-        train_returns.append(chunk_returns)
-        metrics.append(chunk_metrics)
+        history.test_returns.append(np.asarray(returns))
+        history.test_trajectories.append(np.asarray(trajs))
+        history.train_returns.append(np.asarray(chunk_returns))
+        history.metrics.append({k: np.asarray(v) for k, v in chunk_metrics.items()})
+        if checkpointer is not None:
+            checkpointer.save(i + 1, carry, history)
         if progress is not None:
-            jax.block_until_ready(returns)
             progress(run.eval_every)
-    stack = lambda xs, axis: np.stack([np.asarray(x) for x in xs], axis=axis)
     return TrainResult(
         eval_steps=np.arange(run.num_evaluations) * run.eval_every,
-        test_returns=stack(test_returns, 1),
-        test_trajectories=stack(test_trajs, 1),
-        train_returns=np.concatenate([np.asarray(r) for r in train_returns], axis=1),
-        train_metrics={k: stack([m[k] for m in metrics], 1) for k in metrics[0]},
+        test_returns=np.stack(history.test_returns, 1),
+        test_trajectories=np.stack(history.test_trajectories, 1),
+        train_returns=np.concatenate(history.train_returns, axis=1),
+        train_metrics={k: np.stack([m[k] for m in history.metrics], 1) for k in history.metrics[0]},
         final_state=jax.device_get(carry.agent))

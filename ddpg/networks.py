@@ -53,11 +53,13 @@ def make_actor(hidden=(400, 300), action_size=1, batch_norm="off", final_layer_i
     return hk.without_apply_rng(hk.transform_with_state(actor))
 
 
-def make_critic(hidden=(400, 300), batch_norm="off", final_layer_init=3e-3):
-    """Q(s, a | theta): the action joins the state features at the second layer.
+def make_critic(hidden=(400, 300), batch_norm="off", final_layer_init=3e-3, action_layer=1):
+    """Q(s, a | theta): the action joins the state features at hidden layer `action_layer`
+    (1, the second layer, as in the thesis and the DDPG paper; 0 is the input, as in
+    stable-baselines3 and TD3).
 
     batch_norm ``canonical`` normalises every hidden pre-activation; ``ddpg_paper``
-    normalises the state input and the first layer, the layers before the action.
+    normalises the state input and the layers before the action enters.
     """
 
     def critic(obs, action, is_training):
@@ -65,10 +67,10 @@ def make_critic(hidden=(400, 300), batch_norm="off", final_layer_init=3e-3):
         if batch_norm == "ddpg_paper":
             x = _batch_norm("bn_input")(x, is_training)
         for i, size in enumerate(hidden):
-            if i == 1:
+            if i == action_layer:
                 x = jnp.concatenate([x, action], axis=-1)  # the action enters here
             x = _linear(size, f"hidden_{i}")(x)
-            if batch_norm == "canonical" or (batch_norm == "ddpg_paper" and i == 0):
+            if batch_norm == "canonical" or (batch_norm == "ddpg_paper" and i < action_layer):
                 x = _batch_norm(f"bn_{i}")(x, is_training)
             x = jax.nn.relu(x)
         w_init = _final_init(final_layer_init)

@@ -36,7 +36,7 @@ def test_overrides_parse_command_line_strings():
     ({"warmup_steps": -1}, "warmup_steps: must be >= 0"),
     ({"batch_size": 64, "replay_capacity": 32},
      "batch_size: 64 is larger than replay_capacity 32"),
-    ({"critic_hidden": "400"}, "critic_hidden: needs at least 2 layers"),
+    ({"critic_hidden": "400"}, "critic_action_layer: must be a hidden layer of critic_hidden"),
     ({"noise": "gaussian"}, "noise: unknown 'gaussian'; allowed: ou, none"),
 ])
 def test_bad_ddpg_overrides_name_the_field(overrides, message):

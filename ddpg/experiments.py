@@ -1,0 +1,259 @@
+"""Declarative experiments: the registry in experiments.yaml, resolved per profile.
+
+`run_or_load(name, profile)` is the only door from a chapter to the agents: it returns
+the stored results when the hash of the resolved configuration matches, runs the
+experiment when that fits the time allowed here, and otherwise stops with the command
+to run and about how long it takes.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from ddpg import config as config_lib
+from ddpg.run_config import RunConfig
+from tasks.config import TaskConfig
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+EXPERIMENT_FIELDS = ("figure", "title", "algorithm", "overrides", "task", "budget")
+PROFILE_FIELDS = ("seeds", "steps", "eval_every", "eval_episodes")
+TASK_FIELDS = tuple(f.name for f in dataclasses.fields(TaskConfig))
+
+
+def experiments_path() -> Path:
+    return Path(os.environ.get("DDPG_EXPERIMENTS", REPO_ROOT / "experiments.yaml"))
+
+
+@dataclasses.dataclass(frozen=True)
+class Experiment:
+    """One resolved experiment: everything a run needs, and its hash."""
+
+    name: str
+    profile: str
+    figure: str
+    title: str
+    algorithm: str
+    agent: Any  # DDPGConfig or DQNConfig
+    task: TaskConfig
+    run: RunConfig
+
+    def config_dict(self) -> dict:
+        return {"experiment": self.name, "profile": self.profile, "algorithm": self.algorithm,
+                "agent": config_lib.to_dict(self.agent), "task": self.task.to_dict(),
+                "run": self.run.to_dict()}
+
+    @property
+    def config_hash(self) -> str:
+        """Changes with any field of the resolved config (not with title or figure)."""
+        canonical = json.dumps(self.config_dict(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(canonical.encode()).hexdigest()[:16]
+
+    @property
+    def command(self) -> str:
+        return f"python -m ddpg run {self.name} --profile {self.profile}"
+
+
+class Registry:
+    """The experiments and profiles of one YAML file, validated on load."""
+
+    def __init__(self, path: Path | None = None):
+        self.path = Path(path or experiments_path())
+        try:
+            raw = yaml.safe_load(self.path.read_text())
+        except OSError as error:
+            raise ValueError(f"{self.path}: cannot read the experiments file ({error})") from None
+        except yaml.YAMLError as error:
+            raise ValueError(f"{self.path}: not valid YAML ({error})") from None
+        if not isinstance(raw, dict) or set(raw) != {"profiles", "experiments"}:
+            raise ValueError(f"{self.path}: needs exactly two top-level keys, profiles and "
+                             "experiments")
+        self.profiles: dict[str, dict] = raw["profiles"] or {}
+        self.experiments: dict[str, dict] = raw["experiments"] or {}
+        for name, spec in self.profiles.items():
+            self._check_profile(name, spec)
+        for name in self.experiments:
+            for profile in self.profiles:
+                self.resolve(name, profile)  # every experiment resolves in every profile
+
+    def _error(self, where: str, message: str) -> ValueError:
+        return ValueError(f"{self.path}: {where}: {message}")
+
+    def _check_profile(self, name, spec):
+        where = f"profile {name!r}"
+        if not isinstance(spec, dict):
+            raise self._error(where, "must be a mapping")
+        for key in spec:
+            if key not in PROFILE_FIELDS:
+                raise self._error(where, f"unknown field {key!r}; allowed: {', '.join(PROFILE_FIELDS)}")
+        for key in PROFILE_FIELDS:
+            if key not in spec:
+                raise self._error(where, f"missing field {key!r}")
+        for key in ("seeds", "eval_every", "eval_episodes"):
+            if not _is_int(spec[key]) or spec[key] < 1:
+                raise self._error(f"{where}: {key}", f"must be an integer >= 1, got {spec[key]!r}")
+        if spec["steps"] != "budget" and (not _is_int(spec["steps"]) or spec["steps"] < 1):
+            raise self._error(f"{where}: steps",
+                              f"must be an integer >= 1 or 'budget', got {spec['steps']!r}")
+
+    @property
+    def names(self) -> list[str]:
+        return list(self.experiments)
+
+    def resolve(self, name: str, profile: str) -> Experiment:
+        if name not in self.experiments:
+            raise ValueError(f"{self.path}: unknown experiment {name!r}; allowed: "
+                             f"{', '.join(self.experiments)}")
+        if profile not in self.profiles:
+            raise ValueError(f"{self.path}: unknown profile {profile!r}; allowed: "
+                             f"{', '.join(self.profiles)}")
+        spec = self.experiments[name]
+        where = f"experiment {name!r}"
+        if not isinstance(spec, dict):
+            raise self._error(where, "must be a mapping")
+        for key in spec:
+            if key not in EXPERIMENT_FIELDS:
+                raise self._error(where, f"unknown field {key!r}; allowed: "
+                                         f"{', '.join(EXPERIMENT_FIELDS)}")
+        for key in ("figure", "algorithm", "budget"):
+            if key not in spec:
+                raise self._error(where, f"missing field {key!r}")
+        if not _is_int(spec["budget"]) or spec["budget"] < 1:
+            raise self._error(f"{where}: budget", f"must be an integer >= 1, got {spec['budget']!r}")
+        try:
+            cls = config_lib.config_class(spec["algorithm"])
+        except ValueError as error:
+            raise self._error(where, str(error)) from None
+        overrides = spec.get("overrides") or {}
+        if not isinstance(overrides, dict):
+            raise self._error(f"{where}: overrides", "must be a mapping of config fields")
+        try:
+            agent = config_lib.with_overrides(cls(), _no_strings_for_numbers(cls, overrides))
+        except ValueError as error:
+            raise self._error(f"{where}: overrides", str(error)) from None
+        task_spec = spec.get("task") or {}
+        if not isinstance(task_spec, dict):
+            raise self._error(f"{where}: task", "must be a mapping")
+        for key in task_spec:
+            if key not in TASK_FIELDS:
+                raise self._error(f"{where}: task", f"unknown field {key!r}; allowed: "
+                                                    f"{', '.join(TASK_FIELDS)}")
+        try:
+            task = TaskConfig(**task_spec)
+        except (ValueError, TypeError) as error:
+            raise self._error(f"{where}: task", str(error)) from None
+        prof = self.profiles[profile]
+        steps = spec["budget"] if prof["steps"] == "budget" else prof["steps"]
+        run = RunConfig(total_steps=steps, seeds=tuple(range(prof["seeds"])),
+                        eval_every=prof["eval_every"], eval_episodes=prof["eval_episodes"],
+                        backend="mjx")
+        try:
+            run.validate(task.episode_length)
+        except ValueError as error:
+            raise self._error(f"{where} in profile {profile!r}", str(error)) from None
+        return Experiment(name=name, profile=profile, figure=str(spec["figure"]),
+                          title=str(spec.get("title", name)), algorithm=spec["algorithm"],
+                          agent=agent, task=task, run=run)
+
+
+def _is_int(value) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _no_strings_for_numbers(cls, overrides: dict) -> dict:
+    """YAML values arrive typed: a quoted value for a non-string field is a wrong type,
+    not something to parse (the command line's `--set` parses strings instead)."""
+    kinds = {f.name: f.type for f in dataclasses.fields(cls)}  # annotations as strings
+    for key, value in overrides.items():
+        if key in kinds and isinstance(value, str) and kinds[key] != "str":
+            raise ValueError(f"{key}: must be of type {kinds[key]}, got the string {value!r}")
+    return overrides
+
+
+def load_registry(path: Path | None = None) -> Registry:
+    return Registry(path)
+
+
+# --- results --------------------------------------------------------------------------
+
+@dataclasses.dataclass
+class ExperimentResult:
+    experiment: Experiment
+    metrics: dict[str, np.ndarray]
+    manifest: dict
+    folder: Path
+
+    @property
+    def eval_steps(self) -> np.ndarray:
+        return self.metrics["eval_steps"]
+
+    @property
+    def test_returns(self) -> np.ndarray:
+        """(trials, evaluations, episodes)."""
+        return self.metrics["test_returns"]
+
+    @property
+    def test_trajectories(self) -> np.ndarray:
+        return self.metrics["test_trajectories"]
+
+    @property
+    def train_returns(self) -> np.ndarray:
+        return self.metrics["train_returns"]
+
+
+class ExperimentNotRun(RuntimeError):
+    """No stored result matches, and running it here would take too long."""
+
+
+# Rough costs of the fast path on a 2-core CPU, for estimates only (benchmarks/ measures).
+_COMPILE_S = 60.0
+_WARMUP_STEP_S = 0.0004      # per seed
+_LEARNING_STEP_S = 0.0025    # per seed, batch 32, 400-300 networks
+
+
+def estimate_seconds(experiment: Experiment) -> float:
+    run, agent = experiment.run, experiment.agent
+    warm = min(run.total_steps, agent.warmup_steps)
+    learn = run.total_steps - warm
+    seeds = len(run.seeds)
+    batch_factor = max(1.0, agent.batch_size / 32)
+    return _COMPILE_S + seeds * (warm * _WARMUP_STEP_S + learn * _LEARNING_STEP_S * batch_factor)
+
+
+def max_run_seconds() -> float:
+    return 60.0 * float(os.environ.get("DDPG_MAX_RUN_MINUTES", "15"))
+
+
+def format_duration(seconds: float) -> str:
+    if seconds < 120:
+        return f"{seconds:.0f} seconds"
+    if seconds < 7200:
+        return f"{seconds / 60:.0f} minutes"
+    return f"{seconds / 3600:.1f} hours"
+
+
+def run_or_load(name: str, profile: str, registry: Registry | None = None,
+                max_seconds: float | None = None, show_progress: bool = True) -> ExperimentResult:
+    """Stored results when their config hash matches; else run (within the time bound)."""
+    from ddpg import store
+
+    registry = registry or load_registry()
+    experiment = registry.resolve(name, profile)
+    stored = store.load(experiment)
+    if stored is not None:
+        return stored
+    bound = max_run_seconds() if max_seconds is None else max_seconds
+    estimate = estimate_seconds(experiment)
+    if estimate > bound:
+        raise ExperimentNotRun(
+            f"experiment {name!r} (profile {profile!r}) has no stored result for its config "
+            f"(hash {experiment.config_hash}); running it here would take about "
+            f"{format_duration(estimate)}, more than the {format_duration(bound)} allowed "
+            f"(DDPG_MAX_RUN_MINUTES). Run it first: {experiment.command}")
+    return store.run_experiment(experiment, show_progress=show_progress)

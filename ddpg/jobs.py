@@ -1,0 +1,204 @@
+"""Cluster runs through submitit: one job per experiment, seeds vmapped inside it.
+
+What the thesis's own job tool did from a notebook (its Figure 4.1): start jobs, list
+them with their progress, abort them. The ``local`` executor runs the same jobs as
+subprocesses of this machine; ``slurm`` submits them to a SLURM cluster; ``inline``
+runs them one after another in this process.
+"""
+from __future__ import annotations
+
+import dataclasses
+import os
+import signal
+from pathlib import Path
+
+from ddpg import store
+from ddpg.experiments import Registry, experiments_path, load_registry
+from ddpg import manifest as manifest_lib
+
+EXECUTORS = ("inline", "local", "slurm")
+
+
+@dataclasses.dataclass(frozen=True)
+class SlurmOptions:
+    partition: str | None = None
+    time_minutes: int = 24 * 60
+    gpus: int = 0
+    cpus: int = 2
+    mem_gb: int = 16
+
+
+def job_main(name: str, profile: str, experiments_file: str, results_root: str) -> str:
+    """What a submitted job runs (in its own process): run or resume one experiment."""
+    os.environ["DDPG_EXPERIMENTS"] = experiments_file
+    os.environ["DDPG_RESULTS"] = results_root
+    experiment = load_registry(Path(experiments_file)).resolve(name, profile)
+    result = store.run_experiment(experiment, show_progress=False)
+    return str(result.folder)
+
+
+def submit(names: list[str], profile: str, executor: str = "local",
+           slurm: SlurmOptions | None = None, registry: Registry | None = None) -> list[dict]:
+    """Submit one job per experiment; returns the job records written to .work/."""
+    if executor not in EXECUTORS:
+        raise ValueError(f"--executor: unknown {executor!r}; allowed: {', '.join(EXECUTORS)}")
+    registry = registry or load_registry()
+    experiments = [registry.resolve(n, profile) for n in names]  # validate all first
+    if executor == "inline":
+        for experiment in experiments:
+            store.run_experiment(experiment)
+        return []
+    import submitit
+
+    records = []
+    for experiment in experiments:
+        if store.load(experiment) is not None:
+            print(f"{experiment.name}: already done for this config")
+            continue
+        work = store.work_folder(profile, experiment.name)
+        previous = store.read_json(work / "job.json")
+        if previous and _job_state(previous) in ("queued", "running"):
+            raise ValueError(f"{experiment.name}: a job is already {_job_state(previous)} "
+                             f"(id {previous['job_id']}); cancel it first: "
+                             f"python -m ddpg cancel {experiment.name} --profile {profile}")
+        ex = submitit.AutoExecutor(folder=work / "submitit", cluster=executor)
+        params = {"timeout_min": (slurm or SlurmOptions()).time_minutes,
+                  "name": f"ddpg-{profile}-{experiment.name}"}
+        if executor == "slurm":
+            options = slurm or SlurmOptions()
+            params.update(slurm_partition=options.partition, gpus_per_node=options.gpus,
+                          cpus_per_task=options.cpus, mem_gb=options.mem_gb)
+            params = {k: v for k, v in params.items() if v is not None}
+        ex.update_parameters(**params)
+        job = ex.submit(job_main, experiment.name, profile, str(registry.path),
+                        str(store.results_root()))
+        record = {"experiment": experiment.name, "profile": profile, "executor": executor,
+                  "job_id": str(job.job_id), "submitted": manifest_lib.now(),
+                  "config_hash": experiment.config_hash, "folder": str(work / "submitit")}
+        store.write_json_atomic(work / "job.json", record)
+        records.append(record)
+    return records
+
+
+def _pid_alive(pid) -> bool:
+    try:
+        os.kill(int(pid), 0)
+    except (OSError, ValueError, TypeError):
+        return False
+    # A zombie (exited, not yet reaped by its parent) is not running.
+    try:
+        with open(f"/proc/{int(pid)}/stat") as f:
+            return f.read().split(")")[-1].split()[0] != "Z"
+    except OSError:
+        return True
+
+
+def _job_state(record: dict) -> str:
+    """queued / running / finished / failed / cancelled, as the scheduler sees it."""
+    if record.get("cancelled"):
+        return "cancelled"
+    if record["executor"] == "local":
+        return "running" if _pid_alive(record["job_id"]) else "finished"
+    import submitit
+
+    state = submitit.SlurmJob(Path(record["folder"]), record["job_id"]).state.upper()
+    if state in ("PENDING", "REQUEUED", "CONFIGURING"):
+        return "queued"
+    if state in ("RUNNING", "COMPLETING"):
+        return "running"
+    if state.startswith("CANCELLED"):
+        return "cancelled"
+    if state in ("COMPLETED",):
+        return "finished"
+    return "failed" if state not in ("UNKNOWN",) else "queued"
+
+
+def run_status(profile: str, name: str, registry: Registry) -> dict:
+    """One row of `python -m ddpg status`."""
+    experiment = registry.resolve(name, profile)
+    work = store.work_folder(profile, name)
+    status = store.read_json(work / "status.json") or {}
+    job = store.read_json(work / "job.json")
+    row = {"experiment": name, "profile": profile, "figure": experiment.figure,
+           "steps": experiment.run.total_steps, "trials": len(experiment.run.seeds),
+           "progress": 0.0, "wall_time_s": None, "device": None, "job": None}
+    stored = store.load(experiment)
+    folder = store.result_folder(profile, name)
+    if stored is not None:
+        device = stored.manifest.get("device", {})
+        row.update(state="done", progress=1.0, wall_time_s=stored.manifest.get("wall_time_s"),
+                   device=f"{device.get('platform', '?')}: {device.get('device_kind', '?')}",
+                   finished=stored.manifest.get("finished"))
+        return row
+    if status.get("config_hash") == experiment.config_hash:
+        row["progress"] = status.get("steps_done", 0) / max(1, experiment.run.total_steps)
+        row["wall_time_s"] = status.get("wall_time_s")
+    if job is not None and job.get("config_hash") == experiment.config_hash:
+        row["job"] = f"{job['executor']}:{job['job_id']}"
+        state = _job_state(job)
+        if state == "finished":  # the job ended without a complete result
+            state = "failed"
+        if state == "running" and status.get("state") != "running":
+            state = "queued"  # submitted, not yet started training
+        row["state"] = state
+        return row
+    if status.get("config_hash") == experiment.config_hash and status.get("state") == "running":
+        row["state"] = "running" if _pid_alive(status.get("pid")) else "interrupted"
+    elif status.get("config_hash") == experiment.config_hash:
+        row["state"] = status.get("state", "not run")
+    elif outputs_exist(folder):
+        row["state"] = "stale"  # a complete result of an older config
+    else:
+        row["state"] = "not run"
+    return row
+
+
+def outputs_exist(folder: Path) -> bool:
+    from ddpg import outputs
+
+    return outputs.is_complete(folder)
+
+
+def status_table(profiles: list[str] | None = None, registry: Registry | None = None) -> list[dict]:
+    registry = registry or load_registry()
+    profiles = profiles or list(registry.profiles)
+    return [run_status(p, n, registry) for p in profiles for n in registry.names]
+
+
+def cancel(name: str, profile: str, registry: Registry | None = None) -> str:
+    registry = registry or load_registry()
+    registry.resolve(name, profile)
+    work = store.work_folder(profile, name)
+    job = store.read_json(work / "job.json")
+    status = store.read_json(work / "status.json") or {}
+    if job is None:
+        raise ValueError(f"{name}: no submitted job to cancel in profile {profile!r}")
+    if job["executor"] == "local":
+        for pid in (status.get("pid"), job["job_id"]):
+            if pid is not None and _pid_alive(pid):
+                os.kill(int(pid), signal.SIGTERM)
+    else:
+        import submitit
+
+        submitit.SlurmJob(Path(job["folder"]), job["job_id"]).cancel(check=False)
+    job["cancelled"] = manifest_lib.now()
+    store.write_json_atomic(work / "job.json", job)
+    if status:
+        status.update(state="cancelled", finished=job["cancelled"])
+        store.write_json_atomic(work / "status.json", status)
+    return f"cancelled {name} ({job['executor']} job {job['job_id']})"
+
+
+def format_table(rows: list[dict]) -> str:
+    header = f"{'profile':<7} {'experiment':<24} {'figure':<16} {'state':<12} {'progress':>8} " \
+             f"{'wall time':>10}  device"
+    lines = [header, "-" * len(header)]
+    for r in rows:
+        wall = "" if r["wall_time_s"] is None else f"{r['wall_time_s']:.0f} s"
+        lines.append(f"{r['profile']:<7} {r['experiment']:<24} {r['figure']:<16} {r['state']:<12} "
+                     f"{100 * r['progress']:>7.0f}% {wall:>10}  {r['device'] or ''}")
+    return "\n".join(lines)
+
+
+__all__ = ["submit", "status_table", "cancel", "format_table", "EXECUTORS", "SlurmOptions",
+           "experiments_path"]

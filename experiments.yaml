@@ -1,0 +1,99 @@
+# Every experiment the book shows. A chapter asks for one by name through
+# ddpg.experiments.run_or_load(name, profile); nothing else starts a training run.
+#
+# Per experiment: figure (the thesis figure it reproduces), title, algorithm (ddpg|dqn),
+# overrides (fields of DDPGConfig / DQNConfig; all others keep Table 4.1's defaults),
+# task (fields of tasks.TaskConfig) and budget (environment steps per trial in the full
+# profile). A profile changes only seeds, steps and the evaluation cadence.
+
+profiles:
+  smoke:          # CI and quick checks: the whole pipeline, no learning to speak of
+    seeds: 2
+    steps: 4000
+    eval_every: 2000
+    eval_episodes: 1
+  full:           # the thesis: ten trials per setting, each experiment's own budget
+    seeds: 10
+    steps: budget
+    eval_every: 10000
+    eval_episodes: 2
+
+experiments:
+  baseline:
+    figure: "5.1, 5.2"
+    title: Handcrafted reward, no batch normalization
+    algorithm: ddpg
+    task: {reward: handcrafted}
+    budget: 1000000
+
+  batch_norm_canonical:
+    figure: "5.3"
+    title: Batch normalization before every hidden non-linearity
+    algorithm: ddpg
+    overrides: {batch_norm: canonical}
+    task: {reward: handcrafted}
+    budget: 1000000
+
+  batch_norm_ddpg_paper:
+    figure: "5.3"
+    title: Batch normalization as in the DDPG paper
+    algorithm: ddpg
+    overrides: {batch_norm: ddpg_paper}
+    task: {reward: handcrafted}
+    budget: 1000000
+
+  no_target_network:
+    figure: "5.4"
+    title: No target networks (tau = 1)
+    algorithm: ddpg
+    overrides: {target_update_rate: 1.0}
+    task: {reward: handcrafted}
+    budget: 1000000
+
+  no_replay:
+    figure: "5.5"
+    title: No experience replay (the last 32 transitions)
+    algorithm: ddpg
+    overrides: {use_replay: false}
+    task: {reward: handcrafted}
+    budget: 1000000
+
+  sparse_k1_warmup10k:
+    figure: "5.6"
+    title: Sparse reward, k = 1, warm-up 10,000
+    algorithm: ddpg
+    overrides: {warmup_steps: 10000}
+    task: {reward: sparse, reward_params: {magnitude: 1.0, threshold: 0.01}}
+    budget: 1000000
+
+  sparse_k4_warmup10k:
+    figure: "5.7"
+    title: Sparse reward, k = 4, warm-up 10,000
+    algorithm: ddpg
+    overrides: {warmup_steps: 10000}
+    task: {reward: sparse, reward_params: {magnitude: 4.0, threshold: 0.01}}
+    budget: 1000000
+
+  sparse_k4_warmup50k:
+    figure: "5.8"
+    title: Sparse reward, k = 4, warm-up 50,000
+    algorithm: ddpg
+    overrides: {warmup_steps: 50000}
+    task: {reward: sparse, reward_params: {magnitude: 4.0, threshold: 0.01}}
+    budget: 1000000
+
+  sparse_k4_warmup100k:
+    figure: "5.9"
+    title: Sparse reward, k = 4, warm-up 100,000
+    algorithm: ddpg
+    overrides: {warmup_steps: 100000}
+    task: {reward: sparse, reward_params: {magnitude: 4.0, threshold: 0.01}}
+    budget: 1000000
+
+  dqn:
+    figure: "DQN beside DDPG"
+    title: DQN on five discrete forces, handcrafted reward
+    algorithm: dqn
+    overrides: {num_actions: 5}
+    task: {reward: handcrafted}
+    budget: 1000000
