@@ -174,9 +174,11 @@ def cancel(name: str, profile: str, registry: Registry | None = None) -> str:
     if job is None:
         raise ValueError(f"{name}: no submitted job to cancel in profile {profile!r}")
     if job["executor"] == "local":
-        for pid in (status.get("pid"), job["job_id"]):
+        # submitit's job environment ignores SIGTERM (SLURM's warning before preemption),
+        # so the training process is killed outright; its checkpoint stays for a resume.
+        for pid, sig in ((status.get("pid"), signal.SIGKILL), (job["job_id"], signal.SIGINT)):
             if pid is not None and _pid_alive(pid):
-                os.kill(int(pid), signal.SIGTERM)
+                os.kill(int(pid), sig)
     else:
         import submitit
 

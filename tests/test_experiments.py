@@ -1,0 +1,224 @@
+"""Declared experiments, the results store, resumable runs and submitit jobs."""
+import dataclasses
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ddpg import jobs, store
+from ddpg.experiments import ExperimentNotRun, Registry, load_registry, run_or_load
+
+REQUIRED = {"baseline": "5.1", "batch_norm_canonical": "5.3", "batch_norm_ddpg_paper": "5.3",
+            "no_target_network": "5.4", "no_replay": "5.5", "sparse_k1_warmup10k": "5.6",
+            "sparse_k4_warmup10k": "5.7", "sparse_k4_warmup50k": "5.8",
+            "sparse_k4_warmup100k": "5.9", "dqn": "DQN"}
+
+TINY_YAML = """
+profiles:
+  smoke: {seeds: 2, steps: 2000, eval_every: 100, eval_episodes: 1}
+experiments:
+  tiny:
+    figure: "test"
+    algorithm: ddpg
+    overrides: {actor_hidden: [16, 16], critic_hidden: [16, 16], batch_size: 8,
+                replay_capacity: 500, warmup_steps: 50}
+    task: {episode_length: 50}
+    budget: 2000
+  tiny_dqn:
+    figure: "test"
+    algorithm: dqn
+    overrides: {hidden: [16], batch_size: 8, replay_capacity: 500, warmup_steps: 50}
+    task: {episode_length: 50}
+    budget: 2000
+"""
+
+
+@pytest.fixture
+def tiny(tmp_path, monkeypatch):
+    path = tmp_path / "experiments.yaml"
+    path.write_text(TINY_YAML)
+    monkeypatch.setenv("DDPG_EXPERIMENTS", str(path))
+    monkeypatch.setenv("DDPG_RESULTS", str(tmp_path / "results"))
+    return load_registry(path)
+
+
+def test_every_thesis_experiment_is_declared_and_resolves_in_every_profile():
+    registry = load_registry()
+    assert set(REQUIRED) <= set(registry.names)
+    for name, figure in REQUIRED.items():
+        for profile in ("smoke", "full"):
+            experiment = registry.resolve(name, profile)
+            assert figure in experiment.figure
+    smoke, full = registry.resolve("baseline", "smoke"), registry.resolve("baseline", "full")
+    assert len(smoke.run.seeds) == 2 and len(full.run.seeds) == 10
+    # A profile changes seeds, steps and evaluation, never the algorithm.
+    assert smoke.agent == full.agent and smoke.task == full.task
+    sparse = registry.resolve("sparse_k4_warmup100k", "full")
+    assert sparse.agent.warmup_steps == 100_000 and sparse.task.reward_params["magnitude"] == 4.0
+    assert registry.resolve("no_target_network", "full").agent.target_update_rate == 1.0
+    assert registry.resolve("no_replay", "full").agent.use_replay is False
+    assert registry.resolve("dqn", "full").algorithm == "dqn"
+
+
+def test_any_changed_field_changes_the_hash():
+    experiment = load_registry().resolve("baseline", "smoke")
+    base = experiment.config_hash
+    changed = []
+    for f in dataclasses.fields(experiment.agent):
+        value = getattr(experiment.agent, f.name)
+        special = {"batch_norm": "canonical", "noise": "none", "warmup_policy": "uniform",
+                   "critic_action_layer": 0}
+        if f.name in special:
+            new = special[f.name]
+        elif isinstance(value, bool):
+            new = not value
+        elif isinstance(value, tuple):
+            new = value + (8,)
+        elif isinstance(value, int):
+            new = value + 1
+        else:
+            new = value * 0.5 if value else 0.1
+        changed.append(dataclasses.replace(
+            experiment, agent=dataclasses.replace(experiment.agent, **{f.name: new})))
+    changed.append(dataclasses.replace(experiment, task=dataclasses.replace(
+        experiment.task, reward_params={"shift": -0.1})))
+    changed.append(dataclasses.replace(experiment, task=dataclasses.replace(
+        experiment.task, episode_length=500)))
+    changed.append(dataclasses.replace(experiment, run=dataclasses.replace(
+        experiment.run, seeds=(0, 2))))
+    changed.append(dataclasses.replace(experiment, run=dataclasses.replace(
+        experiment.run, total_steps=6000)))
+    hashes = {c.config_hash for c in changed}
+    assert base not in hashes and len(hashes) == len(changed)
+    assert dataclasses.replace(experiment, title="another title").config_hash == base
+
+
+@pytest.mark.parametrize("edit,message", [
+    (lambda y: y.replace("batch_size: 8,", "batchsize: 8,", 1),
+     r"experiment 'tiny': overrides: DDPGConfig: unknown field 'batchsize' \(did you mean "),
+    (lambda y: y.replace("figure: \"test\"\n    algorithm: ddpg", "figur: \"test\"\n    algorithm: ddpg"),
+     "experiment 'tiny': unknown field 'figur'; allowed: figure, title"),
+    (lambda y: y.replace("batch_size: 8,", "batch_size: '8',", 1),
+     "experiment 'tiny': overrides: batch_size: must be of type int, got the string '8'"),
+    (lambda y: y.replace("warmup_steps: 50}", "warmup_steps: 5.5}", 1),
+     "experiment 'tiny': overrides: warmup_steps: must be an integer, got 5.5"),
+    (lambda y: y.replace("task: {episode_length: 50}", "task: {episode_lenght: 50}", 1),
+     "experiment 'tiny': task: unknown field 'episode_lenght'; allowed: reward"),
+    (lambda y: y.replace("task: {episode_length: 50}", "task: {reward: dense}", 1),
+     "experiment 'tiny': task: reward: unknown name 'dense'"),
+    (lambda y: y.replace("eval_every: 100,", "eval_every: 30,"),
+     "experiment 'tiny' in profile 'smoke': eval_every: must be a multiple of episode_length"),
+    (lambda y: y.replace("seeds: 2,", "seeds: two,"),
+     "profile 'smoke': seeds: must be an integer >= 1, got 'two'"),
+    (lambda y: y.replace("budget: 2000\n  tiny_dqn", "budget: -1\n  tiny_dqn"),
+     "experiment 'tiny': budget: must be an integer >= 1"),
+])
+def test_bad_experiments_file_names_file_experiment_and_field(tmp_path, edit, message):
+    path = tmp_path / "experiments.yaml"
+    path.write_text(edit(TINY_YAML))
+    with pytest.raises(ValueError, match=message) as info:
+        Registry(path)
+    assert str(path) in str(info.value)
+
+
+def test_unknown_experiment_or_profile(tiny):
+    with pytest.raises(ValueError, match="unknown experiment 'tinny'; allowed: tiny, tiny_dqn"):
+        tiny.resolve("tinny", "smoke")
+    with pytest.raises(ValueError, match="unknown profile 'fast'; allowed: smoke"):
+        tiny.resolve("tiny", "fast")
+    with pytest.raises(ValueError, match="unknown experiment"):
+        run_or_load("tinny", "smoke", registry=tiny)
+
+
+def test_run_or_load_refuses_a_run_beyond_the_bound_and_names_the_command(tiny):
+    with pytest.raises(ExperimentNotRun, match="python -m ddpg run tiny --profile smoke"):
+        run_or_load("tiny", "smoke", registry=tiny, max_seconds=1)
+    assert not store.result_folder("smoke", "tiny").exists()
+
+
+def _run_subprocess(args, env_extra):
+    env = {**os.environ, **env_extra}
+    return subprocess.Popen([sys.executable, "-m", "ddpg", *args], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+
+
+def _checkpoint_chunks(path: Path) -> int:
+    try:
+        with np.load(path) as data:
+            import json
+            return json.loads(str(data["meta"]))["chunks"]
+    except Exception:  # not there yet, or being replaced
+        return 0
+
+
+def test_killed_run_is_never_done_and_resumes_bit_identical(tiny, tmp_path, monkeypatch):
+    env = {"DDPG_CHECKPOINT_SECONDS": "0"}
+    proc = _run_subprocess(["run", "tiny", "--profile", "smoke"], env)
+    checkpoint = store.work_folder("smoke", "tiny") / "checkpoint.npz"
+    deadline = time.time() + 240
+    while _checkpoint_chunks(checkpoint) < 3 and proc.poll() is None and time.time() < deadline:
+        time.sleep(0.02)
+    assert proc.poll() is None, proc.stderr.read().decode()[-2000:]
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    done_chunks = _checkpoint_chunks(checkpoint)
+    assert 3 <= done_chunks < 20
+    # Killed: nothing that looks complete, for the store, run_or_load and status alike.
+    assert not store.result_folder("smoke", "tiny").exists()
+    assert [p.name for p in store.result_folder("smoke", "tiny").parent.iterdir()] == [".work"]
+    with pytest.raises(ExperimentNotRun):
+        run_or_load("tiny", "smoke", registry=tiny, max_seconds=0)
+    row = jobs.run_status("smoke", "tiny", tiny)
+    assert row["state"] == "interrupted" and 0 < row["progress"] < 1
+
+    resumed = store.run_experiment(tiny.resolve("tiny", "smoke"), show_progress=False)
+    assert resumed.manifest["resumed_from_step"] >= 300
+    assert jobs.run_status("smoke", "tiny", tiny)["state"] == "done"
+
+    monkeypatch.setenv("DDPG_RESULTS", str(tmp_path / "reference"))
+    reference = run_or_load("tiny", "smoke", registry=tiny, show_progress=False)
+    assert set(reference.metrics) == set(resumed.metrics)
+    for name in reference.metrics:
+        np.testing.assert_array_equal(resumed.metrics[name], reference.metrics[name], err_msg=name)
+    # And once stored, run_or_load loads without running.
+    monkeypatch.setattr(store, "run_experiment", lambda *a, **k: pytest.fail("ran again"))
+    again = run_or_load("tiny", "smoke", registry=tiny, max_seconds=0)
+    np.testing.assert_array_equal(again.test_returns, reference.test_returns)
+
+
+def test_submitit_local_jobs_run_show_in_status_and_cancel(tiny):
+    pytest.importorskip("submitit")
+    [record] = jobs.submit(["tiny_dqn"], "smoke", executor="local", registry=tiny)
+    assert record["executor"] == "local"
+    seen = set()
+    deadline = time.time() + 300
+    while time.time() < deadline:
+        state = jobs.run_status("smoke", "tiny_dqn", tiny)["state"]
+        seen.add(state)
+        if state in ("done", "failed"):
+            break
+        time.sleep(0.2)
+    assert state == "done", (seen, (store.work_folder("smoke", "tiny_dqn") / "submitit").glob("*"))
+    assert seen & {"queued", "running"}
+    assert store.load(tiny.resolve("tiny_dqn", "smoke")) is not None
+
+    [record] = jobs.submit(["tiny"], "smoke", executor="local", registry=tiny)
+    deadline = time.time() + 300
+    while jobs.run_status("smoke", "tiny", tiny)["state"] != "running" and time.time() < deadline:
+        time.sleep(0.2)
+    assert jobs.run_status("smoke", "tiny", tiny)["state"] == "running"
+    message = jobs.cancel("tiny", "smoke", tiny)
+    assert "cancelled tiny" in message
+    time.sleep(1.0)
+    row = jobs.run_status("smoke", "tiny", tiny)
+    assert row["state"] == "cancelled"
+    status = store.read_json(store.work_folder("smoke", "tiny") / "status.json")
+    assert not jobs._pid_alive(status["pid"])
+    assert not store.result_folder("smoke", "tiny").exists()
+    table = jobs.format_table(jobs.status_table(registry=tiny))
+    assert "tiny_dqn" in table and "done" in table and "cancelled" in table
