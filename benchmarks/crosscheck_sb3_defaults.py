@@ -65,7 +65,10 @@ def main(argv=None) -> int:
     parser.add_argument("--steps", type=int, default=50_000)
     parser.add_argument("--eval-every", type=int, default=5_000)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    parser.add_argument("--out", type=Path, default=Path("runs/crosscheck_sb3_defaults"))
+    parser.add_argument("--out", type=Path, default=Path("runs/crosscheck_sb3_defaults"),
+                        help="per-seed files (the resume points) and summary.json")
+    parser.add_argument("--record", type=Path, default=None,
+                        help="also copy summary.json here, e.g. benchmarks/results/crosscheck.json")
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     started = manifest.now()
@@ -83,9 +86,11 @@ def main(argv=None) -> int:
                "git_commit": manifest.git_commit(), "packages": manifest.package_versions(),
                "device": manifest.device_description(), "started": started,
                "finished": manifest.now(), "command": " ".join(sys.argv)}
-    tmp = args.out / "summary.json.tmp"
-    tmp.write_text(json.dumps(summary, indent=2))
-    os.replace(tmp, args.out / "summary.json")
+    for path in [args.out / "summary.json"] + ([args.record] if args.record else []):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(summary, indent=2))
+        os.replace(tmp, path)
     return 0
 
 

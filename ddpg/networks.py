@@ -13,8 +13,6 @@ import haiku as hk
 import jax
 import jax.numpy as jnp
 
-# U(-1/sqrt(fan_in), 1/sqrt(fan_in)): variance scaling with scale 1/3 (limit = sqrt(3 s / fan_in)).
-_HIDDEN_INIT = hk.initializers.VarianceScaling(1.0 / 3.0, "fan_in", "uniform")
 
 
 def _final_init(scale):
@@ -27,8 +25,12 @@ def _batch_norm(name):
                         name=name)
 
 
-def _linear(size, name):
-    return hk.Linear(size, w_init=_HIDDEN_INIT, b_init=_HIDDEN_INIT, name=name)
+def _linear(size, name, fan_in):
+    """A hidden layer, weights and biases U(-1/sqrt(fan_in), 1/sqrt(fan_in)) with the fan-in
+    of the layer (the DDPG paper's rule, and PyTorch's default for nn.Linear)."""
+    limit = fan_in ** -0.5
+    init = hk.initializers.RandomUniform(-limit, limit)
+    return hk.Linear(size, w_init=init, b_init=init, name=name)
 
 
 def make_actor(hidden=(400, 300), action_size=1, batch_norm="off", final_layer_init=3e-3):
@@ -43,7 +45,7 @@ def make_actor(hidden=(400, 300), action_size=1, batch_norm="off", final_layer_i
         if batch_norm == "ddpg_paper":
             x = _batch_norm("bn_input")(x, is_training)
         for i, size in enumerate(hidden):
-            x = _linear(size, f"hidden_{i}")(x)
+            x = _linear(size, f"hidden_{i}", x.shape[-1])(x)
             if batch_norm != "off":
                 x = _batch_norm(f"bn_{i}")(x, is_training)
             x = jax.nn.relu(x)
@@ -69,7 +71,7 @@ def make_critic(hidden=(400, 300), batch_norm="off", final_layer_init=3e-3, acti
         for i, size in enumerate(hidden):
             if i == action_layer:
                 x = jnp.concatenate([x, action], axis=-1)  # the action enters here
-            x = _linear(size, f"hidden_{i}")(x)
+            x = _linear(size, f"hidden_{i}", x.shape[-1])(x)
             if batch_norm == "canonical" or (batch_norm == "ddpg_paper" and i < action_layer):
                 x = _batch_norm(f"bn_{i}")(x, is_training)
             x = jax.nn.relu(x)
@@ -86,7 +88,7 @@ def make_q_network(hidden=(400, 300), num_actions=5, final_layer_init=3e-3):
         del is_training  # same signature as the others; no batch norm here
         x = obs
         for i, size in enumerate(hidden):
-            x = jax.nn.relu(_linear(size, f"hidden_{i}")(x))
+            x = jax.nn.relu(_linear(size, f"hidden_{i}", x.shape[-1])(x))
         w_init = _final_init(final_layer_init)
         return hk.Linear(num_actions, w_init=w_init, b_init=w_init, name="q")(x)
 

@@ -188,6 +188,8 @@ def test_initialisation_follows_the_ddpg_paper():
     assert float(jnp.abs(params["action"]["w"]).max()) <= 3e-3
     assert float(jnp.abs(params["hidden_1"]["w"]).max()) <= 1 / np.sqrt(400)
     assert float(jnp.abs(params["hidden_1"]["w"]).max()) > 0.9 / np.sqrt(400)
+    # Biases too use the layer's fan-in: the first layer's is the state size, 4.
+    assert 0.9 * 0.5 < float(jnp.abs(params["hidden_0"]["b"]).max()) <= 0.5
 
 
 @pytest.mark.parametrize("mode", ["canonical", "ddpg_paper"])
