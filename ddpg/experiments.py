@@ -257,3 +257,45 @@ def run_or_load(name: str, profile: str, registry: Registry | None = None,
             f"{format_duration(estimate)}, more than the {format_duration(bound)} allowed "
             f"(DDPG_MAX_RUN_MINUTES). Run it first: {experiment.command}")
     return store.run_experiment(experiment, show_progress=show_progress)
+
+
+class Policy:
+    """A trained trial's deterministic policy: `policy(obs) -> action` in [-1, 1]."""
+
+    def __init__(self, experiment: Experiment, trial: int, agent, state):
+        import jax
+
+        self.experiment, self.trial, self.agent, self.state = experiment, trial, agent, state
+        self._act = jax.jit(lambda s, o: agent.env_action(agent.greedy(s, o)))
+
+    def __call__(self, obs):
+        return np.asarray(self._act(self.state, np.asarray(obs, np.float32)))
+
+    def evaluate(self, episodes: int = 2, seed: int = 0, task: TaskConfig | None = None):
+        """Returns and the first trajectory (a, s0, s1/pi) on the dm_control task."""
+        from ddpg.host_loop import evaluate_dm
+
+        return evaluate_dm(self.agent, self.state, task or self.experiment.task, episodes, seed)
+
+
+def load_policy(name: str, profile: str, trial: int = 0, registry: Registry | None = None) -> Policy:
+    """The final policy of one trial of a stored experiment, ready to act and be evaluated."""
+    import jax
+
+    from ddpg import outputs, store
+    from ddpg.train import make_agent
+
+    registry = registry or load_registry()
+    experiment = registry.resolve(name, profile)
+    stored = store.load(experiment)
+    if stored is None:
+        raise ExperimentNotRun(f"experiment {name!r} (profile {profile!r}) has no stored result "
+                               f"for its config; run it first: {experiment.command}")
+    trials = len(experiment.run.seeds)
+    if not 0 <= trial < trials:
+        raise ValueError(f"trial: must be 0 to {trials - 1} for {name!r} ({profile}), got {trial!r}")
+    agent = make_agent(experiment.agent, experiment.task)
+    template = agent.init(jax.random.PRNGKey(0))
+    with np.load(stored.folder / "final_params.npz") as arrays:
+        state = outputs.restore_params(template, {k: arrays[k] for k in arrays.files}, trial)
+    return Policy(experiment, trial, agent, state)

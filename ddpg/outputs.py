@@ -26,18 +26,37 @@ def is_complete(folder: Path) -> bool:
         return False
 
 
+NETWORKS = ("actor", "critic", "q")
+
+
+def _path_name(path) -> str:
+    return "/".join(str(getattr(p, "key", getattr(p, "name", p))) for p in path)
+
+
 def flatten_params(tree) -> dict[str, np.ndarray]:
     """Name -> array for the networks of an agent state (replay and optimisers left out)."""
     out = {}
-    for name in ("actor", "critic", "q"):
+    for name in NETWORKS:
         network = getattr(tree, name, None)
         if network is None:
             continue
-        leaves = jax.tree_util.tree_flatten_with_path(network)[0]
-        for path, leaf in leaves:
-            key = name + "/" + "/".join(str(getattr(p, "key", getattr(p, "name", p))) for p in path)
-            out[key] = np.asarray(leaf)
+        for path, leaf in jax.tree_util.tree_flatten_with_path(network)[0]:
+            out[f"{name}/{_path_name(path)}"] = np.asarray(leaf)
     return out
+
+
+def restore_params(template, arrays, trial: int):
+    """`template` (an agent state) with its networks replaced by trial `trial` of `arrays`."""
+    replaced = {}
+    for name in NETWORKS:
+        network = getattr(template, name, None)
+        if network is None:
+            continue
+        leaves, treedef = jax.tree_util.tree_flatten_with_path(network)
+        values = [jax.numpy.asarray(arrays[f"{name}/{_path_name(path)}"][trial], leaf.dtype)
+                  for path, leaf in leaves]
+        replaced[name] = jax.tree_util.tree_unflatten(treedef, values)
+    return template._replace(**replaced)
 
 
 def write_run(folder: Path, config: dict, result: TrainResult, manifest: dict) -> Path:

@@ -22,12 +22,12 @@ class ThesisCartPole(base.Task):
     """dm_control Task with the thesis's state, rewards and starts."""
 
     def __init__(self, config: TaskConfig, random=None):
-        self._config = config
+        self.config = config
         self._reward = config.reward_fn()
         super().__init__(random=random)
 
     def initialize_episode(self, physics):
-        qpos, qvel = cartpole.sample_start_numpy(self._config.start, self.random)
+        qpos, qvel = cartpole.sample_start_numpy(self.config.start, self.random)
         physics.data.qpos[:] = qpos
         physics.data.qvel[:] = qvel
         super().initialize_episode(physics)
@@ -40,7 +40,7 @@ class ThesisCartPole(base.Task):
         return cartpole.thesis_state(physics.data.qpos.copy(), physics.data.qvel.copy())
 
     def get_observation(self, physics):
-        obs = cartpole.observe(self._config.observation, physics.data.qpos.copy(),
+        obs = cartpole.observe(self.config.observation, physics.data.qpos.copy(),
                                physics.data.qvel.copy())
         return {"observation": obs.astype(np.float32)}
 
@@ -79,8 +79,8 @@ class ConstantLengthEnvironment(dm_env.Environment):
         return dm_env.transition(ts.reward, obs)
 
     def observation_spec(self):
-        n = 4 if self._env.task._config.observation == "state" else 5
-        return specs.Array((n,), np.float32, name="observation")
+        return specs.Array((self._env.task.config.observation_size,), np.float32,
+                           name="observation")
 
     def action_spec(self):
         return self._env.action_spec()

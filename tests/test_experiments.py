@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from ddpg import jobs, store
-from ddpg.experiments import ExperimentNotRun, Registry, load_registry, run_or_load
+from ddpg.experiments import ExperimentNotRun, Registry, load_policy, load_registry, run_or_load
 
 REQUIRED = {"baseline": "5.1", "batch_norm_canonical": "5.3", "batch_norm_ddpg_paper": "5.3",
             "no_target_network": "5.4", "no_replay": "5.5", "sparse_k1_warmup10k": "5.6",
@@ -185,6 +185,16 @@ def test_killed_run_is_never_done_and_resumes_bit_identical(tiny, tmp_path, monk
     assert set(reference.metrics) == set(resumed.metrics)
     for name in reference.metrics:
         np.testing.assert_array_equal(resumed.metrics[name], reference.metrics[name], err_msg=name)
+    # A trial's final policy reloads with one call and acts as it did in the run.
+    policy = load_policy("tiny", "smoke", trial=1, registry=tiny)
+    params = np.load(reference.folder / "final_params.npz")
+    np.testing.assert_array_equal(policy.state.actor.params["action"]["w"],
+                                  params["actor/params/action/w"][1])
+    assert policy(np.zeros(4)).shape == (1,)
+    returns, trajectory = policy.evaluate(episodes=1)
+    assert np.isfinite(returns).all() and trajectory.shape == (50, 3)
+    with pytest.raises(ValueError, match="trial: must be 0 to 1"):
+        load_policy("tiny", "smoke", trial=2, registry=tiny)
     # And once stored, run_or_load loads without running.
     monkeypatch.setattr(store, "run_experiment", lambda *a, **k: pytest.fail("ran again"))
     again = run_or_load("tiny", "smoke", registry=tiny, max_seconds=0)
