@@ -43,8 +43,14 @@ def copy_tree(tree):
 
 def soft_update(target: Network, online: Network, rate: float) -> Network:
     """theta' <- tau theta + (1 - tau) theta' (lines 12-13); rate 1 copies.
-    Batch-norm statistics are filtered the same way as the weights."""
-    return jax.tree_util.tree_map(lambda t, o: optax.incremental_update(o, t, rate), target, online)
+    Batch-norm statistics are filtered the same way as the weights; integer leaves (the
+    statistics' step counters) are copied."""
+    def mix(t, o):
+        if jnp.issubdtype(t.dtype, jnp.floating):
+            return optax.incremental_update(o, t, rate)
+        return o
+
+    return jax.tree_util.tree_map(mix, target, online)
 
 
 def make_ddpg(config: DDPGConfig, observation_size: int, action_size: int = 1) -> Agent:

@@ -225,12 +225,17 @@ def test_batch_norm_placement_in_the_critic():
     assert bn_modules("ddpg_paper") == ["bn_0", "bn_input"]  # only before the action enters
 
 
-def test_ddpg_with_batch_norm_updates():
-    config = DDPGConfig(**SMALL, batch_norm="ddpg_paper")
+@pytest.mark.parametrize("mode", ["off", "canonical", "ddpg_paper"])
+def test_learning_keeps_the_state_layout(mode):
+    """The training loop branches between learning and not: both must give one layout."""
+    config = DDPGConfig(**SMALL, batch_norm=mode)
     agent, state, _ = _ddpg_state_with_memory(config)
     new, metrics = jax.jit(agent.learn)(state)
     assert np.isfinite(float(metrics["critic_loss"]))
-    assert new.critic.state != {} and new.actor.state != {}
+    layout = lambda tree: jax.tree_util.tree_map(lambda x: (x.shape, x.dtype), tree)
+    assert layout(new) == layout(state)
+    if mode != "off":
+        assert new.critic.state != {} and new.actor.state != {}
 
 
 def test_dqn_update_targets_and_epsilon():
