@@ -2,3 +2,4 @@ format: jb-book
 root: intro
 chapters:
   - file: implementation
+  - file: status
