@@ -3,8 +3,8 @@
 A chunk of `eval_every` steps is one `lax.scan`; inside it the seeds are vmapped at
 every step, so that the tests on the step shared by all seeds (still warming up? end
 of an episode?) stay real branches (`lax.cond`): the warm-up computes no update and
-no step computes a reset it does not use. The host
-only sees chunk boundaries: there it evaluates, reports progress and could checkpoint.
+no step computes a reset it does not use. The host only sees chunk boundaries: there it
+evaluates, reports progress and checkpoints.
 """
 from __future__ import annotations
 
@@ -35,9 +35,11 @@ def seed_keys(seed: int):
 
 
 def make_functions(agent: Agent, env: CartPoleMJX, run: RunConfig):
-    """init(agent_keys, env_keys) -> carry; chunk(carry, t0) -> (carry, info); evaluate(carry) -> (returns, traj).
+    """Three jitted functions over carries batched over seeds:
 
-    All act on carries batched over seeds; `chunk` and `evaluate` are jitted."""
+    init(agent_keys, env_keys) -> carry; chunk(carry, t0) -> (carry, (train returns,
+    mean metrics)) for the `eval_every` steps from step t0; evaluate(carry, eval_keys) ->
+    (test returns, first test trajectory)."""
     chunk_size = run.eval_every
     episode_length = env.episode_length
 
