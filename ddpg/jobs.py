@@ -125,9 +125,8 @@ def run_status(profile: str, name: str, registry: Registry) -> dict:
     stored = store.load(experiment)
     folder = store.result_folder(profile, name)
     if stored is not None:
-        device = stored.manifest.get("device", {})
         row.update(state="done", progress=1.0, wall_time_s=stored.manifest.get("wall_time_s"),
-                   device=f"{device.get('platform', '?')}: {device.get('device_kind', '?')}",
+                   device=describe_device(stored.manifest.get("device", {})),
                    finished=stored.manifest.get("finished"))
         return row
     if status.get("config_hash") == experiment.config_hash:
@@ -151,6 +150,12 @@ def run_status(profile: str, name: str, registry: Registry) -> dict:
     else:
         row["state"] = "not run"
     return row
+
+
+def describe_device(device: dict) -> str:
+    if device.get("platform") == "cpu":
+        return f"CPU: {device.get('cpu', '?')}, {device.get('cpu_count', '?')} cores"
+    return f"{device.get('platform', '?').upper()}: {device.get('device_kind', '?')}"
 
 
 def outputs_exist(folder: Path) -> bool:
