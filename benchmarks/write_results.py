@@ -13,10 +13,11 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 
-SB3_REFERENCE = """The reference figures, measured with stable-baselines3 2.9.2 (PyTorch, CPU) on
-this kind of machine before this repository existed and given in the issue that asked for
-this check: seed 0: 503 after 25k steps; seed 1: 74 after 25k and 50k (the cart pinned at a
-rail, a known failure mode of DDPG); seed 2: 516 after 25k and 721 after 50k."""
+SB3_REFERENCE = """Compare with stable-baselines3's own figures at the same settings, quoted (not
+measured here) in the docstring of `benchmarks/crosscheck_sb3_defaults.py`: there, two of
+three seeds were near 500 after 25k steps and the third sat on the known plateau of a cart
+pinned at a rail. "About as fast" means most seeds well above 400 by 50k steps. Wall times
+here are not speed figures: other work shared the two cores."""
 
 
 def crosscheck_section(summary: dict) -> str:
