@@ -33,12 +33,12 @@ def _train_on(agent, state, batches):
 
 
 def test_ddpg_actor_learns_the_best_action_of_a_contextual_bandit():
-    """The actor must follow the critic's action gradient to a state-dependent optimum."""
-    config = DDPGConfig(batch_size=64, discount=0.0, replay_capacity=64, warmup_steps=0,
-                        critic_weight_decay=0.0)
+    """The actor must follow the critic's action gradient to a state-dependent optimum.
+    Table 4.1's hyperparameters, but for the discount: the task has no future."""
+    config = DDPGConfig(discount=0.0, replay_capacity=64, warmup_steps=0)
     agent = make_ddpg(config, 4)
     state = agent.init(jax.random.PRNGKey(0))
-    state, losses = _train_on(agent, state, _contextual_bandit_batches(3000, 64, seed=0))
+    state, losses = _train_on(agent, state, _contextual_bandit_batches(5000, 32, seed=0))
     test = jnp.asarray(np.random.default_rng(1).normal(size=(200, 4)), jnp.float32)
     actions = jax.vmap(lambda o: agent.greedy(state, o))(test)[:, 0]
     error = float(jnp.mean(jnp.abs(actions - 0.5 * jnp.tanh(test[:, 0]))))
