@@ -71,7 +71,7 @@ def main(argv=None) -> int:
                         help="also copy summary.json here, e.g. benchmarks/results/crosscheck.json")
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
-    started = manifest.now()
+    started, commit = manifest.now(), manifest.git_commit()  # the code that runs, at the start
     records = [run_seed(s, args.steps, args.eval_every, args.out) for s in args.seeds]
     steps = records[0]["eval_steps"]
     returns = np.array([r["test_returns"] for r in records])  # (seeds, evaluations)
@@ -83,7 +83,7 @@ def main(argv=None) -> int:
             per_seed = ", ".join(f"{v:.0f}" for v in returns[:, i])
             print(f"  after {point:>6} steps: mean {returns[:, i].mean():.0f} (seeds: {per_seed})")
     summary = {"config": to_dict(SB3_DEFAULTS), "task": TASK.to_dict(), "records": records,
-               "git_commit": manifest.git_commit(), "packages": manifest.package_versions(),
+               "git_commit": commit, "packages": manifest.package_versions(),
                "device": manifest.device_description(), "started": started,
                "finished": manifest.now(), "command": " ".join(sys.argv)}
     for path in [args.out / "summary.json"] + ([args.record] if args.record else []):
