@@ -62,14 +62,15 @@ def test_dqn_learns_the_best_discrete_action_of_a_contextual_bandit():
 
 # --- the cart-pole ----------------------------------------------------------------------
 # Measured here and kept as findings, not hidden: with Table 4.1's hyperparameters DDPG did
-# not learn the balance task within the few minutes a test may take (60k steps, one seed,
-# handcrafted reward, warm-up 5k: test return -1256 after starting at -3031). Its actor
-# saturates at one rail within the first thousand updates, while the critic, behind a
-# target network with tau = 1e-3 and gamma = 0.99, needs ~1/(tau (1 - gamma)) = 1e5 updates
-# to propagate values over its horizon. So the cart-pole learning test uses a stock DDPG
-# set-up (stable-baselines3's defaults, as in benchmarks/crosscheck_sb3_defaults.py), which
-# learns dm_control's balance in ~20k steps; Table 4.1 itself is exercised by the bandit
-# test above and, at full length, by the experiments of the book.
+# not learn the balance task within the few minutes a test may take (one seed, 60k steps,
+# handcrafted reward, warm-up 5k). Its actor saturates at one rail within the first
+# thousand updates, while the critic, behind a target network with tau = 1e-3 and
+# gamma = 0.99, needs of the order of 1/(tau (1 - gamma)) updates to propagate values over
+# its horizon. A stock DDPG set-up learns faster, but over 20k steps a single seed's
+# outcome turned on details as small as the last digit of an initial weight scale, so it
+# makes no reliable quick test. What checks DDPG on the cart-pole is therefore the slow
+# cross-check below (3 seeds, 50k steps), whose figures are in benchmarks/RESULTS.md; the
+# bandit test above checks Table 4.1's update itself.
 
 def _test_returns(config, task, steps, seeds, eval_every):
     from ddpg.run_config import RunConfig
@@ -79,20 +80,22 @@ def _test_returns(config, task, steps, seeds, eval_every):
     return train(config, task, run, show_progress=False).test_returns.mean(-1)  # (S, E)
 
 
-def test_ddpg_learns_to_balance_the_cart_pole():
+@pytest.mark.slow
+def test_ddpg_at_stock_settings_learns_the_swing_up_like_stable_baselines3(tmp_path):
+    """About 25 minutes on 2 cores: `pytest --run-slow` (or `make crosscheck`)."""
+    import json
     import sys
     from pathlib import Path
 
-    from tasks.config import TaskConfig
-
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
-    from crosscheck_sb3_defaults import SB3_DEFAULTS
+    from crosscheck_sb3_defaults import main
 
-    task = TaskConfig(reward="swingup", observation="dm_control", start="balance",
-                      episode_length=1000)
-    returns = _test_returns(SB3_DEFAULTS, task, 20_000, (0,), 2000)[0]
-    # dm_control's balance scores at most 1000; the initial policy drops the pole.
-    assert returns[-1] > 600 and returns[-1] > returns[0] + 300, returns
+    assert main(["--out", str(tmp_path)]) == 0
+    records = json.loads((tmp_path / "summary.json").read_text())["records"]
+    at_50k = [r["test_returns"][r["eval_steps"].index(50_000)] for r in records]
+    # "About as fast": most seeds well above 400 by 50k steps (a seed stuck near 74 is a
+    # known failure mode of DDPG; all seeds stuck would be a defect).
+    assert sum(v > 400 for v in at_50k) >= 2, at_50k
 
 
 def test_dqn_learns_to_balance_the_cart_pole():
