@@ -181,7 +181,8 @@ def cancel(name: str, profile: str, registry: Registry | None = None) -> str:
     if job["executor"] == "local":
         # submitit's job environment ignores SIGTERM (SLURM's warning before preemption),
         # so the training process is killed outright; its checkpoint stays for a resume.
-        for pid, sig in ((status.get("pid"), signal.SIGKILL), (job["job_id"], signal.SIGINT)):
+        training = status.get("pid") if status.get("state") == "running" else None
+        for pid, sig in ((training, signal.SIGKILL), (job["job_id"], signal.SIGINT)):
             if pid is not None and _pid_alive(pid):
                 os.kill(int(pid), sig)
     else:
