@@ -134,7 +134,7 @@ class Registry:
         if not isinstance(overrides, dict):
             raise self._error(f"{where}: overrides", "must be a mapping of config fields")
         try:
-            agent = config_lib.with_overrides(cls(), _no_strings_for_numbers(cls, overrides))
+            agent = config_lib.with_overrides(cls(), _reject_quoted_values(cls, overrides))
         except ValueError as error:
             raise self._error(f"{where}: overrides", str(error)) from None
         task_spec = spec.get("task") or {}
@@ -166,7 +166,7 @@ def _is_int(value) -> bool:
     return isinstance(value, int) and not isinstance(value, bool)
 
 
-def _no_strings_for_numbers(cls, overrides: dict) -> dict:
+def _reject_quoted_values(cls, overrides: dict) -> dict:
     """YAML values arrive typed: a quoted value for a non-string field is a wrong type,
     not something to parse (the command line's `--set` parses strings instead)."""
     kinds = {f.name: f.type for f in dataclasses.fields(cls)}  # annotations as strings
