@@ -275,7 +275,8 @@ class Policy:
         """Returns and the first trajectory (a, s0, s1/pi) on the dm_control task."""
         from ddpg.host_loop import evaluate_dm
 
-        return evaluate_dm(self.agent, self.state, task or self.experiment.task, episodes, seed)
+        return evaluate_dm(self.agent, self.state, task or self.experiment.task, episodes, seed,
+                           greedy=self._act)
 
 
 def load_policy(name: str, profile: str, trial: int = 0, registry: Registry | None = None) -> Policy:

@@ -28,10 +28,16 @@ def _seed_int(key) -> int:
     return int(jax.random.randint(key, (), 0, 2**31 - 1))
 
 
-def evaluate_dm(agent: Agent, agent_state, task: TaskConfig, episodes: int, seed: int):
+def greedy_action(agent: Agent):
+    """The deterministic test policy as one jitted call: (state, obs) -> env action."""
+    return jax.jit(lambda s, o: agent.env_action(agent.greedy(s, o)))
+
+
+def evaluate_dm(agent: Agent, agent_state, task: TaskConfig, episodes: int, seed: int,
+                greedy=None):
     """Test episodes of the deterministic policy; the same starts for the same seed."""
     env = make_environment(task, seed=seed)
-    greedy = jax.jit(lambda s, o: agent.env_action(agent.greedy(s, o)))
+    greedy = greedy or greedy_action(agent)
     returns, first = [], None
     for e in range(episodes):
         ts = env.reset()
@@ -59,6 +65,7 @@ def train_dm_control(agent: Agent, task: TaskConfig, run: RunConfig,
         return agent.learn(agent.store(state, transition))
 
     store = jax.jit(agent.store, donate_argnums=0)
+    greedy = greedy_action(agent)
     per_seed = []
     for seed in run.seeds:
         k_agent, k_env, k_eval = seed_keys(seed)
@@ -66,7 +73,7 @@ def train_dm_control(agent: Agent, task: TaskConfig, run: RunConfig,
         eval_seed = _seed_int(k_eval)
         state = agent.init(k_agent)
         test_returns, trajs, train_returns, metrics = [], [], [], []
-        r, tr = evaluate_dm(agent, state, task, run.eval_episodes, eval_seed)
+        r, tr = evaluate_dm(agent, state, task, run.eval_episodes, eval_seed, greedy)
         test_returns.append(r)
         trajs.append(tr)
         ts = env.reset()
@@ -91,7 +98,7 @@ def train_dm_control(agent: Agent, task: TaskConfig, run: RunConfig,
             if (t + 1) % run.eval_every == 0:
                 metrics.append(_chunk_means(chunk_metrics, agent, state))
                 chunk_metrics = []
-                r, tr = evaluate_dm(agent, state, task, run.eval_episodes, eval_seed)
+                r, tr = evaluate_dm(agent, state, task, run.eval_episodes, eval_seed, greedy)
                 test_returns.append(r)
                 trajs.append(tr)
                 if progress is not None:
