@@ -122,6 +122,8 @@ def run_status(profile: str, name: str, registry: Registry) -> dict:
     row = {"experiment": name, "profile": profile, "figure": experiment.figure,
            "steps": experiment.run.total_steps, "trials": len(experiment.run.seeds),
            "progress": 0.0, "wall_time_s": None, "device": None, "job": None}
+    if job and job.get("cancelled") and status.get("started", "") > job["cancelled"]:
+        job = None  # a later run (inline, say) superseded the cancelled job
     stored = store.load(experiment)
     folder = store.result_folder(profile, name)
     if stored is not None:
