@@ -1,0 +1,187 @@
+"""Training throughput after the warm-up: environment step + one update per step.
+
+Table 4.1's DDPG on the thesis's task (handcrafted swing-up, 4-d state), measured in one
+run for: the host loop on dm_control; the fast path (MJX, one compiled scan) with one seed;
+the fast path with 10 seeds vmapped (seed-steps per second); and, when installed, the peer,
+stable-baselines3's DDPG with the same networks, batch and update ratio on the same
+dm_control task. Prints each figure, its ratio to the peer, the fraction of the FLOP bound
+(a large float32 matmul measured in the same run), peak memory and an estimate of the full
+profile's wall time; records them in benchmarks/results/throughput_<platform>.json.
+
+    python benchmarks/throughput.py [--steps 3000] [--seeds 10] [--skip-peer]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ddpg import manifest
+from ddpg.config import DDPGConfig
+from ddpg.ddpg_agent import make_ddpg
+from ddpg.experiments import load_registry
+from ddpg.fast_loop import make_functions, seed_keys
+from ddpg.host_loop import train_dm_control
+from ddpg.run_config import RunConfig
+from tasks.cartpole_mjx import CartPoleMJX
+from tasks.config import TaskConfig
+
+HERE = Path(__file__).resolve().parent
+TASK = TaskConfig()  # handcrafted reward, swing-up start, thesis state, 1000-step episodes
+# Warm-up 0: every measured step updates (learning starts once a batch is stored).
+CONFIG = DDPGConfig(warmup_steps=0)
+
+
+def update_flops(config: DDPGConfig, obs_size: int = 4, action_size: int = 1) -> float:
+    """Multiply-adds x 2 of one DDPG update: target actor and critic forward, critic forward
+    and backward (x3), actor forward, critic forward and backward through the action, actor
+    backward (x3 each)."""
+    a1, a2 = config.actor_hidden
+    c1, c2 = config.critic_hidden
+    actor = obs_size * a1 + a1 * a2 + a2 * action_size
+    critic = obs_size * c1 + (c1 + action_size) * c2 + c2
+    forward = 2 * config.batch_size * (actor + critic)  # one pass of both networks
+    return forward * (1 + 3 + 3)  # targets, critic step, actor step
+
+
+def matmul_gflops(n: int = 2048, repeats: int = 10) -> float:
+    x = jnp.ones((n, n), jnp.float32)
+    f = jax.jit(lambda a: a @ a)
+    f(x).block_until_ready()
+    start = time.perf_counter()
+    for _ in range(repeats):
+        y = f(x)
+    y.block_until_ready()
+    return 2 * n**3 * repeats / (time.perf_counter() - start) / 1e9
+
+
+def fast_path_rate(seeds: int, steps: int) -> float:
+    """Seed-steps per second of the compiled chunk, compile excluded."""
+    env = CartPoleMJX(TASK)
+    agent = make_ddpg(CONFIG, env.observation_size)
+    run = RunConfig(total_steps=steps, seeds=tuple(range(seeds)), eval_every=steps)
+    init, chunk, _ = make_functions(agent, env, run)
+    keys = jnp.stack([seed_keys(s) for s in run.seeds])
+    carry = init(keys[:, 0], keys[:, 1])
+    carry, out = chunk(carry, jnp.int32(0))  # compiles; fills past the first batch
+    jax.block_until_ready(out)
+    start = time.perf_counter()
+    carry, out = chunk(carry, jnp.int32(steps))
+    jax.block_until_ready(out)
+    return seeds * steps / (time.perf_counter() - start)
+
+
+def host_loop_rate(steps: int) -> float:
+    agent = make_ddpg(CONFIG, TASK.observation_size)
+    run = RunConfig(total_steps=steps, seeds=(0,), eval_every=steps, eval_episodes=1,
+                    backend="dm_control")
+    train_dm_control(agent, TASK, RunConfig(total_steps=1000, seeds=(0,), eval_every=1000,
+                                            eval_episodes=1, backend="dm_control"))  # compile
+    start = time.perf_counter()
+    train_dm_control(agent, TASK, run)
+    elapsed = time.perf_counter() - start
+    # The run also tests the policy twice (one 1000-step episode each); take that out.
+    from ddpg.host_loop import evaluate_dm, greedy_action
+
+    state, greedy = agent.init(jax.random.PRNGKey(0)), greedy_action(agent)
+    evaluate_dm(agent, state, TASK, 1, 0, greedy)
+    start = time.perf_counter()
+    evaluate_dm(agent, state, TASK, 1, 0, greedy)
+    return steps / (elapsed - 2 * (time.perf_counter() - start))
+
+
+def peer_rate(steps: int) -> float | None:
+    """stable-baselines3 DDPG, 400-300, batch 32, one update per step, dm_control task."""
+    try:
+        import gymnasium as gym
+        import torch
+        from stable_baselines3 import DDPG
+    except ImportError:
+        return None
+    from tasks.cartpole_dm import make_environment
+
+    class ThesisCartPoleGym(gym.Env):
+        def __init__(self):
+            self._env = make_environment(TASK, seed=0)
+            self.observation_space = gym.spaces.Box(-np.inf, np.inf, (4,), np.float32)
+            self.action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+        def reset(self, seed=None, options=None):
+            return self._env.reset().observation, {}
+
+        def step(self, action):
+            ts = self._env.step(action)
+            return ts.observation, ts.reward, False, ts.last(), {}
+
+    torch.set_num_threads(os.cpu_count() or 1)
+    model = DDPG("MlpPolicy", ThesisCartPoleGym(), batch_size=32, learning_starts=32,
+                 policy_kwargs={"net_arch": [400, 300]}, train_freq=1, gradient_steps=1,
+                 verbose=0, device="cpu")
+    model.learn(500)
+    start = time.perf_counter()
+    model.learn(steps, reset_num_timesteps=False)
+    return steps / (time.perf_counter() - start)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--steps", type=int, default=3000)
+    parser.add_argument("--seeds", type=int, default=10)
+    parser.add_argument("--skip-peer", action="store_true")
+    args = parser.parse_args(argv)
+    started, commit = manifest.now(), manifest.git_commit()
+
+    gflops = matmul_gflops()
+    bound = gflops * 1e9 / update_flops(CONFIG)  # updates per second at the matmul rate
+    figures = {
+        "host_loop_dm_control": host_loop_rate(args.steps),
+        "fast_path_1_seed": fast_path_rate(1, args.steps),
+        f"fast_path_{args.seeds}_seeds": fast_path_rate(args.seeds, args.steps),
+    }
+    peer = None if args.skip_peer else peer_rate(args.steps)
+    if peer is None:
+        print("peer: stable-baselines3 not installed (pip install -e '.[bench]'), skipped")
+    else:
+        figures["peer_stable_baselines3"] = peer
+
+    registry = load_registry()
+    full = [registry.resolve(n, "full") for n in registry.names]
+    seed_steps = sum(e.run.total_steps * len(e.run.seeds) for e in full)
+    aggregate = figures[f"fast_path_{args.seeds}_seeds"]
+    peak_gib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
+
+    print(f"device: {manifest.device_description()}")
+    print(f"matmul: {gflops:.0f} GFLOP/s; one update {update_flops(CONFIG) / 1e6:.0f} MFLOP "
+          f"-> bound {bound:.0f} updates/s")
+    for name, rate in figures.items():
+        ratio = f", {rate / peer:.1f}x the peer" if peer else ""
+        print(f"{name:>26}: {rate:8.0f} steps/s ({100 * rate / bound:.0f}% of the bound{ratio})")
+    print(f"full profile: {seed_steps:,} seed-steps -> about {seed_steps / aggregate / 3600:.1f} h "
+          f"at the {args.seeds}-seed rate; peak memory {peak_gib:.2f} GiB")
+
+    device = manifest.device_description()
+    record = {"figures_steps_per_s": figures, "matmul_gflops": gflops,
+              "update_mflop": update_flops(CONFIG) / 1e6, "bound_updates_per_s": bound,
+              "full_profile_seed_steps": seed_steps,
+              "full_profile_estimate_h": seed_steps / aggregate / 3600,
+              "peak_memory_gib": peak_gib, "steps": args.steps, "seeds": args.seeds,
+              "device": device, "packages": manifest.package_versions(), "git_commit": commit,
+              "started": started, "finished": manifest.now(), "command": " ".join(sys.argv)}
+    path = HERE / "results" / f"throughput_{device['platform']}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(record, indent=2))
+    os.replace(tmp, path)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
