@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import time
 from pathlib import Path
@@ -34,6 +33,7 @@ import numpy as np
 from ddpg import manifest
 from ddpg.config import DDPGConfig, to_dict
 from ddpg.run_config import RunConfig
+from ddpg.store import write_json_atomic
 from ddpg.train import train
 from tasks.config import TaskConfig
 
@@ -54,9 +54,7 @@ def run_seed(seed: int, steps: int, eval_every: int, out: Path) -> dict:
     record = {"seed": seed, "eval_steps": result.eval_steps.tolist(),
               "test_returns": result.test_returns[0].mean(-1).tolist(),
               "wall_time_s": round(time.time() - start, 1)}
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(record, indent=2))
-    os.replace(tmp, path)
+    write_json_atomic(path, record)
     return record
 
 
@@ -87,10 +85,7 @@ def main(argv=None) -> int:
                "device": manifest.device_description(), "started": started,
                "finished": manifest.now(), "command": " ".join(sys.argv)}
     for path in [args.out / "summary.json"] + ([args.record] if args.record else []):
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(summary, indent=2))
-        os.replace(tmp, path)
+        write_json_atomic(path, summary)
     return 0
 
 

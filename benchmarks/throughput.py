@@ -13,7 +13,6 @@ profile's wall time; records them in benchmarks/results/throughput_<platform>.js
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import resource
 import sys
@@ -31,6 +30,7 @@ from ddpg.experiments import load_registry
 from ddpg.fast_loop import make_functions, seed_keys
 from ddpg.host_loop import train_dm_control
 from ddpg.run_config import RunConfig
+from ddpg.store import write_json_atomic
 from tasks.cartpole_mjx import CartPoleMJX
 from tasks.config import TaskConfig
 
@@ -175,11 +175,7 @@ def main(argv=None) -> int:
               "peak_memory_gib": peak_gib, "steps": args.steps, "seeds": args.seeds,
               "device": device, "packages": manifest.package_versions(), "git_commit": commit,
               "started": started, "finished": manifest.now(), "command": " ".join(sys.argv)}
-    path = HERE / "results" / f"throughput_{device['platform']}.json"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(record, indent=2))
-    os.replace(tmp, path)
+    write_json_atomic(HERE / "results" / f"throughput_{device['platform']}.json", record)
     return 0
 
 

@@ -7,7 +7,7 @@ algorithm's order), lines 12-13 the soft target updates (`optax.incremental_upda
 """
 from __future__ import annotations
 
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import haiku as hk
 import jax

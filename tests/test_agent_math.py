@@ -1,11 +1,8 @@
 """Agent math against hand computations: targets, soft updates, replay, noise, networks."""
-import dataclasses
 
-import haiku as hk
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
 import pytest
 
 from ddpg import losses, networks, noise, replay

@@ -2,7 +2,6 @@
 backends give results of the same layout; the fast path is deterministic."""
 import jax
 import numpy as np
-import pytest
 
 from ddpg.config import DDPGConfig, DQNConfig
 from ddpg.ddpg_agent import make_ddpg
