@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: test book test-slow crosscheck clean
+.PHONY: test book book-smoke test-slow crosscheck clean
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -17,8 +17,13 @@ test: $(BIN)/.installed
 test-slow: $(BIN)/.installed
 	$(BIN)/python -m pytest -q --run-slow
 
+# The book: full-profile results where committed, else smoke runs (see the README).
 book: $(BIN)/.installed
 	$(BIN)/jupyter-book build book/
+
+# What CI builds: every chapter on the smoke profile, into its own folder.
+book-smoke: $(BIN)/.installed
+	DDPG_BOOK_PROFILE=smoke $(BIN)/jupyter-book build book/ --path-output _build/smoke
 
 crosscheck: $(BIN)/.installed
 	$(BIN)/python benchmarks/crosscheck_sb3_defaults.py

@@ -8,7 +8,7 @@ only_build_toc_files: true
 execute:
   # Chapters run when their source changed; results are cached in _build/.jupyter_cache.
   execute_notebooks: cache
-  timeout: 900
+  timeout: 1800
   allow_errors: false
 
 parse:
@@ -20,4 +20,6 @@ parse:
 sphinx:
   config:
     nb_execution_raise_on_error: true
+    # Import-time chatter (GLFW without a display, MJX's optional warp) is not content.
+    nb_output_stderr: remove
     nb_execution_show_tb: true

@@ -2,7 +2,8 @@
 
 Table 4.1's DDPG on the thesis's task (handcrafted swing-up, 4-d state), measured in one
 run for: the host loop on dm_control; the fast path (MJX, one compiled scan) with one seed;
-the fast path with 10 seeds vmapped (seed-steps per second); and, when installed, the peer,
+the fast path with 10 seeds over every core (seed-steps per second; also the old layout,
+all vmapped on one device, for comparison); and, when installed, the peer,
 stable-baselines3's DDPG with the same networks, batch and update ratio on the same
 dm_control task. Prints each figure, its ratio to the peer, the fraction of the FLOP bound
 (a large float32 matmul measured in the same run), peak memory and an estimate of the full
@@ -28,6 +29,7 @@ from ddpg.config import DDPGConfig
 from ddpg.ddpg_agent import make_ddpg
 from ddpg.experiments import load_registry
 from ddpg.fast_loop import make_functions, seed_keys
+from ddpg.parallel import seed_layout
 from ddpg.host_loop import train_dm_control
 from ddpg.run_config import RunConfig
 from ddpg.store import write_json_atomic
@@ -41,15 +43,18 @@ CONFIG = DDPGConfig(warmup_steps=0)
 
 
 def update_flops(config: DDPGConfig, obs_size: int = 4, action_size: int = 1) -> float:
-    """Multiply-adds x 2 of one DDPG update: target actor and critic forward, critic forward
-    and backward (x3), actor forward, critic forward and backward through the action, actor
-    backward (x3 each)."""
+    """Multiply-adds x 2 of one DDPG update, counting passes of whole networks: the
+    targets (actor and critic forward), the critic step (forward, then the weight and
+    input gradients: 3 passes), the actor step (actor forward, critic forward, the
+    critic's input gradient only, the actor's weight and input gradients: 2 + 3 passes)."""
     a1, a2 = config.actor_hidden
     c1, c2 = config.critic_hidden
     actor = obs_size * a1 + a1 * a2 + a2 * action_size
-    critic = obs_size * c1 + (c1 + action_size) * c2 + c2
-    forward = 2 * config.batch_size * (actor + critic)  # one pass of both networks
-    return forward * (1 + 3 + 3)  # targets, critic step, actor step
+    action_in = (action_size if config.critic_action_layer == 0 else 0,
+                 action_size if config.critic_action_layer == 1 else 0)
+    critic = (obs_size + action_in[0]) * c1 + (c1 + action_in[1]) * c2 + c2
+    passes = 4 * actor + 6 * critic
+    return 2 * config.batch_size * passes
 
 
 def matmul_gflops(n: int = 2048, repeats: int = 10) -> float:
@@ -63,20 +68,22 @@ def matmul_gflops(n: int = 2048, repeats: int = 10) -> float:
     return 2 * n**3 * repeats / (time.perf_counter() - start) / 1e9
 
 
-def fast_path_rate(seeds: int, steps: int) -> float:
-    """Seed-steps per second of the compiled chunk, compile excluded."""
+def fast_path_rate(seeds: int, steps: int, max_devices=None, batching=None) -> tuple[float, str]:
+    """Seed-steps per second of the compiled chunk, compile excluded, and the layout."""
     env = CartPoleMJX(TASK)
     agent = make_ddpg(CONFIG, env.observation_size)
     run = RunConfig(total_steps=steps, seeds=tuple(range(seeds)), eval_every=steps)
-    init, chunk, _ = make_functions(agent, env, run)
-    keys = jnp.stack([seed_keys(s) for s in run.seeds])
-    carry = init(keys[:, 0], keys[:, 1])
+    layout = seed_layout(seeds, max_devices, batching)
+    init, chunk, _ = make_functions(agent, env, run, layout)
+    keys = layout.to_devices(np.stack([np.asarray(seed_keys(s)) for s in run.seeds]))
+    carry = init(keys[:, :, 0], keys[:, :, 1])
     carry, out = chunk(carry, jnp.int32(0))  # compiles; fills past the first batch
     jax.block_until_ready(out)
     start = time.perf_counter()
     carry, out = chunk(carry, jnp.int32(steps))
     jax.block_until_ready(out)
-    return seeds * steps / (time.perf_counter() - start)
+    rate = seeds * steps / (time.perf_counter() - start)
+    return rate, f"{len(layout.devices)} device(s) x {layout.per_device} seed(s), {layout.batching}"
 
 
 def host_loop_rate(steps: int) -> float:
@@ -141,11 +148,14 @@ def main(argv=None) -> int:
 
     gflops = matmul_gflops()
     bound = gflops * 1e9 / update_flops(CONFIG)  # updates per second at the matmul rate
-    figures = {
-        "host_loop_dm_control": host_loop_rate(args.steps),
-        "fast_path_1_seed": fast_path_rate(1, args.steps),
-        f"fast_path_{args.seeds}_seeds": fast_path_rate(args.seeds, args.steps),
-    }
+    figures, layouts = {"host_loop_dm_control": host_loop_rate(args.steps)}, {}
+    for name, seeds, kwargs in [
+            ("fast_path_1_seed", 1, {}),
+            (f"fast_path_{args.seeds}_seeds", args.seeds, {}),
+            # The layout before the seeds were spread over the cores, for comparison.
+            (f"fast_path_{args.seeds}_seeds_vmap_1_device", args.seeds,
+             {"max_devices": 1, "batching": "vmap"})]:
+        figures[name], layouts[name] = fast_path_rate(seeds, args.steps, **kwargs)
     peer = None if args.skip_peer else peer_rate(args.steps)
     if peer is None:
         print("peer: stable-baselines3 not installed (pip install -e '.[bench]'), skipped")
@@ -163,12 +173,14 @@ def main(argv=None) -> int:
           f"-> bound {bound:.0f} updates/s")
     for name, rate in figures.items():
         ratio = f", {rate / peer:.1f}x the peer" if peer else ""
-        print(f"{name:>26}: {rate:8.0f} steps/s ({100 * rate / bound:.0f}% of the bound{ratio})")
+        layout = f" [{layouts[name]}]" if name in layouts else ""
+        print(f"{name:>36}: {rate:8.0f} steps/s ({100 * rate / bound:.0f}% of the bound{ratio})"
+              f"{layout}")
     print(f"full profile: {seed_steps:,} seed-steps -> about {seed_steps / aggregate / 3600:.1f} h "
           f"at the {args.seeds}-seed rate; peak memory {peak_gib:.2f} GiB")
 
     device = manifest.device_description()
-    record = {"figures_steps_per_s": figures, "matmul_gflops": gflops,
+    record = {"figures_steps_per_s": figures, "layouts": layouts, "matmul_gflops": gflops,
               "update_mflop": update_flops(CONFIG) / 1e6, "bound_updates_per_s": bound,
               "full_profile_seed_steps": seed_steps,
               "full_profile_estimate_h": seed_steps / aggregate / 3600,

@@ -45,11 +45,13 @@ def throughput_section(record: dict) -> str:
     lines = [f"## Training throughput after the warm-up ({device['platform']})", "",
              "Table 4.1's DDPG on the thesis's task, one update per environment step "
              f"(`benchmarks/throughput.py`, {record['steps']} timed steps).", "",
-             "| path | steps/s | of the FLOP bound | vs the peer |", "|---|---|---|---|"]
+             "| path | steps/s | of the FLOP bound | vs the peer | seeds laid out as |",
+             "|---|---|---|---|---|"]
+    layouts = record.get("layouts", {})
     for name, rate in record["figures_steps_per_s"].items():
         vs = f"{rate / peer:.1f}x" if peer else "peer not run"
         lines.append(f"| {name} | {rate:.0f} | {100 * rate / record['bound_updates_per_s']:.0f}% "
-                     f"| {vs} |")
+                     f"| {vs} | {layouts.get(name, '')} |")
     lines += ["", f"FLOP bound: a {record['matmul_gflops']:.0f} GFLOP/s float32 matmul over "
               f"{record['update_mflop']:.0f} MFLOP per update = "
               f"{record['bound_updates_per_s']:.0f} updates/s. Full profile: "

@@ -1,5 +1,10 @@
 format: jb-book
 root: intro
 chapters:
+  - file: foundations
+  - file: deep_rl
   - file: implementation
+  - file: evaluation
+  - file: conclusion
+  - file: summary
   - file: status

@@ -67,7 +67,8 @@ def make_ddpg(config: DDPGConfig, observation_size: int, action_size: int = 1) -
         k_actor, k_critic, k_rest = jax.random.split(key, 3)
         a_params, a_state = actor_net.init(k_actor, example_obs[None], True)
         c_params, c_state = critic_net.init(k_critic, example_obs[None], example_action[None], True)
-        actor, critic = Network(a_params, a_state), Network(c_params, c_state)
+        actor = Network(a_params, networks.fresh_batch_norm_state(a_state))
+        critic = Network(c_params, networks.fresh_batch_norm_state(c_state))
         example = replay.Transition(example_obs, example_action, jnp.zeros((), jnp.float32),
                                     example_obs)
         return DDPGState(

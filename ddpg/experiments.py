@@ -211,19 +211,37 @@ class ExperimentNotRun(RuntimeError):
     """No stored result matches, and running it here would take too long."""
 
 
-# Rough costs of the fast path on a 2-core CPU, for estimates only (benchmarks/ measures).
+# Costs of the fast path when no benchmark has been recorded for this platform.
 _COMPILE_S = 60.0
 _WARMUP_STEP_S = 0.0004      # per seed
 _LEARNING_STEP_S = 0.0025    # per seed, batch 32, 400-300 networks
 
 
+def _recorded_learning_step_s(seeds: int) -> float | None:
+    """Seconds per seed-step after the warm-up, from the throughput benchmark recorded for
+    this platform (benchmarks/results/throughput_<platform>.json), if there is one."""
+    import jax
+
+    path = REPO_ROOT / "benchmarks" / "results" / f"throughput_{jax.default_backend()}.json"
+    try:
+        figures = json.loads(path.read_text())["figures_steps_per_s"]
+    except (OSError, ValueError, KeyError):
+        return None
+    many = [v for k, v in figures.items() if k.startswith("fast_path_") and k.endswith("_seeds")]
+    rate = figures.get("fast_path_1_seed") if seeds == 1 or not many else max(many)
+    return 1.0 / rate if rate else None
+
+
 def estimate_seconds(experiment: Experiment) -> float:
+    """About how long the experiment takes on the fast path here: compilation, the
+    warm-up, and the learning steps at the recorded benchmark rate (or rough defaults)."""
     run, agent = experiment.run, experiment.agent
     warm = min(run.total_steps, agent.warmup_steps)
     learn = run.total_steps - warm
     seeds = len(run.seeds)
+    learning_step_s = _recorded_learning_step_s(seeds) or _LEARNING_STEP_S
     batch_factor = max(1.0, agent.batch_size / 32)
-    return _COMPILE_S + seeds * (warm * _WARMUP_STEP_S + learn * _LEARNING_STEP_S * batch_factor)
+    return _COMPILE_S + seeds * (warm * _WARMUP_STEP_S + learn * learning_step_s * batch_factor)
 
 
 def max_run_seconds() -> float:

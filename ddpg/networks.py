@@ -95,5 +95,24 @@ def make_q_network(hidden=(400, 300), num_actions=5, final_layer_init=3e-3):
     return hk.without_apply_rng(hk.transform_with_state(q_network))
 
 
+def fresh_batch_norm_state(state: hk.State) -> hk.State:
+    """Running statistics as TensorFlow starts them (mean 0, variance 1), for a state
+    just returned by `init`.
+
+    Haiku's `init` runs the network once on the example batch, which leaves that batch's
+    statistics in the moving averages: with a one-row example the variance is 0, and in
+    inference mode every normalised layer would then scale its input by 1/sqrt(eps),
+    about 32, so the initial policy that acts through the warm-up would slam the cart
+    from rail to rail. Resetting them makes inference-mode batch norm the identity (up to
+    eps) until the first update, as in the thesis's TensorFlow code."""
+    def reset(module, name, value):
+        if module.endswith("var_ema") and name == "average":
+            return jnp.ones_like(value)
+        return jnp.zeros_like(value)
+
+    return {module: {name: reset(module, name, value) for name, value in entries.items()}
+            for module, entries in state.items()}
+
+
 def count_parameters(params) -> int:
     return sum(int(p.size) for p in jax.tree_util.tree_leaves(params))

@@ -211,6 +211,27 @@ def test_batch_norm_uses_batch_statistics_in_training_and_running_ones_in_eval(m
     assert ("actor/~/bn_input" in names or "bn_input" in names) == (mode == "ddpg_paper")
 
 
+@pytest.mark.parametrize("mode", ["canonical", "ddpg_paper"])
+def test_initial_batch_norm_policy_acts_like_the_plain_one(mode):
+    """Before any update, inference-mode batch norm (mean 0, variance 1, as TensorFlow
+    starts it) is the identity up to eps, so the warm-up acts as without batch norm.
+    Haiku's init alone would leave the example batch's variance, 0, there."""
+    obs = jax.random.normal(jax.random.PRNGKey(2), (5, 4))
+    agent_bn = make_ddpg(DDPGConfig(batch_norm=mode), 4)
+    agent_plain = make_ddpg(DDPGConfig(), 4)
+    state_bn = agent_bn.init(jax.random.PRNGKey(0))
+    plain = agent_plain.init(jax.random.PRNGKey(0))
+    # The same layer weights (the batch norm modules only add scale and offset).
+    plain_params = {k: v for k, v in state_bn.actor.params.items() if "bn" not in k}
+    state = plain._replace(actor=plain.actor._replace(params=plain_params))
+    eps = 1e-3  # hk.BatchNorm's eps in ddpg.networks
+    with_bn = jax.vmap(lambda o: agent_bn.greedy(state_bn, o))(obs)
+    without = jax.vmap(lambda o: agent_plain.greedy(state, o))(obs)
+    layers = 3 if mode == "ddpg_paper" else 2
+    np.testing.assert_allclose(with_bn, without * 1.0, rtol=layers * eps, atol=1e-6)
+    assert float(jnp.abs(with_bn).max()) < 0.1  # a near-zero initial policy, not a rail
+
+
 def test_batch_norm_placement_in_the_critic():
     def bn_modules(mode):
         critic = networks.make_critic((8, 6), batch_norm=mode)

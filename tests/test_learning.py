@@ -99,13 +99,16 @@ def test_ddpg_at_stock_settings_learns_the_swing_up_like_stable_baselines3(tmp_p
 
 
 def test_dqn_learns_to_balance_the_cart_pole():
-    """DQN at its defaults (Table 4.1 where it applies), warm-up shortened to 1k steps."""
+    """DQN at its defaults (Table 4.1 where it applies), the warm-up shortened to 1k steps
+    and epsilon's decay to 20k (the thesis gives no DQN schedule; the default, 100k, is
+    longer than this test)."""
     from tasks.config import TaskConfig
 
     task = TaskConfig(reward="handcrafted", start="balance", episode_length=500)
-    returns = _test_returns(DQNConfig(warmup_steps=1000), task, 40_000, (0, 1), 2500)
-    # Holding the pole for the 5 s scores about 245; dropping it, below -400. Epsilon is
-    # still ~0.65 at the end, and the greedy policy swings between the two, so the test
-    # asks that each trial finds a balancing policy, not that it keeps it.
+    config = DQNConfig(warmup_steps=1000, epsilon_decay_steps=20_000)
+    returns = _test_returns(config, task, 40_000, (0, 1), 2500)
+    # Holding the pole for the 5 s scores about 245; dropping it, below -400. Each trial
+    # must find a balancing policy once epsilon has reached its floor (step 20k on).
     assert (returns[:, 0] < -400).all(), returns
-    assert (returns.max(axis=1) > 200).all(), returns
+    late = returns[:, 20_000 // 2500:]
+    assert (late.max(axis=1) > 200).all(), returns

@@ -1,0 +1,52 @@
+"""What JAX is told before it starts, once, when `ddpg` is imported.
+
+- One CPU device per core (or $DDPG_CPU_DEVICES), so that the seeds of a run can use
+  every core (`ddpg.parallel`). An explicit --xla_force_host_platform_device_count in
+  XLA_FLAGS wins.
+- A persistent compilation cache (or $DDPG_COMPILATION_CACHE; ``off`` disables it),
+  since compiling the MJX step dominates short runs: a program compiled once, by a test,
+  an experiment or a chapter, loads from disk the next time. $JAX_COMPILATION_CACHE_DIR,
+  when set, wins.
+
+Both must happen before JAX starts its backends; afterwards `configure` changes nothing.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import jax
+
+CPU_DEVICES_ENV = "DDPG_CPU_DEVICES"
+CACHE_ENV = "DDPG_COMPILATION_CACHE"
+
+
+def default_cache_dir() -> Path:
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "ddpg-thesis" / "xla"
+
+
+def cpu_device_count() -> int:
+    wanted = os.environ.get(CPU_DEVICES_ENV)
+    if not wanted:
+        return os.cpu_count() or 1
+    try:
+        count = int(wanted)
+    except ValueError:
+        count = 0
+    if count < 1:
+        raise ValueError(f"{CPU_DEVICES_ENV}: must be an integer >= 1, got {wanted!r}")
+    return count
+
+
+def configure() -> None:
+    if "xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
+        try:
+            jax.config.update("jax_num_cpu_devices", cpu_device_count())
+        except RuntimeError:  # the backends have started: keep the devices that exist
+            pass
+    cache = os.environ.get(CACHE_ENV, str(default_cache_dir()))
+    if cache != "off" and not os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+        jax.config.update("jax_compilation_cache_dir", cache)
+        # Cache every program that took a while to compile, however small on disk.
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)

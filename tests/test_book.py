@@ -1,0 +1,67 @@
+"""The book's measures and verdict rules, on hand-built results."""
+import numpy as np
+import pytest
+
+from ddpg import book
+from ddpg.experiments import ExperimentResult, load_registry
+
+STEPS = 100
+
+
+def _trajectory(angle_over_pi):
+    t = np.zeros((STEPS, 3), np.float32)
+    t[:, 2] = angle_over_pi
+    return t
+
+
+def test_balances_and_swings_up_read_the_normalised_angle():
+    hanging = _trajectory(np.full(STEPS, 0.99))
+    upright_at_the_end = _trajectory(np.r_[np.full(70, 0.99), np.full(30, 0.02)])
+    passes_through = _trajectory(np.r_[np.full(50, 0.99), [0.05], np.full(49, -0.9)])
+    assert not book.swings_up(hanging) and not book.balances(hanging)
+    assert book.swings_up(upright_at_the_end) and book.balances(upright_at_the_end)
+    assert book.swings_up(passes_through) and not book.balances(passes_through)
+
+
+def _shown(name, profile, balanced, final_return, initial_return=-500.0, trials=10):
+    experiment = load_registry().resolve(name, profile)
+    evaluations = 3
+    trajectories = np.stack([
+        np.stack([_trajectory(np.full(STEPS, 0.99))] * (evaluations - 1)
+                 + [_trajectory(np.full(STEPS, 0.0 if i < balanced else 0.99))])
+        for i in range(trials)])
+    returns = np.full((trials, evaluations, 2), final_return, np.float32)
+    returns[:, 0] = initial_return
+    metrics = {"eval_steps": np.arange(evaluations) * 10, "test_returns": returns,
+               "test_trajectories": trajectories}
+    result = ExperimentResult(experiment, metrics, {}, None)
+    return book.Shown(result, profile, "full")
+
+
+def _all(profile, **balanced):
+    names = ["baseline", "batch_norm_canonical", "batch_norm_ddpg_paper", "no_target_network",
+             "no_replay", "sparse_k1_warmup10k", "sparse_k4_warmup10k", "sparse_k4_warmup50k",
+             "sparse_k4_warmup100k"]
+    return {n: _shown(n, profile, balanced.get(n, 10), 400.0 if balanced.get(n, 10) >= 8 else 0.0)
+            for n in names}
+
+
+def test_verdicts_follow_the_stated_rules_on_full_results_only():
+    shown = _all("full", baseline=9, batch_norm_canonical=0, batch_norm_ddpg_paper=1)
+    rows = {r["claim of the thesis"].split(" ")[1]: r for r in book.reproduction_rows(shown)}
+    verdicts = [r["verdict"] for r in book.reproduction_rows(shown)]
+    assert verdicts[0] == "reproduced"            # 9 of 10 trials balance
+    # Batch norm: nobody swings up in these hand-built episodes, so the claim fails.
+    assert verdicts[1] == "not reproduced"
+    assert verdicts[2] == "not reproduced"        # no target networks: as good as the reference
+    assert rows["reference"]["measured"] == "90% of trials balance"
+    smoke = book.reproduction_rows(_all("smoke"))
+    assert all(r["verdict"].startswith("not tested (smoke profile") for r in smoke)
+
+
+def test_book_profile_names_the_setting(monkeypatch):
+    monkeypatch.setenv(book.PROFILE_ENV, "fulll")
+    with pytest.raises(ValueError, match=book.PROFILE_ENV):
+        book.book_profile()
+    monkeypatch.setenv(book.PROFILE_ENV, "smoke")
+    assert book.book_profile() == "smoke"
