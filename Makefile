@@ -17,12 +17,21 @@ test: $(BIN)/.installed
 test-slow: $(BIN)/.installed
 	$(BIN)/python -m pytest -q --run-slow
 
+# jupyter-cache keys a chapter on its code alone: when anything under results/ is newer
+# than a build's execution cache, drop that cache so the chapters show the new results.
+define fresh_cache
+	@if [ -d $(1) ] && [ -n "$$(find results -newer $(1) -print -quit 2>/dev/null)" ]; then \
+	  echo "results changed since the last build: re-running the chapters"; rm -rf $(1); fi
+endef
+
 # The book: full-profile results where committed, else smoke runs (see the README).
 book: $(BIN)/.installed
+	$(call fresh_cache,_build/.jupyter_cache)
 	$(BIN)/jupyter-book build book/
 
 # What CI builds: every chapter on the smoke profile, into its own folder.
 book-smoke: $(BIN)/.installed
+	$(call fresh_cache,_build/smoke/_build/.jupyter_cache)
 	DDPG_BOOK_PROFILE=smoke $(BIN)/jupyter-book build book/ --path-output _build/smoke
 
 crosscheck: $(BIN)/.installed

@@ -58,6 +58,13 @@ def throughput_section(record: dict) -> str:
               f"{record['full_profile_seed_steps']:,} seed-steps, about "
               f"{record['full_profile_estimate_h']:.1f} h at the {record['seeds']}-seed rate. "
               f"Peak memory {record['peak_memory_gib']:.2f} GiB.", "",
+              "Reading the figures: one seed is one chain of dependent small matrix products "
+              "(batch 32 through 400 and 300 units), each update waiting on the last; at that "
+              "size XLA's CPU matmul reaches a small fraction of the large-matrix rate, and a "
+              "second core has nothing to take until there is a second seed. Several seeds are "
+              "spread over the cores (one JAX device per core, `ddpg.parallel`), which is what "
+              "the multi-seed rows measure; the vmap row is the layout before that change, "
+              "measured in the same run.", "",
               f"Device: {device['platform']} ({device['cpu']}, {device['cpu_count']} cores); "
               f"finished {record['finished']}; commit {record['git_commit']}; "
               f"command `{record['command']}`.", ""]

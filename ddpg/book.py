@@ -201,6 +201,11 @@ def algorithm_html(title: str, steps: list[tuple[str, str, object, str]]) -> str
 
 # --- the reproduction summary ----------------------------------------------------------
 
+def _n(x: float) -> str:
+    """A return for a table cell: whole units, and never "-0"."""
+    return f"{int(round(x))}"
+
+
 def _median(shown: Shown) -> float:
     return float(np.median(final_outcomes(shown.result)["return"]))
 
@@ -236,23 +241,23 @@ def _claims():
         def rule(s):
             q25 = float(np.percentile(final_outcomes(s["baseline"].result)["return"], 25))
             m = _median(s[name])
-            return m < q25, f"median {m:.0f} vs reference lower quartile {q25:.0f}"
+            return m < q25, f"median {_n(m)} vs reference lower quartile {_n(q25)}"
         return rule
 
     def sparse_nothing(s):
         x = s["sparse_k1_warmup10k"]
         gain, b = _median(x) - _initial_median(x), _fraction(x, "balances")
         return gain < 10 * _sparse_magnitude(x) and b <= 0.2, \
-            f"median gain {gain:.0f} over the initial policy, {b:.0%} balance"
+            f"median gain {_n(gain)} over the initial policy, {b:.0%} balance"
 
     def k4_helps(s):
         one, four = s["sparse_k1_warmup10k"], s["sparse_k4_warmup10k"]
         a, b = _median(one) / _sparse_magnitude(one), _median(four) / _sparse_magnitude(four)
-        return b > a, f"median return / k: {b:.0f} (k = 4) vs {a:.0f} (k = 1)"
+        return b > a, f"median return / k: {_n(b)} (k = 4) vs {_n(a)} (k = 1)"
 
     def warmup_helps(s):
         m = [_median(s[f"sparse_k4_warmup{w}"]) for w in ("10k", "50k")]
-        return m[1] > m[0], f"median {m[1]:.0f} (50k) vs {m[0]:.0f} (10k)"
+        return m[1] > m[0], f"median {_n(m[1])} (50k) vs {_n(m[0])} (10k)"
 
     def near_optimal(s):
         b = _fraction(s["sparse_k4_warmup100k"], "balances")
