@@ -97,3 +97,17 @@ experiments:
     overrides: {num_actions: 5}
     task: {reward: handcrafted}
     budget: 1000000
+
+  sb3_defaults:
+    figure: "cross-check"
+    title: "stable-baselines3's DDPG defaults, dm_control's swing-up reward"
+    algorithm: ddpg
+    # Not a setting of the thesis: the stock configuration of benchmarks/crosscheck_sb3_defaults.py
+    # (batch 256, both learning rates 1e-3, tau 0.005, no L2, 100 uniform warm-up steps, the
+    # action at the critic's input, PyTorch's default final-layer scale 1/sqrt(300)).
+    overrides: {batch_size: 256, actor_learning_rate: 0.001, critic_learning_rate: 0.001,
+                critic_weight_decay: 0.0, target_update_rate: 0.005, replay_capacity: 1000000,
+                warmup_steps: 100, warmup_policy: uniform, critic_action_layer: 0,
+                final_layer_init: 0.05773502691896258}
+    task: {reward: swingup, observation: dm_control}
+    budget: 50000

@@ -51,8 +51,8 @@ class Shown(NamedTuple):
         trials, steps = len(e.run.seeds), e.run.total_steps
         text = f"Profile '{self.profile}': {trials} trials of {steps:,} steps"
         if self.fell_back:
-            text += (f" (no '{self.wanted}' result is stored yet; `{e.command.replace(self.profile, self.wanted)}`"
-                     f" produces it)")
+            text += (f" (no '{self.wanted}' result is stored yet; "
+                     f"`python -m ddpg run {e.name} --profile {self.wanted}` produces it)")
         return text + "."
 
 
