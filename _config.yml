@@ -22,4 +22,6 @@ sphinx:
     nb_execution_raise_on_error: true
     # Import-time chatter (GLFW without a display, MJX's optional warp) is not content.
     nb_output_stderr: remove
+    # Keep "--profile" as typed in glued commands (no en dashes).
+    smartquotes: false
     nb_execution_show_tb: true

@@ -52,7 +52,7 @@ class Shown(NamedTuple):
         text = f"Profile '{self.profile}': {trials} trials of {steps:,} steps"
         if self.fell_back:
             text += (f" (no '{self.wanted}' result is stored yet; "
-                     f"`python -m ddpg run {e.name} --profile {self.wanted}` produces it)")
+                     f"python -m ddpg run {e.name} --profile {self.wanted} produces it)")
         return text + "."
 
 
