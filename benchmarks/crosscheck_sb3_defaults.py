@@ -31,17 +31,17 @@ from pathlib import Path
 import numpy as np
 
 from ddpg import manifest
-from ddpg.config import DDPGConfig, to_dict
+from ddpg.config import to_dict
+from ddpg.experiments import load_registry
 from ddpg.run_config import RunConfig
 from ddpg.store import write_json_atomic
 from ddpg.train import train
-from tasks.config import TaskConfig
 
-SB3_DEFAULTS = DDPGConfig(batch_size=256, actor_learning_rate=1e-3, critic_learning_rate=1e-3,
-                          critic_weight_decay=0.0, target_update_rate=0.005,
-                          replay_capacity=1_000_000, warmup_steps=100, warmup_policy="uniform",
-                          critic_action_layer=0, final_layer_init=300**-0.5)
-TASK = TaskConfig(reward="swingup", observation="dm_control", start="swingup", episode_length=1000)
+# The settings live in one place: the experiment `sb3_defaults` of experiments.yaml (which
+# the book also shows, trained on the fast path). Here they run on the host loop.
+_EXPERIMENT = load_registry().resolve("sb3_defaults", "full")
+SB3_DEFAULTS = _EXPERIMENT.agent
+TASK = _EXPERIMENT.task
 
 
 def run_seed(seed: int, steps: int, eval_every: int, out: Path) -> dict:

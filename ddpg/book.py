@@ -61,11 +61,11 @@ def results(name: str, profile: str | None = None) -> Shown:
 
     wanted = profile or book_profile()
     registry = load_registry()
-    experiment = registry.resolve(name, wanted)
-    if wanted == DEFAULT_PROFILE and store.load(experiment) is None:
-        return Shown(run_or_load(name, FALLBACK_PROFILE, registry, show_progress=False),
-                     FALLBACK_PROFILE, wanted)
-    return Shown(run_or_load(name, wanted, registry, show_progress=False), wanted, wanted)
+    stored = store.load(registry.resolve(name, wanted))
+    if stored is not None:
+        return Shown(stored, wanted, wanted)
+    used = FALLBACK_PROFILE if wanted == DEFAULT_PROFILE else wanted
+    return Shown(run_or_load(name, used, registry, show_progress=False), used, wanted)
 
 
 # --- measures of a result ---------------------------------------------------------------
@@ -163,14 +163,13 @@ def source_of(fn) -> tuple[str, int, str]:
     """(path relative to the repository, first line, source text) of a function, closures
     included (the agent's functions are closures over its config)."""
     import inspect
+    import textwrap
     from pathlib import Path
 
     from ddpg.experiments import REPO_ROOT
 
     lines, start = inspect.getsourcelines(fn)
     path = Path(inspect.getsourcefile(fn)).resolve().relative_to(REPO_ROOT)
-    import textwrap
-
     return str(path), start, textwrap.dedent("".join(lines))
 
 

@@ -281,10 +281,10 @@ class Policy:
     """A trained trial's deterministic policy: `policy(obs) -> action` in [-1, 1]."""
 
     def __init__(self, experiment: Experiment, trial: int, agent, state):
-        import jax
+        from ddpg.host_loop import greedy_action
 
         self.experiment, self.trial, self.agent, self.state = experiment, trial, agent, state
-        self._act = jax.jit(lambda s, o: agent.env_action(agent.greedy(s, o)))
+        self._act = greedy_action(agent)
 
     def __call__(self, obs):
         return np.asarray(self._act(self.state, np.asarray(obs, np.float32)))

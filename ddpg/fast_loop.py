@@ -147,7 +147,7 @@ def train_mjx(agent: Agent, env: CartPoleMJX, run: RunConfig,
     keys = layout.to_devices(np.stack([np.asarray(seed_keys(s)) for s in run.seeds]))  # (D, P, 3, 2)
     eval_keys = keys[:, :, 2]
     carry = init(keys[:, :, 0], keys[:, :, 1])
-    restored = checkpointer.load(layout.to_seeds(carry)) if checkpointer is not None else None
+    restored = checkpointer.load(layout.seed_shapes(carry)) if checkpointer is not None else None
     if restored is not None:
         done_chunks, seed_carry, history = restored
         carry = layout.to_devices(seed_carry)  # host arrays; the first chunk shards them
@@ -165,7 +165,7 @@ def train_mjx(agent: Agent, env: CartPoleMJX, run: RunConfig,
         history.test_trajectories.append(trajs)
         history.train_returns.append(chunk_returns)
         history.metrics.append(dict(chunk_metrics))
-        if checkpointer is not None:
+        if checkpointer is not None and checkpointer.due(i + 1):
             checkpointer.save(i + 1, layout.to_seeds(carry), history)
         if progress is not None:
             progress(run.eval_every)

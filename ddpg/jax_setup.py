@@ -48,5 +48,3 @@ def configure() -> None:
     cache = os.environ.get(CACHE_ENV, str(default_cache_dir()))
     if cache != "off" and not os.environ.get("JAX_COMPILATION_CACHE_DIR"):
         jax.config.update("jax_compilation_cache_dir", cache)
-        # Cache every program that took a while to compile, however small on disk.
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)

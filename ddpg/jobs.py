@@ -1,4 +1,5 @@
-"""Cluster runs through submitit: one job per experiment, seeds vmapped inside it.
+"""Cluster runs through submitit: one job per experiment, its seeds side by side inside
+it (`ddpg.parallel`).
 
 What the thesis's own job tool did from a notebook (its Figure 4.1): start jobs, list
 them with their progress, abort them. The ``local`` executor runs the same jobs as

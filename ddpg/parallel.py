@@ -14,10 +14,11 @@ import math
 from typing import NamedTuple
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 BATCHINGS = ("map", "vmap")
+
+
 class SeedLayout(NamedTuple):
     """`num_seeds` trials laid out as (devices, per_device); the last slots repeat the
     last seed when the seeds do not divide evenly, and their results are dropped."""
@@ -50,23 +51,25 @@ class SeedLayout(NamedTuple):
 
         return jax.tree_util.tree_map(join, jax.device_get(tree))
 
+    def seed_shapes(self, tree):
+        """The shapes and dtypes `to_seeds` would give, without moving any data."""
+        return jax.tree_util.tree_map(
+            lambda x: jax.ShapeDtypeStruct((self.num_seeds,) + x.shape[2:], x.dtype), tree)
+
     def over_seeds(self, fn, in_axes=0):
         """fn of one seed -> fn of this device's seeds (map or vmap over the first axis).
-        `in_axes` marks (0) the arguments that have a seed axis and (None) those shared."""
+        `in_axes` marks, as for `jax.vmap`, the arguments with a seed axis (0) and those
+        shared by every seed (None)."""
         if self.batching == "vmap":
             return jax.vmap(fn, in_axes=in_axes)
-        axes = in_axes if isinstance(in_axes, tuple) else None
 
         def mapped(*args):
-            if axes is None:
-                return jax.lax.map(lambda xs: fn(*xs), args)
-            batched = tuple(a for a, ax in zip(args, axes) if ax == 0)
-
-            def one(xs):
-                it = iter(xs)
-                return fn(*(next(it) if ax == 0 else a for a, ax in zip(args, axes)))
-
-            return jax.lax.map(one, batched)
+            axes = in_axes if isinstance(in_axes, tuple) else (in_axes,) * len(args)
+            # lax.map slices the per-seed arguments; shared ones (None here) pass whole.
+            per_seed = [a if ax == 0 else None for a, ax in zip(args, axes)]
+            return jax.lax.map(
+                lambda xs: fn(*(x if ax == 0 else a for x, a, ax in zip(xs, args, axes))),
+                per_seed)
 
         return mapped
 

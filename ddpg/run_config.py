@@ -12,11 +12,11 @@ class RunConfig:
 
     Attributes:
       total_steps: environment steps per seed (one update per step after the warm-up).
-      seeds: one trial per seed; on the mjx backend they are vmapped together.
+      seeds: one trial per seed; on the mjx backend they run together (`ddpg.parallel`).
       eval_every: steps between evaluations of the deterministic policy (also the chunk
         of steps compiled as one scan); a multiple of the episode length.
       eval_episodes: test episodes per evaluation, from the same start states each time.
-      backend: ``mjx`` (the whole run compiled, seeds vmapped) or ``dm_control`` (a host
+      backend: ``mjx`` (the whole run compiled, seeds side by side) or ``dm_control`` (a host
         loop on the reference environment, one seed after another).
     """
 

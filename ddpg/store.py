@@ -78,7 +78,8 @@ class Checkpointer:
         self._last = time.monotonic()
 
     def load(self, template_carry):
-        """(chunks done, carry, history) from the checkpoint of this config, or None."""
+        """(chunks done, carry, history) from the checkpoint of this config, or None.
+        `template_carry` gives the structure and dtypes (arrays or jax.ShapeDtypeStruct)."""
         from ddpg.fast_loop import History
 
         if not self.path.exists():
@@ -101,10 +102,14 @@ class Checkpointer:
             treedef, [jax.numpy.asarray(x, dtype=t.dtype) for x, t in zip(restored, leaves)])
         return n_chunks, carry, history
 
-    def save(self, chunks_done: int, carry, history) -> None:
+    def due(self, chunks_done: int) -> bool:
+        """Whether a save is due after `chunks_done` chunks: the interval has passed, or
+        this is the last chunk. Asked first, so that no carry leaves the devices for
+        nothing."""
         last = chunks_done == self.total_chunks
-        if not last and time.monotonic() - self._last < self.interval_s:
-            return
+        return last or time.monotonic() - self._last >= self.interval_s
+
+    def save(self, chunks_done: int, carry, history) -> None:
         arrays = {f"carry_{i}": np.asarray(x)
                   for i, x in enumerate(jax.tree_util.tree_leaves(jax.device_get(carry)))}
         metric_names = sorted(history.metrics[0]) if history.metrics else []

@@ -228,7 +228,7 @@ def test_initial_batch_norm_policy_acts_like_the_plain_one(mode):
     with_bn = jax.vmap(lambda o: agent_bn.greedy(state_bn, o))(obs)
     without = jax.vmap(lambda o: agent_plain.greedy(state, o))(obs)
     layers = 3 if mode == "ddpg_paper" else 2
-    np.testing.assert_allclose(with_bn, without * 1.0, rtol=layers * eps, atol=1e-6)
+    np.testing.assert_allclose(with_bn, without, rtol=layers * eps, atol=1e-6)
     assert float(jnp.abs(with_bn).max()) < 0.1  # a near-zero initial policy, not a rail
 
 

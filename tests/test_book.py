@@ -48,13 +48,15 @@ def _all(profile, **balanced):
 
 def test_verdicts_follow_the_stated_rules_on_full_results_only():
     shown = _all("full", baseline=9, batch_norm_canonical=0, batch_norm_ddpg_paper=1)
-    rows = {r["claim of the thesis"].split(" ")[1]: r for r in book.reproduction_rows(shown)}
-    verdicts = [r["verdict"] for r in book.reproduction_rows(shown)]
+    rows = book.reproduction_rows(shown)
+    verdicts = [r["verdict"] for r in rows]
     assert verdicts[0] == "reproduced"            # 9 of 10 trials balance
+    assert rows[0]["measured"] == "90% of trials balance"
     # Batch norm: nobody swings up in these hand-built episodes, so the claim fails.
     assert verdicts[1] == "not reproduced"
     assert verdicts[2] == "not reproduced"        # no target networks: as good as the reference
-    assert rows["reference"]["measured"] == "90% of trials balance"
+    shown["no_target_network"] = _shown("no_target_network", "full", 0, -300.0)
+    assert book.reproduction_rows(shown)[2]["verdict"] == "reproduced"  # now clearly worse
     smoke = book.reproduction_rows(_all("smoke"))
     assert all(r["verdict"].startswith("not tested (smoke profile") for r in smoke)
 
