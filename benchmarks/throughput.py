@@ -6,14 +6,16 @@ the fast path with 10 seeds over every core (seed-steps per second; also the old
 all vmapped on one device, for comparison); and, when installed, the peer,
 stable-baselines3's DDPG with the same networks, batch and update ratio on the same
 dm_control task. Prints each figure, its ratio to the peer, the fraction of the FLOP bound
-(a large float32 matmul measured in the same run), peak memory and an estimate of the full
-profile's wall time; records them in benchmarks/results/throughput_<platform>.json.
+(a large float32 matmul measured in the same run), what one update's large matrix products
+take alone at their shapes (a ceiling for one seed), one MJX step with and without the
+early-exit line search, peak memory and an estimate of the full profile's wall time; records them in benchmarks/results/throughput_<platform>.json.
 
     python benchmarks/throughput.py [--steps 3000] [--seeds 10] [--skip-peer]
 """
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import resource
 import sys
@@ -66,6 +68,69 @@ def matmul_gflops(n: int = 2048, repeats: int = 10) -> float:
         y = f(x)
     y.block_until_ready()
     return 2 * n**3 * repeats / (time.perf_counter() - start) / 1e9
+
+
+def update_products(config: DDPGConfig, obs_size: int = 4, action_size: int = 1):
+    """The (m, k, n) of the update's large matrix products (those through the
+    hidden_0 -> hidden_1 layers; the others are 4 or 1 wide), as `update_flops` counts
+    them: forward through actor_target, critic_target, critic, actor and the updated
+    critic; the critic step's weight and input gradients; the actor step's critic input
+    gradient and the actor's weight and input gradients."""
+    b, (a1, a2), (c1, c2) = config.batch_size, config.actor_hidden, config.critic_hidden
+    c_in = c1 + (action_size if config.critic_action_layer == 1 else 0)
+    actor_fwd, critic_fwd = (b, a1, a2), (b, c_in, c2)
+    return [actor_fwd, critic_fwd, critic_fwd, actor_fwd, critic_fwd,
+            (c_in, b, c2), (b, c2, c_in),      # critic step: dW, dx
+            (b, c2, c_in),                     # actor step: the critic's input gradient
+            (a1, b, a2), (b, a2, a1)]          # actor step: dW, dx
+
+
+def products_seconds(shapes, repeats: int = 2000) -> float:
+    """Seconds per update for the products alone, one after another as in an update
+    (each waits on the last), compiled as one scan: what XLA's CPU kernels take at these
+    shapes before any other work of the update."""
+    operands = [(jnp.full((m, k), 1e-3, jnp.float32), jnp.full((k, n), 1e-3, jnp.float32))
+                for m, k, n in shapes]
+
+    def body(carry, _):
+        for a, w in operands:
+            carry = (a + carry) @ w
+            carry = carry[0, 0] * 1e-30  # a scalar that makes the next product wait
+        return carry, None
+
+    f = jax.jit(lambda: jax.lax.scan(body, jnp.float32(0), None, length=repeats)[0])
+    f().block_until_ready()
+    best = math.inf
+    for _ in range(3):
+        start = time.perf_counter()
+        f().block_until_ready()
+        best = min(best, time.perf_counter() - start)
+    return best / repeats
+
+
+def env_step_seconds(fast_linesearch: bool, steps: int = 2000) -> float:
+    """Seconds per MJX step along an exploring trajectory (OU noise at Table 4.1's
+    settings, amplified so that the cart meets the rails and the solver works)."""
+    from ddpg import noise
+
+    env = CartPoleMJX(TASK, fast_linesearch=fast_linesearch)
+
+    def body(carry, _):
+        state, m, key = carry
+        key, k = jax.random.split(key)
+        m = noise.ou_step(m, k, CONFIG.noise_sigma, CONFIG.noise_theta, CONFIG.noise_dt)
+        state, obs, _, _ = env.step(state, jnp.clip(3 * m, -1.0, 1.0))
+        return (state, m, key), obs[0]
+
+    start_carry = (env.reset(jax.random.PRNGKey(0)), jnp.zeros(1), jax.random.PRNGKey(1))
+    f = jax.jit(lambda c: jax.lax.scan(body, c, None, length=steps)[1])
+    f(start_carry).block_until_ready()
+    best = math.inf
+    for _ in range(3):
+        start = time.perf_counter()
+        f(start_carry).block_until_ready()
+        best = min(best, time.perf_counter() - start)
+    return best / steps
 
 
 def fast_path_rate(seeds: int, steps: int, max_devices=None, batching=None) -> tuple[float, str]:
@@ -156,6 +221,8 @@ def main(argv=None) -> int:
             (f"fast_path_{args.seeds}_seeds_vmap_1_device", args.seeds,
              {"max_devices": 1, "batching": "vmap"})]:
         figures[name], layouts[name] = fast_path_rate(seeds, args.steps, **kwargs)
+    products_s = products_seconds(update_products(CONFIG))
+    env_s = {"mjx_linesearch": env_step_seconds(False), "early_exit": env_step_seconds(True)}
     peer = None if args.skip_peer else peer_rate(args.steps)
     if peer is None:
         print("peer: stable-baselines3 not installed (pip install -e '.[bench]'), skipped")
@@ -176,12 +243,20 @@ def main(argv=None) -> int:
         layout = f" [{layouts[name]}]" if name in layouts else ""
         print(f"{name:>36}: {rate:8.0f} steps/s ({100 * rate / bound:.0f}% of the bound{ratio})"
               f"{layout}")
+    print(f"one update's {len(update_products(CONFIG))} large products alone, one after another: "
+          f"{products_s * 1e6:.0f} us -> one seed can do at most {1 / products_s:.0f} steps/s "
+          f"with XLA's kernels at these shapes")
+    print(f"one MJX step: {env_s['mjx_linesearch'] * 1e6:.0f} us with MJX's line search, "
+          f"{env_s['early_exit'] * 1e6:.0f} us with the early exit")
     print(f"full profile: {seed_steps:,} seed-steps -> about {seed_steps / aggregate / 3600:.1f} h "
           f"at the {args.seeds}-seed rate; peak memory {peak_gib:.2f} GiB")
 
     device = manifest.device_description()
     record = {"figures_steps_per_s": figures, "layouts": layouts, "matmul_gflops": gflops,
               "update_mflop": update_flops(CONFIG) / 1e6, "bound_updates_per_s": bound,
+              "update_products_us": products_s * 1e6,
+              "one_seed_ceiling_steps_per_s": 1 / products_s,
+              "env_step_us": {k: v * 1e6 for k, v in env_s.items()},
               "full_profile_seed_steps": seed_steps,
               "full_profile_estimate_h": seed_steps / aggregate / 3600,
               "peak_memory_gib": peak_gib, "steps": args.steps, "seeds": args.seeds,

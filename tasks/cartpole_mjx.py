@@ -5,7 +5,8 @@ training run can be one compiled program. Observations, rewards and start
 distributions are the very functions the dm_control environment uses.
 
 MJX refuses the energy flag that cartpole.xml enables; the dynamics do not use it,
-so it is switched off (``opt.enableflags = 0``).
+so it is switched off (``opt.enableflags = 0``). On the CPU the constraint solver's
+line search stops when it has converged (`tasks.mjx_linesearch`): bit-identical, cheaper.
 """
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ from mujoco import mjx
 
 from tasks import cartpole
 from tasks.config import TaskConfig
+from tasks.mjx_linesearch import mjx_step
 
 
 class EnvState(NamedTuple):
@@ -27,8 +29,12 @@ class EnvState(NamedTuple):
 class CartPoleMJX:
     """reset / step / observe / state of the thesis's cart-pole, in JAX."""
 
-    def __init__(self, config: TaskConfig | None = None):
+    def __init__(self, config: TaskConfig | None = None, fast_linesearch: bool | None = None):
         self.config = config or TaskConfig()
+        # Measured on the CPU only; on an accelerator a data-dependent loop waits on
+        # the device at every iteration, so there MJX's own loop stays until measured.
+        self._fast_linesearch = (jax.default_backend() == "cpu" if fast_linesearch is None
+                                 else fast_linesearch)
         model = cartpole.load_model()
         model.opt.enableflags = 0
         self._model = mjx.put_model(model)
@@ -57,7 +63,7 @@ class CartPoleMJX:
         """One 10 ms step. Returns (state, observation, reward, done); `done` marks the
         last step of a constant-length episode (a truncation, not a terminal state)."""
         action = jnp.clip(jnp.asarray(action, jnp.float32).reshape(1), -1.0, 1.0)
-        data = mjx.step(self._model, state.data.replace(ctrl=action))
+        data = mjx_step(self._model, state.data.replace(ctrl=action), self._fast_linesearch)
         next_state = EnvState(data, state.t + 1)
         reward = self._reward(self.state(next_state), action).astype(jnp.float32)
         done = next_state.t >= self.episode_length

@@ -142,3 +142,29 @@ def test_bad_task_config_names_the_field():
         TaskConfig(observation="pixels")
     with pytest.raises(ValueError, match="episode_length: must be an integer >= 1"):
         TaskConfig(episode_length=0)
+
+
+def test_early_exit_linesearch_is_bit_identical_to_mjx():
+    """The while-loop line search (tasks.mjx_linesearch) against MJX's own scan, over
+    hard pushes that pin the cart at the rails and swing the pole, so the slider
+    limit keeps the solver busy."""
+    from tasks import mjx_linesearch
+
+    assert mjx_linesearch.available()
+    rng = np.random.default_rng(7)
+    actions = jnp.asarray(np.sign(np.sin(np.arange(600) / 40.0))[:, None]
+                          * rng.uniform(0.5, 1.0, (600, 1)), jnp.float32)
+    trajectories = []
+    for fast in (False, True):
+        env = CartPoleMJX(TaskConfig(), fast_linesearch=fast)
+
+        def body(s, a, env=env):
+            s, obs, r, _ = env.step(s, a)
+            return s, (obs, r)
+
+        trajectories.append(jax.jit(lambda s, a: jax.lax.scan(body, s, a)[1])(
+            env.reset(jax.random.PRNGKey(3)), actions))
+    (obs_scan, r_scan), (obs_while, r_while) = trajectories
+    assert np.max(np.abs(np.asarray(obs_scan)[:, 0])) > 1.5  # the cart reached a rail
+    np.testing.assert_array_equal(np.asarray(obs_while), np.asarray(obs_scan))
+    np.testing.assert_array_equal(np.asarray(r_while), np.asarray(r_scan))
