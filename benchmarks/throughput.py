@@ -1,14 +1,15 @@
 """Training throughput after the warm-up: environment step + one update per step.
 
 Table 4.1's DDPG on the thesis's task (handcrafted swing-up, 4-d state), measured in one
-run for: the host loop on dm_control; the fast path (MJX, one compiled scan) with one seed;
-the fast path with 10 seeds over every core (seed-steps per second; also the old layout,
-all vmapped on one device, for comparison); and, when installed, the peer,
-stable-baselines3's DDPG with the same networks, batch and update ratio on the same
-dm_control task. Prints each figure, its ratio to the peer, the fraction of the FLOP bound
-(a large float32 matmul measured in the same run), what one update's large matrix products
-take alone at their shapes (a ceiling for one seed), one MJX step with and without the
-early-exit line search, peak memory and an estimate of the full profile's wall time; records them in benchmarks/results/throughput_<platform>.json.
+run for: the host loop on dm_control; the fast path (MJX, one compiled scan) with one
+seed; the fast path with 10 seeds over every core (seed-steps per second; also, for
+comparison, vmapped within each device, and the old layout, all vmapped on one device);
+and, when installed, the peer, stable-baselines3's DDPG with the same networks, batch and
+update ratio on the same dm_control task. Prints each figure, its ratio to the peer, the
+fraction of the FLOP bound (a large float32 matmul measured in the same run), what one
+update's large matrix products take alone at their shapes (a ceiling for one seed), one
+MJX step with and without the early-exit line search, peak memory and an estimate of the
+full profile's wall time; records them in benchmarks/results/throughput_<platform>.json.
 
     python benchmarks/throughput.py [--steps 3000] [--seeds 10] [--skip-peer]
 """
@@ -17,7 +18,6 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import resource
 import sys
 import time
 from pathlib import Path
@@ -108,29 +108,36 @@ def products_seconds(shapes, repeats: int = 2000) -> float:
     return best / repeats
 
 
-def env_step_seconds(fast_linesearch: bool, steps: int = 2000) -> float:
+def env_step_seconds(steps: int = 2000, rounds: int = 7) -> dict[str, float]:
     """Seconds per MJX step along an exploring trajectory (OU noise at Table 4.1's
-    settings, amplified so that the cart meets the rails and the solver works)."""
+    settings, amplified so that the cart meets the rails and the solver works), with
+    MJX's own line search and with the early exit. The two alternate, round after round,
+    and each keeps its best round: this machine's speed drifts by tens of percent within
+    a minute, and alternating keeps the drift out of the comparison."""
     from ddpg import noise
 
-    env = CartPoleMJX(TASK, fast_linesearch=fast_linesearch)
+    programs = {}
+    for name, fast in (("mjx_linesearch", False), ("early_exit", True)):
+        env = CartPoleMJX(TASK, fast_linesearch=fast)
 
-    def body(carry, _):
-        state, m, key = carry
-        key, k = jax.random.split(key)
-        m = noise.ou_step(m, k, CONFIG.noise_sigma, CONFIG.noise_theta, CONFIG.noise_dt)
-        state, obs, _, _ = env.step(state, jnp.clip(3 * m, -1.0, 1.0))
-        return (state, m, key), obs[0]
+        def body(carry, _, env=env):
+            state, m, key = carry
+            key, k = jax.random.split(key)
+            m = noise.ou_step(m, k, CONFIG.noise_sigma, CONFIG.noise_theta, CONFIG.noise_dt)
+            state, obs, _, _ = env.step(state, jnp.clip(3 * m, -1.0, 1.0))
+            return (state, m, key), obs[0]
 
-    start_carry = (env.reset(jax.random.PRNGKey(0)), jnp.zeros(1), jax.random.PRNGKey(1))
-    f = jax.jit(lambda c: jax.lax.scan(body, c, None, length=steps)[1])
-    f(start_carry).block_until_ready()
-    best = math.inf
-    for _ in range(3):
-        start = time.perf_counter()
+        start_carry = (env.reset(jax.random.PRNGKey(0)), jnp.zeros(1), jax.random.PRNGKey(1))
+        f = jax.jit(lambda c, body=body: jax.lax.scan(body, c, None, length=steps)[1])
         f(start_carry).block_until_ready()
-        best = min(best, time.perf_counter() - start)
-    return best / steps
+        programs[name] = (f, start_carry)
+    best = {name: math.inf for name in programs}
+    for _ in range(rounds):
+        for name, (f, start_carry) in programs.items():
+            start = time.perf_counter()
+            f(start_carry).block_until_ready()
+            best[name] = min(best[name], (time.perf_counter() - start) / steps)
+    return best
 
 
 def fast_path_rate(seeds: int, steps: int, max_devices=None, batching=None) -> tuple[float, str]:
@@ -217,12 +224,15 @@ def main(argv=None) -> int:
     for name, seeds, kwargs in [
             ("fast_path_1_seed", 1, {}),
             (f"fast_path_{args.seeds}_seeds", args.seeds, {}),
-            # The layout before the seeds were spread over the cores, for comparison.
+            # The other layouts, for comparison: vmapped within each device (what an
+            # accelerator gets), and all vmapped on one device (the layout before the
+            # seeds were spread over the cores).
+            (f"fast_path_{args.seeds}_seeds_vmap_per_device", args.seeds, {"batching": "vmap"}),
             (f"fast_path_{args.seeds}_seeds_vmap_1_device", args.seeds,
              {"max_devices": 1, "batching": "vmap"})]:
         figures[name], layouts[name] = fast_path_rate(seeds, args.steps, **kwargs)
     products_s = products_seconds(update_products(CONFIG))
-    env_s = {"mjx_linesearch": env_step_seconds(False), "early_exit": env_step_seconds(True)}
+    env_s = env_step_seconds()
     peer = None if args.skip_peer else peer_rate(args.steps)
     if peer is None:
         print("peer: stable-baselines3 not installed (pip install -e '.[bench]'), skipped")
@@ -233,7 +243,7 @@ def main(argv=None) -> int:
     full = [registry.resolve(n, "full") for n in registry.names]
     seed_steps = sum(e.run.total_steps * len(e.run.seeds) for e in full)
     aggregate = figures[f"fast_path_{args.seeds}_seeds"]
-    peak_gib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
+    peak_gib = manifest.peak_memory_gib()
 
     print(f"device: {manifest.device_description()}")
     print(f"matmul: {gflops:.0f} GFLOP/s; one update {update_flops(CONFIG) / 1e6:.0f} MFLOP "

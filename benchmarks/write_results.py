@@ -57,14 +57,26 @@ def throughput_section(record: dict) -> str:
               f"{record['bound_updates_per_s']:.0f} updates/s. Full profile: "
               f"{record['full_profile_seed_steps']:,} seed-steps, about "
               f"{record['full_profile_estimate_h']:.1f} h at the {record['seeds']}-seed rate. "
-              f"Peak memory {record['peak_memory_gib']:.2f} GiB.", "",
-              "Reading the figures: one seed is one chain of dependent small matrix products "
-              "(batch 32 through 400 and 300 units), each update waiting on the last; at that "
-              "size XLA's CPU matmul reaches a small fraction of the large-matrix rate, and a "
-              "second core has nothing to take until there is a second seed. Several seeds are "
-              "spread over the cores (one JAX device per core, `ddpg.parallel`), which is what "
-              "the multi-seed rows measure; the vmap row is the layout before that change, "
-              "measured in the same run.", "",
+              f"Peak memory {record['peak_memory_gib']:.2f} GiB.", ""]
+    if "update_products_us" in record:
+        env = record["env_step_us"]
+        lines += [f"Limits measured in the same run: one update's ten large matrix products "
+                  f"(batch 32 through the 400- and 300-unit layers), one after another as in "
+                  f"an update and nothing else, take {record['update_products_us']:.0f} us with "
+                  f"XLA's CPU kernels at these shapes, so one seed can do at most "
+                  f"{record['one_seed_ceiling_steps_per_s']:.0f} steps/s whatever else is "
+                  f"made free. One MJX step along an exploring trajectory takes "
+                  f"{env['mjx_linesearch']:.0f} us with MJX's own line search and "
+                  f"{env['early_exit']:.0f} us with the early exit "
+                  f"(`tasks/mjx_linesearch.py`, bit-identical).", ""]
+    lines += ["Reading the figures: one seed is one chain of dependent small matrix products, "
+              "each update waiting on the last; at that size XLA's CPU matmul reaches a small "
+              "fraction of the large-matrix rate, and a second core has little to take until "
+              "there is a second seed. Several seeds are spread over the cores (one JAX device "
+              "per core, `ddpg.parallel`), each device running its seeds one after another, "
+              "which is what the fast_path_N_seeds row measures; the vmap rows are the "
+              "alternatives, measured in the same run: vmapped within each device (what an "
+              "accelerator gets), and all vmapped on one device (the layout before).", "",
               f"Device: {device['platform']} ({device['cpu']}, {device['cpu_count']} cores); "
               f"finished {record['finished']}; commit {record['git_commit']}; "
               f"command `{record['command']}`.", ""]

@@ -144,7 +144,8 @@ def train_command(args) -> int:
               "task": task.to_dict(), "run": run.to_dict()}
     info = {"command": "python -m ddpg " + " ".join(sys.argv[1:]), "git_commit": manifest.git_commit(),
             "packages": manifest.package_versions(), "device": manifest.device_description(),
-            "started": started, "finished": manifest.now(), "wall_time_s": round(wall, 2)}
+            "started": started, "finished": manifest.now(), "wall_time_s": round(wall, 2),
+            "peak_memory_gib": manifest.peak_memory_gib()}
     folder = outputs.write_run(args.out, config, result, info)
     mean_final = result.test_returns[:, -1].mean()
     print(f"wrote {folder}: final test return {mean_final:.1f} (mean over seeds), {wall:.0f} s")

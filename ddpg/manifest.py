@@ -55,5 +55,14 @@ def device_description() -> dict[str, str]:
             "cpu_count": str(os.cpu_count())}
 
 
+def peak_memory_gib() -> float:
+    """This process's peak resident memory so far, GiB (Linux reports KiB, macOS bytes).
+    A process that ran several experiments reports the largest of them, or more."""
+    import resource
+
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return round(peak / (2**30 if sys.platform == "darwin" else 2**20), 3)
+
+
 def now() -> str:
     return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")

@@ -191,6 +191,7 @@ def run_experiment(experiment: Experiment, show_progress: bool = True,
             "packages": manifest_lib.package_versions(),
             "device": manifest_lib.device_description(), "started": started,
             "finished": manifest_lib.now(), "wall_time_s": round(wall, 2),
+            "peak_memory_gib": manifest_lib.peak_memory_gib(),
             "resumed_from_step": status["resumed_from"]}
     folder = outputs.write_run(result_folder(experiment.profile, experiment.name),
                                experiment.config_dict(), result, info)

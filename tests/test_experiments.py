@@ -178,6 +178,10 @@ def test_killed_run_is_never_done_and_resumes_bit_identical(tiny, tmp_path, monk
 
     resumed = store.run_experiment(tiny.resolve("tiny", "smoke"), show_progress=False)
     assert resumed.manifest["resumed_from_step"] >= 300
+    # The manifest says what the run took: time, and this process's peak memory
+    # (more than the interpreter with JAX and MuJoCo loaded, less than the machine).
+    assert resumed.manifest["wall_time_s"] > 0
+    assert 0.2 < resumed.manifest["peak_memory_gib"] < 64
     assert jobs.run_status("smoke", "tiny", tiny)["state"] == "done"
 
     monkeypatch.setenv("DDPG_RESULTS", str(tmp_path / "reference"))
