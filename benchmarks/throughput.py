@@ -11,7 +11,7 @@ update's large matrix products take alone at their shapes (a ceiling for one see
 MJX step with and without the early-exit line search, peak memory and an estimate of the
 full profile's wall time; records them in benchmarks/results/throughput_<platform>.json.
 
-    python benchmarks/throughput.py [--steps 3000] [--seeds 10] [--skip-peer]
+    python benchmarks/throughput.py [--steps 2000] [--seeds 10] [--skip-peer]
 """
 from __future__ import annotations
 
@@ -140,8 +140,11 @@ def env_step_seconds(steps: int = 2000, rounds: int = 7) -> dict[str, float]:
     return best
 
 
-def fast_path_rate(seeds: int, steps: int, max_devices=None, batching=None) -> tuple[float, str]:
-    """Seed-steps per second of the compiled chunk, compile excluded, and the layout."""
+def fast_path_rate(seeds: int, steps: int, max_devices=None, batching=None,
+                   rounds: int = 3) -> tuple[float, list[float], str]:
+    """Seed-steps per second of the compiled chunk, compile excluded: the best of
+    `rounds` consecutive chunks of `steps` (every one after the first batch is stored),
+    all rounds, and the layout."""
     env = CartPoleMJX(TASK)
     agent = make_ddpg(CONFIG, env.observation_size)
     run = RunConfig(total_steps=steps, seeds=tuple(range(seeds)), eval_every=steps)
@@ -151,11 +154,14 @@ def fast_path_rate(seeds: int, steps: int, max_devices=None, batching=None) -> t
     carry = init(keys[:, :, 0], keys[:, :, 1])
     carry, out = chunk(carry, jnp.int32(0))  # compiles; fills past the first batch
     jax.block_until_ready(out)
-    start = time.perf_counter()
-    carry, out = chunk(carry, jnp.int32(steps))
-    jax.block_until_ready(out)
-    rate = seeds * steps / (time.perf_counter() - start)
-    return rate, f"{len(layout.devices)} device(s) x {layout.per_device} seed(s), {layout.batching}"
+    rates = []
+    for i in range(1, rounds + 1):
+        start = time.perf_counter()
+        carry, out = chunk(carry, jnp.int32(i * steps))
+        jax.block_until_ready(out)
+        rates.append(seeds * steps / (time.perf_counter() - start))
+    layout_text = f"{len(layout.devices)} device(s) x {layout.per_device} seed(s), {layout.batching}"
+    return max(rates), rates, layout_text
 
 
 def host_loop_rate(steps: int) -> float:
@@ -212,7 +218,7 @@ def peer_rate(steps: int) -> float | None:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--steps", type=int, default=3000)
+    parser.add_argument("--steps", type=int, default=2000, help="timed steps per round")
     parser.add_argument("--seeds", type=int, default=10)
     parser.add_argument("--skip-peer", action="store_true")
     args = parser.parse_args(argv)
@@ -220,7 +226,7 @@ def main(argv=None) -> int:
 
     gflops = matmul_gflops()
     bound = gflops * 1e9 / update_flops(CONFIG)  # updates per second at the matmul rate
-    figures, layouts = {"host_loop_dm_control": host_loop_rate(args.steps)}, {}
+    figures, layouts, rounds = {"host_loop_dm_control": host_loop_rate(args.steps)}, {}, {}
     for name, seeds, kwargs in [
             ("fast_path_1_seed", 1, {}),
             (f"fast_path_{args.seeds}_seeds", args.seeds, {}),
@@ -230,7 +236,7 @@ def main(argv=None) -> int:
             (f"fast_path_{args.seeds}_seeds_vmap_per_device", args.seeds, {"batching": "vmap"}),
             (f"fast_path_{args.seeds}_seeds_vmap_1_device", args.seeds,
              {"max_devices": 1, "batching": "vmap"})]:
-        figures[name], layouts[name] = fast_path_rate(seeds, args.steps, **kwargs)
+        figures[name], rounds[name], layouts[name] = fast_path_rate(seeds, args.steps, **kwargs)
     products_s = products_seconds(update_products(CONFIG))
     env_s = env_step_seconds()
     peer = None if args.skip_peer else peer_rate(args.steps)
@@ -251,8 +257,10 @@ def main(argv=None) -> int:
     for name, rate in figures.items():
         ratio = f", {rate / peer:.1f}x the peer" if peer else ""
         layout = f" [{layouts[name]}]" if name in layouts else ""
-        print(f"{name:>36}: {rate:8.0f} steps/s ({100 * rate / bound:.0f}% of the bound{ratio})"
-              f"{layout}")
+        spread = (f", rounds {min(rounds[name]):.0f}-{max(rounds[name]):.0f}"
+                  if name in rounds else "")
+        print(f"{name:>36}: {rate:8.0f} steps/s ({100 * rate / bound:.0f}% of the bound{ratio}"
+              f"{spread}){layout}")
     print(f"one update's {len(update_products(CONFIG))} large products alone, one after another: "
           f"{products_s * 1e6:.0f} us -> one seed can do at most {1 / products_s:.0f} steps/s "
           f"with XLA's kernels at these shapes")
@@ -262,7 +270,8 @@ def main(argv=None) -> int:
           f"at the {args.seeds}-seed rate; peak memory {peak_gib:.2f} GiB")
 
     device = manifest.device_description()
-    record = {"figures_steps_per_s": figures, "layouts": layouts, "matmul_gflops": gflops,
+    record = {"figures_steps_per_s": figures, "fast_path_rounds_steps_per_s": rounds,
+              "layouts": layouts, "matmul_gflops": gflops,
               "update_mflop": update_flops(CONFIG) / 1e6, "bound_updates_per_s": bound,
               "update_products_us": products_s * 1e6,
               "one_seed_ceiling_steps_per_s": 1 / products_s,

@@ -44,13 +44,18 @@ def throughput_section(record: dict) -> str:
     peer = record["figures_steps_per_s"].get("peer_stable_baselines3")
     lines = [f"## Training throughput after the warm-up ({device['platform']})", "",
              "Table 4.1's DDPG on the thesis's task, one update per environment step "
-             f"(`benchmarks/throughput.py`, {record['steps']} timed steps).", "",
-             "| path | steps/s | of the FLOP bound | vs the peer | seeds laid out as |",
-             "|---|---|---|---|---|"]
+             f"(`benchmarks/throughput.py`, {record['steps']} timed steps; each fast-path row "
+             "is the best of consecutive rounds of that many steps, and the rounds column "
+             "their range, since this machine's speed drifts from minute to minute).", "",
+             "| path | steps/s | rounds | of the FLOP bound | vs the peer | seeds laid out as |",
+             "|---|---|---|---|---|---|"]
     layouts = record.get("layouts", {})
+    rounds = record.get("fast_path_rounds_steps_per_s", {})
     for name, rate in record["figures_steps_per_s"].items():
         vs = f"{rate / peer:.1f}x" if peer else "peer not run"
-        lines.append(f"| {name} | {rate:.0f} | {100 * rate / record['bound_updates_per_s']:.0f}% "
+        spread = f"{min(rounds[name]):.0f}-{max(rounds[name]):.0f}" if name in rounds else "one"
+        lines.append(f"| {name} | {rate:.0f} | {spread} "
+                     f"| {100 * rate / record['bound_updates_per_s']:.0f}% "
                      f"| {vs} | {layouts.get(name, '')} |")
     lines += ["", f"FLOP bound: a {record['matmul_gflops']:.0f} GFLOP/s float32 matmul over "
               f"{record['update_mflop']:.0f} MFLOP per update = "
