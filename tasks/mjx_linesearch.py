@@ -2,10 +2,11 @@
 
 MJX runs the line search of its Newton solver as a `lax.scan` of `ls_iterations` (50
 here) steps, each a `lax.cond` that turns into a no-op once the search has converged,
-so that the loop can be differentiated in reverse mode. The cart-pole's slider limit
-makes the solver run at every one of RK4's four stages, and a search converges in about
-two iterations: the other ~48 no-op steps per search are thousands of tiny kernels per
-environment step, which on the CPU cost more than the physics.
+so that the loop can be differentiated in reverse mode. The solver runs at every one of
+RK4's four stages (the cart-pole's slider limit is a constraint), and a search here
+converges in about two iterations: the other ~48 no-op steps per search add up to
+thousands of tiny kernels per environment step, a large share of a step on the CPU
+(`benchmarks/throughput.py` measures a step with either loop).
 
 `early_exit` is the same loop as a `lax.while_loop`: the same body applied the same
 number of times, in the same order, so the physics is bit-identical (tested in
@@ -50,6 +51,8 @@ def available() -> bool:
 
 @contextlib.contextmanager
 def _early_exit_linesearch():
+    # Swaps a module global of MJX for the duration of one trace; traces run one at a
+    # time here, so no other trace sees the swap.
     if not available():
         yield
         return
