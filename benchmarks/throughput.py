@@ -59,15 +59,23 @@ def update_flops(config: DDPGConfig, obs_size: int = 4, action_size: int = 1) ->
     return 2 * config.batch_size * passes
 
 
-def matmul_gflops(n: int = 2048, repeats: int = 10) -> float:
+def best_seconds(f, rounds: int = 3) -> float:
+    """The fastest of `rounds` calls of f (which blocks until its result is ready): this
+    machine's speed drifts from minute to minute, and the best round is the one least
+    slowed by whatever else ran."""
+    best = math.inf
+    for _ in range(rounds):
+        start = time.perf_counter()
+        f()
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
+def matmul_gflops(n: int = 2048, rounds: int = 10) -> float:
     x = jnp.ones((n, n), jnp.float32)
     f = jax.jit(lambda a: a @ a)
     f(x).block_until_ready()
-    start = time.perf_counter()
-    for _ in range(repeats):
-        y = f(x)
-    y.block_until_ready()
-    return 2 * n**3 * repeats / (time.perf_counter() - start) / 1e9
+    return 2 * n**3 / best_seconds(lambda: f(x).block_until_ready(), rounds) / 1e9
 
 
 def update_products(config: DDPGConfig, obs_size: int = 4, action_size: int = 1):
@@ -100,12 +108,7 @@ def products_seconds(shapes, repeats: int = 2000) -> float:
 
     f = jax.jit(lambda: jax.lax.scan(body, jnp.float32(0), None, length=repeats)[0])
     f().block_until_ready()
-    best = math.inf
-    for _ in range(3):
-        start = time.perf_counter()
-        f().block_until_ready()
-        best = min(best, time.perf_counter() - start)
-    return best / repeats
+    return best_seconds(lambda: f().block_until_ready()) / repeats
 
 
 def env_step_seconds(steps: int = 2000, rounds: int = 7) -> dict[str, float]:
@@ -134,17 +137,16 @@ def env_step_seconds(steps: int = 2000, rounds: int = 7) -> dict[str, float]:
     best = {name: math.inf for name in programs}
     for _ in range(rounds):
         for name, (f, start_carry) in programs.items():
-            start = time.perf_counter()
-            f(start_carry).block_until_ready()
-            best[name] = min(best[name], (time.perf_counter() - start) / steps)
+            seconds = best_seconds(lambda: f(start_carry).block_until_ready(), rounds=1)
+            best[name] = min(best[name], seconds / steps)
     return best
 
 
 def fast_path_rate(seeds: int, steps: int, max_devices=None, batching=None,
-                   rounds: int = 3) -> tuple[float, list[float], str]:
-    """Seed-steps per second of the compiled chunk, compile excluded: the best of
-    `rounds` consecutive chunks of `steps` (every one after the first batch is stored),
-    all rounds, and the layout."""
+                   rounds: int = 3) -> tuple[list[float], str]:
+    """Seed-steps per second of the compiled chunk, compile excluded, in each of `rounds`
+    consecutive chunks of `steps` (every one after the first batch is stored), and the
+    layout."""
     env = CartPoleMJX(TASK)
     agent = make_ddpg(CONFIG, env.observation_size)
     run = RunConfig(total_steps=steps, seeds=tuple(range(seeds)), eval_every=steps)
@@ -161,7 +163,7 @@ def fast_path_rate(seeds: int, steps: int, max_devices=None, batching=None,
         jax.block_until_ready(out)
         rates.append(seeds * steps / (time.perf_counter() - start))
     layout_text = f"{len(layout.devices)} device(s) x {layout.per_device} seed(s), {layout.batching}"
-    return max(rates), rates, layout_text
+    return rates, layout_text
 
 
 def host_loop_rate(steps: int) -> float:
@@ -222,6 +224,9 @@ def main(argv=None) -> int:
     parser.add_argument("--seeds", type=int, default=10)
     parser.add_argument("--skip-peer", action="store_true")
     args = parser.parse_args(argv)
+    if args.steps < 1 or args.steps % TASK.episode_length:
+        parser.error(f"--steps: must be a positive multiple of the episode length "
+                     f"({TASK.episode_length}), got {args.steps}")
     started, commit = manifest.now(), manifest.git_commit()
 
     gflops = matmul_gflops()
@@ -236,11 +241,15 @@ def main(argv=None) -> int:
             (f"fast_path_{args.seeds}_seeds_vmap_per_device", args.seeds, {"batching": "vmap"}),
             (f"fast_path_{args.seeds}_seeds_vmap_1_device", args.seeds,
              {"max_devices": 1, "batching": "vmap"})]:
-        figures[name], rounds[name], layouts[name] = fast_path_rate(seeds, args.steps, **kwargs)
-    products_s = products_seconds(update_products(CONFIG))
+        rounds[name], layouts[name] = fast_path_rate(seeds, args.steps, **kwargs)
+        figures[name] = max(rounds[name])
+    products = update_products(CONFIG)
+    products_s = products_seconds(products)
     env_s = env_step_seconds()
     peer = None if args.skip_peer else peer_rate(args.steps)
-    if peer is None:
+    if args.skip_peer:
+        print("peer: skipped (--skip-peer)")
+    elif peer is None:
         print("peer: stable-baselines3 not installed (pip install -e '.[bench]'), skipped")
     else:
         figures["peer_stable_baselines3"] = peer
@@ -261,7 +270,7 @@ def main(argv=None) -> int:
                   if name in rounds else "")
         print(f"{name:>36}: {rate:8.0f} steps/s ({100 * rate / bound:.0f}% of the bound{ratio}"
               f"{spread}){layout}")
-    print(f"one update's {len(update_products(CONFIG))} large products alone, one after another: "
+    print(f"one update's {len(products)} large products alone, one after another: "
           f"{products_s * 1e6:.0f} us -> one seed can do at most {1 / products_s:.0f} steps/s "
           f"with XLA's kernels at these shapes")
     print(f"one MJX step: {env_s['mjx_linesearch'] * 1e6:.0f} us with MJX's line search, "
@@ -273,8 +282,7 @@ def main(argv=None) -> int:
     record = {"figures_steps_per_s": figures, "fast_path_rounds_steps_per_s": rounds,
               "layouts": layouts, "matmul_gflops": gflops,
               "update_mflop": update_flops(CONFIG) / 1e6, "bound_updates_per_s": bound,
-              "update_products_us": products_s * 1e6,
-              "one_seed_ceiling_steps_per_s": 1 / products_s,
+              "update_products": products, "update_products_us": products_s * 1e6,
               "env_step_us": {k: v * 1e6 for k, v in env_s.items()},
               "full_profile_seed_steps": seed_steps,
               "full_profile_estimate_h": seed_steps / aggregate / 3600,

@@ -39,6 +39,16 @@ def crosscheck_section(summary: dict) -> str:
     return "\n".join(lines)
 
 
+def products_text(shapes) -> str:
+    """'one update's 10 large matrix products (32x400 by 400x300 twice, ...)'."""
+    counts = {}
+    for m, k, n in shapes:
+        counts[(m, k, n)] = counts.get((m, k, n), 0) + 1
+    times = {1: "", 2: " twice"}
+    parts = [f"{m}x{k} by {k}x{n}{times.get(c, f' {c} times')}" for (m, k, n), c in counts.items()]
+    return f"one update's {len(shapes)} large matrix products ({', '.join(parts)})"
+
+
 def throughput_section(record: dict) -> str:
     device = record["device"]
     peer = record["figures_steps_per_s"].get("peer_stable_baselines3")
@@ -63,15 +73,13 @@ def throughput_section(record: dict) -> str:
               f"{record['full_profile_seed_steps']:,} seed-steps, about "
               f"{record['full_profile_estimate_h']:.1f} h at the {record['seeds']}-seed rate. "
               f"Peak memory {record['peak_memory_gib']:.2f} GiB.", ""]
-    if "update_products_us" in record:
-        env = record["env_step_us"]
-        lines += [f"Limits measured in the same run: one update's ten large matrix products "
-                  f"(batch 32 through the 400- and 300-unit layers), one after another as in "
-                  f"an update and nothing else, take {record['update_products_us']:.0f} us with "
-                  f"XLA's CPU kernels at these shapes, so one seed can do at most "
-                  f"{record['one_seed_ceiling_steps_per_s']:.0f} steps/s whatever else is "
-                  f"made free. One MJX step along an exploring trajectory takes "
-                  f"{env['mjx_linesearch']:.0f} us with MJX's own line search and "
+    if "update_products" in record:
+        env, us = record["env_step_us"], record["update_products_us"]
+        lines += [f"Limits measured in the same run: {products_text(record['update_products'])}, "
+                  f"one after another as in an update and nothing else, take {us:.0f} us with "
+                  f"XLA's CPU kernels, so one seed can do at most {1e6 / us:.0f} steps/s "
+                  f"whatever else is made free. One MJX step along an exploring trajectory "
+                  f"takes {env['mjx_linesearch']:.0f} us with MJX's own line search and "
                   f"{env['early_exit']:.0f} us with the early exit "
                   f"(`tasks/mjx_linesearch.py`, bit-identical).", ""]
     lines += ["Reading the figures: one seed is one chain of dependent small matrix products, "

@@ -31,8 +31,8 @@ class CartPoleMJX:
 
     def __init__(self, config: TaskConfig | None = None, fast_linesearch: bool | None = None):
         self.config = config or TaskConfig()
-        # Measured on the CPU only; on an accelerator a data-dependent loop waits on
-        # the device at every iteration, so there MJX's own loop stays until measured.
+        # Measured on the CPU only; on an accelerator a loop with a data-dependent end
+        # may cost more than it saves, so there MJX's own loop stays until measured.
         self._fast_linesearch = (jax.default_backend() == "cpu" if fast_linesearch is None
                                  else fast_linesearch)
         model = cartpole.load_model()

@@ -64,8 +64,8 @@ def _early_exit_linesearch():
         setattr(_solver, _NAME, original)
 
 
-def mjx_step(model, data, fast_linesearch: bool = True):
-    """`mjx.step(model, data)`, with the early-exit line search unless told otherwise."""
+def mjx_step(model, data, fast_linesearch: bool):
+    """`mjx.step(model, data)`, with the early-exit line search if `fast_linesearch`."""
     if not fast_linesearch:
         return mjx.step(model, data)
     with _early_exit_linesearch():
