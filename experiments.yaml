@@ -90,6 +90,26 @@ experiments:
     task: {reward: sparse, reward_params: {magnitude: 4.0, threshold: 0.01}}
     budget: 1000000
 
+  reward_shift:
+    figure: "5.1 (reward bias, section 5.1)"
+    title: Handcrafted reward shifted by +0.5, so that hanging still scores about 0
+    algorithm: ddpg
+    # With the time limit terminal (the author's replay memory), a constant added to every
+    # reward changes the targets of the last steps, and so what is learned. +0.5 is the
+    # shift that brings the initial policy's return to about zero (checked by a test).
+    task: {reward: handcrafted, reward_params: {shift: 0.5}}
+    budget: 1000000
+
+  noise_sb3_reading:
+    figure: "Table 4.1 (noise)"
+    title: "Ornstein-Uhlenbeck noise with dt = 0.01 (the stable-baselines3 reading)"
+    algorithm: ddpg
+    # The same variance as the author's noise (0.133 vs 0.144) but ~670 steps of memory
+    # instead of ~6: slow strokes rather than jitter.
+    overrides: {noise_dt: 0.01}
+    task: {reward: handcrafted}
+    budget: 1000000
+
   dqn:
     figure: "DQN beside DDPG"
     title: DQN on five discrete forces, handcrafted reward
@@ -104,10 +124,12 @@ experiments:
     algorithm: ddpg
     # Not a setting of the thesis: the stock configuration of benchmarks/crosscheck_sb3_defaults.py
     # (batch 256, both learning rates 1e-3, tau 0.005, no L2, 100 uniform warm-up steps, the
-    # action at the critic's input, PyTorch's default final-layer scale 1/sqrt(300)).
+    # action at the critic's input, PyTorch's default final-layer scale 1/sqrt(300) =
+    # 0.057735026918962574, OU noise with dt 0.01 and time limits bootstrapped).
     overrides: {batch_size: 256, actor_learning_rate: 0.001, critic_learning_rate: 0.001,
                 critic_weight_decay: 0.0, target_update_rate: 0.005, replay_capacity: 1000000,
                 warmup_steps: 100, warmup_policy: uniform, critic_action_layer: 0,
-                final_layer_init: 0.05773502691896258}
+                actor_final_init: 0.057735026918962574, critic_final_init: 0.057735026918962574,
+                noise_dt: 0.01, time_limit: bootstrap}
     task: {reward: swingup, observation: dm_control}
     budget: 50000

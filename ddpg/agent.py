@@ -27,6 +27,8 @@ class Agent(NamedTuple):
     """learn(state) -> (state, metrics): draw a minibatch and `update` on it."""
     update: Callable[[Any, Any], tuple]
     """update(state, batch) -> (state, metrics): one gradient step and target update."""
+    targets: Callable[[Any, Any], Any]
+    """targets(state, batch) -> y: the TD targets `update` regresses on."""
     example_action: Any
     """An action of the right shape and dtype (to lay out the replay memory)."""
     learning_starts: int

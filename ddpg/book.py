@@ -14,7 +14,6 @@ from typing import NamedTuple
 import numpy as np
 
 from ddpg.experiments import ExperimentResult, load_registry, run_or_load
-from tasks.cartpole import CONTROL_TIMESTEP
 
 PROFILE_ENV = "DDPG_BOOK_PROFILE"
 DEFAULT_PROFILE = "full"
@@ -142,7 +141,7 @@ def trajectories_figure(shown: Shown, trial: int = 0, points: int = 4):
     axes = np.atleast_1d(axes)
     for ax, index in zip(axes, chosen):
         trajectory = result.test_trajectories[trial, index]
-        time = np.arange(len(trajectory)) * CONTROL_TIMESTEP
+        time = np.arange(len(trajectory)) * result.experiment.task.control_timestep
         for k in range(3):
             values = trajectory[:, k].astype(float)
             if k == 2:  # the angle wraps at +-1 (hanging): break the line there

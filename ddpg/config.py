@@ -13,6 +13,7 @@ from typing import Any, Mapping
 BATCH_NORM_MODES = ("off", "canonical", "ddpg_paper")
 NOISE_KINDS = ("ou", "none")
 WARMUP_POLICIES = ("initial", "uniform")
+TIME_LIMIT_MODES = ("terminal", "bootstrap")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -31,7 +32,11 @@ class DDPGConfig:
       noise: ``ou`` (Ornstein-Uhlenbeck exploration noise) or ``none``.
       noise_sigma: OU diffusion sigma.
       noise_theta: OU reversion rate theta.
-      noise_dt: OU time step; 0.01 s (the control step) gives the thesis's variance 0.13.
+      noise_dt: OU time step, in units of one control step. 1 steps the process once per
+        control step, M <- (1 - theta) M + N(0, sigma), as the thesis's author's code did
+        (stationary variance 0.144, lag-one correlation 0.85, about 6 steps' memory); 0.01
+        is the reading of stable-baselines3 and OpenAI baselines (variance 0.133, about
+        670 steps' memory).
       discount: reward discount gamma.
       warmup_steps: environment steps that only fill the replay memory before training.
       warmup_policy: how to act during the warm-up: ``initial`` (the initial policy plus
@@ -40,8 +45,15 @@ class DDPGConfig:
       critic_hidden: hidden layer sizes of the critic.
       critic_action_layer: the hidden layer the action enters: 1 (the second, as the thesis
         and the DDPG paper) or 0 (with the state at the input, as stable-baselines3).
-      final_layer_init: final layers' weights and biases are drawn from U(-x, x) (3e-3 as
-        the DDPG paper; 1/sqrt(fan_in) is PyTorch's default, which stable-baselines3 uses).
+      actor_final_init: the policy's final layer (weights and biases) is drawn from
+        U(-x, x): 3e-3 as the author's code and the DDPG paper; 1/sqrt(fan_in) is PyTorch's
+        default, which stable-baselines3 uses.
+      critic_final_init: the critic's final layer is drawn from U(-x, x): 3e-4 as the
+        author's code (the DDPG paper says 3e-3).
+      time_limit: what the last step of an episode (always a time limit here) means to the
+        TD target: ``terminal`` (y = r, as the author's replay memory stored it; a constant
+        reward shift then changes what is learned) or ``bootstrap`` (y = r + gamma Q', the
+        episode merely cut off, as stable-baselines3 treats time limits).
       batch_norm: ``off``, ``canonical`` (before every hidden non-linearity of both
         networks) or ``ddpg_paper`` (the state input and every actor layer, and the
         critic's layers before the action enters).
@@ -58,20 +70,22 @@ class DDPGConfig:
     noise: str = "ou"
     noise_sigma: float = 0.2
     noise_theta: float = 0.15
-    noise_dt: float = 0.01
+    noise_dt: float = 1.0
     discount: float = 0.99
     warmup_steps: int = 50_000
     warmup_policy: str = "initial"
     actor_hidden: tuple[int, ...] = (400, 300)
     critic_hidden: tuple[int, ...] = (400, 300)
     critic_action_layer: int = 1
-    final_layer_init: float = 3e-3
+    actor_final_init: float = 3e-3
+    critic_final_init: float = 3e-4
     batch_norm: str = "off"
+    time_limit: str = "terminal"
 
     def __post_init__(self):
         _check_types(self)
         _positive(self, "batch_size", "actor_learning_rate", "critic_learning_rate",
-                  "replay_capacity", "noise_dt", "final_layer_init")
+                  "replay_capacity", "noise_dt", "actor_final_init", "critic_final_init")
         _non_negative(self, "actor_weight_decay", "critic_weight_decay", "noise_sigma",
                       "noise_theta", "warmup_steps")
         _in_unit_interval(self, "target_update_rate", open_left=True)
@@ -79,6 +93,7 @@ class DDPGConfig:
         _choice(self, "batch_norm", BATCH_NORM_MODES)
         _choice(self, "noise", NOISE_KINDS)
         _choice(self, "warmup_policy", WARMUP_POLICIES)
+        _choice(self, "time_limit", TIME_LIMIT_MODES)
         _layers(self, "actor_hidden")
         _layers(self, "critic_hidden")
         if not 0 <= self.critic_action_layer < len(self.critic_hidden):
@@ -114,6 +129,7 @@ class DQNConfig:
       epsilon_start: exploration probability at step 0.
       epsilon_end: exploration probability after `epsilon_decay_steps`.
       epsilon_decay_steps: steps of the linear decay of epsilon.
+      time_limit: ``terminal`` or ``bootstrap``, as DDPGConfig's.
     """
 
     batch_size: int = 32
@@ -129,6 +145,7 @@ class DQNConfig:
     epsilon_start: float = 1.0
     epsilon_end: float = 0.1
     epsilon_decay_steps: int = 100_000
+    time_limit: str = "terminal"
 
     def __post_init__(self):
         _check_types(self)
@@ -138,6 +155,7 @@ class DQNConfig:
         _in_unit_interval(self, "discount")
         _in_unit_interval(self, "epsilon_start")
         _in_unit_interval(self, "epsilon_end")
+        _choice(self, "time_limit", TIME_LIMIT_MODES)
         _layers(self, "hidden")
         if self.num_actions < 2:
             raise ValueError(f"num_actions: must be >= 2, got {self.num_actions!r}")

@@ -55,9 +55,9 @@ def soft_update(target: Network, online: Network, rate: float) -> Network:
 
 def make_ddpg(config: DDPGConfig, observation_size: int, action_size: int = 1) -> Agent:
     actor_net = networks.make_actor(config.actor_hidden, action_size, config.batch_norm,
-                                    config.final_layer_init)
+                                    config.actor_final_init)
     critic_net = networks.make_critic(config.critic_hidden, config.batch_norm,
-                                      config.final_layer_init, config.critic_action_layer)
+                                      config.critic_final_init, config.critic_action_layer)
     actor_opt = optax.adam(config.actor_learning_rate)
     critic_opt = optax.adam(config.critic_learning_rate)
     example_obs = jnp.zeros((observation_size,), jnp.float32)
@@ -70,7 +70,7 @@ def make_ddpg(config: DDPGConfig, observation_size: int, action_size: int = 1) -
         actor = Network(a_params, networks.fresh_batch_norm_state(a_state))
         critic = Network(c_params, networks.fresh_batch_norm_state(c_state))
         example = replay.Transition(example_obs, example_action, jnp.zeros((), jnp.float32),
-                                    example_obs)
+                                    example_obs, jnp.zeros((), jnp.bool_))
         return DDPGState(
             # Targets start as copies (theta' <- theta), in buffers of their own.
             actor=actor, critic=critic, actor_target=copy_tree(actor), critic_target=copy_tree(critic),
@@ -105,13 +105,17 @@ def make_ddpg(config: DDPGConfig, observation_size: int, action_size: int = 1) -
     def store(state: DDPGState, transition: replay.Transition):
         return state._replace(replay=replay.add(state.replay, transition), step=state.step + 1)
 
-    def update(state: DDPGState, batch: replay.Transition):
-        # Line 9: targets from the target networks, in inference mode.
+    def targets(state: DDPGState, batch: replay.Transition):
+        """Line 9: y_j from the target networks, in inference mode."""
         next_action, _ = actor_net.apply(state.actor_target.params, state.actor_target.state,
                                          batch.next_obs, False)
         q_t, _ = critic_net.apply(state.critic_target.params, state.critic_target.state,
                                   batch.next_obs, next_action, False)
-        y = losses.td_target(batch.reward, config.discount, q_t)
+        gamma = losses.discounts(config.discount, batch.done, config.time_limit)
+        return losses.td_target(batch.reward, gamma, q_t)
+
+    def update(state: DDPGState, batch: replay.Transition):
+        y = targets(state, batch)
 
         # Line 10: gradient descent on the mean squared TD error (+ L2 weight decay).
         def critic_loss(params):
@@ -154,5 +158,5 @@ def make_ddpg(config: DDPGConfig, observation_size: int, action_size: int = 1) -
 
     return Agent(init=init, explore=explore, greedy=greedy, env_action=lambda a: a,
                  end_episode=end_episode, store=store, learn=learn, update=update,
-                 example_action=example_action,
+                 targets=targets, example_action=example_action,
                  learning_starts=max(config.warmup_steps + 1, config.batch_size))

@@ -51,7 +51,7 @@ def make_dqn(config: DQNConfig, observation_size: int) -> Agent:
         params, state = q_net.init(k_q, example_obs[None], True)
         q = Network(params, state)
         example = replay.Transition(example_obs, example_action, jnp.zeros((), jnp.float32),
-                                    example_obs)
+                                    example_obs, jnp.zeros((), jnp.bool_))
         return DQNState(q=q, q_target=copy_tree(q), opt=opt.init(params),
                         replay=replay.init(config.memory_capacity, example), rng=k_rest,
                         step=jnp.zeros((), jnp.int32))
@@ -72,8 +72,12 @@ def make_dqn(config: DQNConfig, observation_size: int) -> Agent:
     def store(state: DQNState, transition: replay.Transition):
         return state._replace(replay=replay.add(state.replay, transition), step=state.step + 1)
 
+    def targets(state: DQNState, batch: replay.Transition):
+        gamma = losses.discounts(config.discount, batch.done, config.time_limit)
+        return losses.dqn_target(batch.reward, gamma, q_values(state.q_target, batch.next_obs))
+
     def update(state: DQNState, batch: replay.Transition):
-        y = losses.dqn_target(batch.reward, config.discount, q_values(state.q_target, batch.next_obs))
+        y = targets(state, batch)
 
         def loss_fn(params):
             q_all, _ = q_net.apply(params, state.q.state, batch.obs, True)
@@ -98,5 +102,5 @@ def make_dqn(config: DQNConfig, observation_size: int) -> Agent:
 
     return Agent(init=init, explore=explore, greedy=greedy, env_action=lambda a: values[a][None],
                  end_episode=lambda s, done: s, store=store, learn=learn, update=update,
-                 example_action=example_action,
+                 targets=targets, example_action=example_action,
                  learning_starts=max(config.warmup_steps + 1, config.batch_size))

@@ -54,8 +54,8 @@ def make_seed_functions(agent: Agent, env: CartPoleMJX, run: RunConfig):
     def act(carry: SeedCarry):
         """Algorithm lines 5-7: act, step the environment, store the transition."""
         action, agent_state = agent.explore(carry.agent, carry.obs)
-        env_state, next_obs, reward, _ = env.step(carry.env, agent.env_action(action))
-        agent_state = agent.store(agent_state, Transition(carry.obs, action, reward, next_obs))
+        env_state, next_obs, reward, done = env.step(carry.env, agent.env_action(action))
+        agent_state = agent.store(agent_state, Transition(carry.obs, action, reward, next_obs, done))
         return SeedCarry(agent_state, env_state, next_obs, carry.rng), reward
 
     def restart(carry: SeedCarry):

@@ -83,7 +83,7 @@ def train_dm_control(agent: Agent, task: TaskConfig, run: RunConfig,
             action, state = explore(state, obs)
             ts = env.step(np.asarray(agent.env_action(action)))
             transition = Transition(obs, action, jnp.float32(ts.reward),
-                                    jnp.asarray(ts.observation))
+                                    jnp.asarray(ts.observation), jnp.bool_(ts.last()))
             if t + 1 >= agent.learning_starts:
                 state, m = store_and_learn(state, transition)
                 chunk_metrics.append(m)

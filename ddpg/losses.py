@@ -17,6 +17,14 @@ def td_target(r_t, discount_t, q_t):
     return jax.lax.stop_gradient(r_t + discount_t * q_t)
 
 
+def discounts(discount: float, done_t, time_limit: str):
+    """gamma_j of each transition's target: 0 where the episode ended and the time limit
+    counts as terminal (y = r, the author's replay memory), else gamma (bootstrap)."""
+    if time_limit == "terminal":
+        return jnp.where(done_t, 0.0, discount).astype(jnp.float32)
+    return jnp.full(jnp.shape(done_t), discount, jnp.float32)
+
+
 def dqn_target(r_t, discount_t, q_t_all):
     """y_j = r_j + gamma max_a Q(s_{j+1}, a | theta'): Algorithm 1 line 9."""
     return td_target(r_t, discount_t, jnp.max(q_t_all, axis=-1))

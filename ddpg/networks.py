@@ -4,8 +4,9 @@ Every network is `hk.without_apply_rng(hk.transform_with_state(...))`, so that b
 normalization's running statistics live in the Haiku state (an empty dict when batch
 norm is off) and ``is_training`` is a Python bool chosen at trace time.
 
-Initialisation follows the DDPG paper: hidden layers U(-1/sqrt(fan_in), 1/sqrt(fan_in)),
-final layers U(-3e-3, 3e-3), so the initial policy and Q-values are near zero.
+Initialisation follows the thesis's author's code: hidden layers U(-1/sqrt(fan_in),
+1/sqrt(fan_in)), final layers small (U(+-3e-3) in the policy, U(+-3e-4) in the critic), so
+the initial policy and Q-values are near zero.
 """
 from __future__ import annotations
 
@@ -55,7 +56,7 @@ def make_actor(hidden=(400, 300), action_size=1, batch_norm="off", final_layer_i
     return hk.without_apply_rng(hk.transform_with_state(actor))
 
 
-def make_critic(hidden=(400, 300), batch_norm="off", final_layer_init=3e-3, action_layer=1):
+def make_critic(hidden=(400, 300), batch_norm="off", final_layer_init=3e-4, action_layer=1):
     """Q(s, a | theta): the action joins the state features at hidden layer `action_layer`
     (1, the second layer, as in the thesis and the DDPG paper; 0 is the input, as in
     stable-baselines3 and TD3).

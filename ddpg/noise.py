@@ -1,12 +1,17 @@
-"""Ornstein-Uhlenbeck exploration noise, in the continuous-time form of the DDPG paper.
+"""Ornstein-Uhlenbeck exploration noise: dM = -theta M dt + sigma dW, one step per action.
 
-dM = -theta M dt + sigma dW, stepped exactly as the Euler-Maruyama update
-M <- (1 - theta dt) M + sigma sqrt(dt) N(0, 1). Its stationary variance is
-sigma^2 dt / (1 - (1 - theta dt)^2); with the thesis's sigma 0.2 and theta 0.15 and
-dt = 0.01 s (the cart-pole's control step) that is 0.1334, the "overall noise
-variance 0.13" of its Table 4.1, and the correlation time is 1 / (theta dt), about 670
-steps: slow, smooth pushes. Read literally, the thesis's M <- theta M + N(0, sigma)
-would have variance 0.041 instead.
+Stepped as the Euler-Maruyama update M <- (1 - theta dt) M + sigma sqrt(dt) N(0, 1), with
+dt in units of one control step. Its stationary variance is
+sigma^2 dt / (1 - (1 - theta dt)^2) and its lag-one autocorrelation 1 - theta dt.
+
+- dt = 1 is the thesis's author's code (ddpg.py at commit 8071dcf, line 54:
+  M <- M - theta M + N(0, sigma)): with sigma 0.2 and theta 0.15, variance 0.144 and
+  lag-one correlation 0.85, about 6 steps of memory. This is the default.
+- dt = 0.01 is the reading of stable-baselines3 and OpenAI baselines: variance 0.1334
+  and about 1 / (theta dt) = 670 steps of memory (slow, smooth pushes).
+
+The thesis's "overall noise variance 0.13" is the continuous-time sigma^2 / (2 theta);
+its text M <- theta M + N(0, sigma), read literally, would have variance 0.041.
 """
 from __future__ import annotations
 

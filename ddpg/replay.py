@@ -1,5 +1,8 @@
 """A replay memory as a pytree: a ring buffer of transitions, jit- and vmap-friendly.
 
+Each transition records whether it ended its episode, so that an agent can treat the
+time limit as terminal (the thesis's author's code) or bootstrap through it.
+
 Without replay (the thesis's Figure 5.5) the memory holds only the last `batch_size`
 transitions and `latest` returns exactly those, oldest first.
 """
@@ -16,6 +19,8 @@ class Transition(NamedTuple):
     action: jax.Array    # a_t (a vector for DDPG, an index for DQN)
     reward: jax.Array    # r_t
     next_obs: jax.Array  # s_{t+1}
+    done: jax.Array      # s_{t+1} ended the episode (its time limit), bool; the agent's
+                         # `time_limit` setting decides whether the target bootstraps there
 
 
 class Replay(NamedTuple):

@@ -18,9 +18,12 @@ TABLE_4_1_ROWS = [
     ("Replay memory size", "replay_capacity", "older transitions are discarded"),
     ("Exploration noise sigma", "noise_sigma", ""),
     ("Exploration noise reversion rate theta", "noise_theta", ""),
-    ("Exploration noise time step dt", "noise_dt", "not in the thesis; see the text"),
+    ("Exploration noise time step dt", "noise_dt", "not in the thesis: the author's code"),
     ("Reward discount gamma", "discount", ""),
     ("Warm-up time", "warmup_steps", "time steps until training starts"),
+    ("Policy final layer U(+-x)", "actor_final_init", "not in the thesis: the author's code"),
+    ("Critic final layer U(+-x)", "critic_final_init", "not in the thesis: the author's code"),
+    ("Last step of an episode", "time_limit", "not in the thesis: the author's code"),
 ]
 
 

@@ -14,7 +14,7 @@ import mujoco
 import numpy as np
 from dm_control.suite import cartpole as dm_cartpole
 
-CONTROL_TIMESTEP = 0.01  # seconds; one MuJoCo step per control step
+PHYSICS_TIMESTEP = 0.01  # seconds: cartpole.xml's <option timestep>, checked by a test
 
 # dm_control's start distributions (suite/cartpole.py, Balance.initialize_episode).
 SWINGUP_POSITION_STD = 0.01   # slider and hinge (around pi) noise
@@ -31,6 +31,17 @@ def load_model() -> mujoco.MjModel:
     """dm_control's cart-pole model, as a MuJoCo C model."""
     xml, assets = dm_cartpole.get_model_and_assets()
     return mujoco.MjModel.from_xml_string(xml, assets)
+
+
+def physics_steps_per_control(control_timestep) -> int:
+    """Physics steps per control step; the control step must be a whole number of them."""
+    if isinstance(control_timestep, bool) or not isinstance(control_timestep, (int, float)):
+        raise ValueError(f"control_timestep: must be a number of seconds, got {control_timestep!r}")
+    steps = round(control_timestep / PHYSICS_TIMESTEP)
+    if steps < 1 or abs(steps * PHYSICS_TIMESTEP - control_timestep) > 1e-9:
+        raise ValueError(f"control_timestep: must be a positive multiple of the physics step "
+                         f"{PHYSICS_TIMESTEP} s (0.01, 0.02, 0.05, ...), got {control_timestep!r}")
+    return steps
 
 
 def wrap_angle(angle):

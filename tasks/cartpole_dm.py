@@ -91,5 +91,7 @@ def make_environment(config: TaskConfig | None = None, seed: int | None = None):
     config = config or TaskConfig()
     physics = dm_cartpole.Physics.from_xml_string(*dm_cartpole.get_model_and_assets())
     task = ThesisCartPole(config, random=seed)
-    env = control.Environment(physics, task, time_limit=float("inf"))
+    # n_sub_steps: dm_control holds the action for that many physics steps per control step.
+    env = control.Environment(physics, task, time_limit=float("inf"),
+                              n_sub_steps=config.physics_steps)
     return ConstantLengthEnvironment(env, config.episode_length)

@@ -43,6 +43,7 @@ class CartPoleMJX:
         self.observation_size = self.config.observation_size
         self.action_size = 1
         self.episode_length = self.config.episode_length
+        self.physics_steps = self.config.physics_steps
 
     def from_qpos_qvel(self, qpos, qvel) -> EnvState:
         data = self._template.replace(qpos=jnp.asarray(qpos, jnp.float32),
@@ -60,10 +61,18 @@ class CartPoleMJX:
         return cartpole.thesis_state(state.data.qpos, state.data.qvel)
 
     def step(self, state: EnvState, action):
-        """One 10 ms step. Returns (state, observation, reward, done); `done` marks the
-        last step of a constant-length episode (a truncation, not a terminal state)."""
+        """One control step: the action held for `physics_steps` steps of the model.
+        Returns (state, observation, reward, done); `done` marks the last step of a
+        constant-length episode (the time limit; what it means to a learner is the
+        agent's choice)."""
         action = jnp.clip(jnp.asarray(action, jnp.float32).reshape(1), -1.0, 1.0)
-        data = mjx_step(self._model, state.data.replace(ctrl=action), self._fast_linesearch)
+        data = state.data.replace(ctrl=action)
+        if self.physics_steps == 1:
+            data = mjx_step(self._model, data, self._fast_linesearch)
+        else:  # a loop, not an unrolled copy per physics step: one body to compile
+            data = jax.lax.fori_loop(
+                0, self.physics_steps,
+                lambda _, d: mjx_step(self._model, d, self._fast_linesearch), data)
         next_state = EnvState(data, state.t + 1)
         reward = self._reward(self.state(next_state), action).astype(jnp.float32)
         done = next_state.t >= self.episode_length

@@ -4,6 +4,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Mapping
 
+from tasks import cartpole
 from tasks.rewards import make_reward
 
 STARTS = ("swingup", "balance")
@@ -22,7 +23,11 @@ class TaskConfig:
         (pole near upright, dm_control's balance start: the easy task).
       observation: ``state`` (the thesis's 4-d state: s0, s1 wrapped to [-pi, pi) with 0
         upright, s2, s3) or ``dm_control`` (its 5-d cart position, cos, sin, velocities).
-      episode_length: steps per episode, every episode (10 ms each; 1000 = 10 s).
+      episode_length: control steps per episode, every episode (1000 of 0.01 s = 10 s).
+      control_timestep: seconds per control step (dm_control's ``control_timestep``): the
+        action is held for ``control_timestep / 0.01`` physics steps of the model, and the
+        reward is given once per control step. 0.01 s is dm_control's cart-pole; the thesis's
+        author ran his own tasks at 0.05 s.
     """
 
     reward: str = "handcrafted"
@@ -30,6 +35,7 @@ class TaskConfig:
     start: str = "swingup"
     observation: str = "state"
     episode_length: int = 1000
+    control_timestep: float = cartpole.PHYSICS_TIMESTEP
 
     def __post_init__(self):
         make_reward(self.reward, self.reward_params)  # validates name and parameters
@@ -41,6 +47,12 @@ class TaskConfig:
         if (isinstance(self.episode_length, bool) or not isinstance(self.episode_length, int)
                 or self.episode_length < 1):
             raise ValueError(f"episode_length: must be an integer >= 1, got {self.episode_length!r}")
+        cartpole.physics_steps_per_control(self.control_timestep)  # validates it
+
+    @property
+    def physics_steps(self) -> int:
+        """Physics steps of the model per control step."""
+        return cartpole.physics_steps_per_control(self.control_timestep)
 
     @property
     def observation_size(self) -> int:

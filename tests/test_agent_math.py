@@ -14,13 +14,14 @@ SMALL = dict(actor_hidden=(8, 6), critic_hidden=(8, 6), batch_size=4, replay_cap
              warmup_steps=0)
 
 
-def _batch(n, obs_size=4, seed=0):
+def _batch(n, obs_size=4, seed=0, done=None):
     rng = np.random.default_rng(seed)
     return replay.Transition(
         obs=jnp.asarray(rng.normal(size=(n, obs_size)), jnp.float32),
         action=jnp.asarray(rng.uniform(-1, 1, (n, 1)), jnp.float32),
         reward=jnp.asarray(rng.normal(size=(n,)), jnp.float32),
-        next_obs=jnp.asarray(rng.normal(size=(n, obs_size)), jnp.float32))
+        next_obs=jnp.asarray(rng.normal(size=(n, obs_size)), jnp.float32),
+        done=jnp.zeros(n, bool) if done is None else jnp.asarray(done, bool))
 
 
 @pytest.mark.parametrize("jit", [False, True])
@@ -109,13 +110,15 @@ def test_actor_step_follows_the_critics_action_gradient():
 
 
 def test_replay_ring_buffer_and_uniform_sampling():
-    example = replay.Transition(jnp.zeros(2), jnp.zeros(1), jnp.zeros(()), jnp.zeros(2))
+    example = replay.Transition(jnp.zeros(2), jnp.zeros(1), jnp.zeros(()), jnp.zeros(2),
+                                jnp.zeros((), bool))
     buf = replay.init(5, example)
     for i in range(7):
         buf = replay.add(buf, replay.Transition(jnp.full(2, i), jnp.full(1, i), jnp.float32(i),
-                                                jnp.full(2, i + 1)))
+                                                jnp.full(2, i + 1), jnp.bool_(i % 3 == 2)))
     assert int(buf.size) == 5 and int(buf.position) == 2
     np.testing.assert_array_equal(buf.data.reward, [5, 6, 2, 3, 4])  # 0 and 1 overwritten
+    np.testing.assert_array_equal(buf.data.done, [True, False, True, False, False])
     np.testing.assert_array_equal(replay.latest(buf, 3).reward, [4, 5, 6])
     sample = replay.sample(buf, jax.random.PRNGKey(0), 10_000)
     counts = np.bincount(np.asarray(sample.reward, int), minlength=7)
@@ -123,7 +126,7 @@ def test_replay_ring_buffer_and_uniform_sampling():
     assert counts[2:].min() > 1800  # uniform over the 5 stored: 2000 each
     # Partially filled: only stored transitions are drawn.
     part = replay.add(replay.init(5, example), replay.Transition(
-        jnp.ones(2), jnp.ones(1), jnp.float32(9), jnp.ones(2)))
+        jnp.ones(2), jnp.ones(1), jnp.float32(9), jnp.ones(2), jnp.bool_(False)))
     assert set(np.asarray(replay.sample(part, jax.random.PRNGKey(1), 100).reward)) == {9.0}
 
 
@@ -140,7 +143,39 @@ def test_no_replay_trains_on_exactly_the_last_batch():
         np.testing.assert_array_equal(a, b)
 
 
-def test_ou_noise_has_the_stationary_variance_of_table_4_1():
+def _ou_path(sigma, theta, dt, chains, steps):
+    """`steps` values of `chains` independent OU processes started stationary."""
+    var = noise.ou_stationary_variance(sigma, theta, dt)
+    start = jnp.sqrt(var) * jax.random.normal(jax.random.PRNGKey(0), (chains,))
+
+    def body(m, key):
+        m = noise.ou_step(m, key, sigma, theta, dt)
+        return m, m
+
+    return np.asarray(jax.lax.scan(body, start, jax.random.split(jax.random.PRNGKey(1), steps))[1])
+
+
+def test_default_noise_is_the_authors_once_per_control_step():
+    """The author's M <- M - theta M + N(0, sigma): variance sigma^2 / (2 theta - theta^2)
+    = 0.144 and lag-one autocorrelation 1 - theta = 0.85, at the config's defaults."""
+    c = DDPGConfig()
+    var = noise.ou_stationary_variance(c.noise_sigma, c.noise_theta, c.noise_dt)
+    assert var == pytest.approx(0.2**2 / (2 * 0.15 - 0.15**2), rel=1e-12)
+    assert var == pytest.approx(0.144, abs=5e-4)
+    path = _ou_path(c.noise_sigma, c.noise_theta, c.noise_dt, chains=64, steps=5_000)
+    # ~64 x 5000 / 12 independent samples (correlation time ~6 steps): ~1% error.
+    assert float(np.var(path)) == pytest.approx(0.144, rel=0.03)
+    lag_one = np.corrcoef(path[:-1].ravel(), path[1:].ravel())[0, 1]
+    assert lag_one == pytest.approx(0.85, abs=0.01)
+    # The same process written as the author's recursion, with the same draws.
+    m, key = jnp.zeros(1), jax.random.PRNGKey(3)
+    ours = noise.ou_step(m + 0.5, key, c.noise_sigma, c.noise_theta, c.noise_dt)
+    authors = (m + 0.5) - c.noise_theta * (m + 0.5) + c.noise_sigma * jax.random.normal(key, (1,))
+    np.testing.assert_allclose(ours, authors, rtol=1e-6)
+
+
+def test_ou_noise_at_dt_001_has_the_continuous_time_variance():
+    """The stable-baselines3 reading (dt = 0.01): variance 0.133, memory ~670 steps."""
     sigma, theta, dt = 0.2, 0.15, 0.01
     var = noise.ou_stationary_variance(sigma, theta, dt)
     assert var == pytest.approx(0.1334, abs=5e-4)  # "the overall noise variance is 0.13"
@@ -157,6 +192,45 @@ def test_ou_noise_has_the_stationary_variance_of_table_4_1():
     lag = 667
     corr = np.corrcoef(np.asarray(path[:-lag]).ravel(), np.asarray(path[lag:]).ravel())[0, 1]
     assert corr == pytest.approx(np.exp(-1), abs=0.08)
+
+
+def test_final_layers_are_drawn_within_their_bounds():
+    """Policy U(+-3e-3), critic U(+-3e-4) by default (the author's code), each its own field."""
+    for config in (DDPGConfig(), DDPGConfig(actor_final_init=0.05, critic_final_init=0.01)):
+        state = make_ddpg(config, 4).init(jax.random.PRNGKey(0))
+        for layer, bound in ((state.actor.params["action"], config.actor_final_init),
+                             (state.critic.params["q"], config.critic_final_init)):
+            values = np.concatenate([np.ravel(layer["w"]), np.ravel(layer["b"])])
+            assert np.max(np.abs(values)) <= bound
+            assert np.max(np.abs(values)) > 0.9 * bound  # drawn over the whole range
+        hidden = np.abs(np.asarray(state.critic.params["hidden_1"]["w"]))
+        assert hidden.max() > 2 * config.critic_final_init  # the bound is the last layer's only
+
+
+@pytest.mark.parametrize("make_agent, config_class", [(lambda c: make_ddpg(c, 4), DDPGConfig),
+                                                      (lambda c: make_dqn(c, 4), DQNConfig)])
+def test_td_target_is_the_reward_on_an_episodes_last_step_when_terminal(make_agent, config_class):
+    small = (dict(SMALL) if config_class is DDPGConfig else
+             dict(hidden=(8, 6), batch_size=4, replay_capacity=64, warmup_steps=0))
+    done = [True, False, True, False]
+    batch = _batch(4, seed=9, done=done)
+    if config_class is DQNConfig:  # DQN stores action indices
+        batch = batch._replace(action=jnp.array([0, 1, 2, 3], jnp.int32))
+    terminal_agent = make_agent(config_class(**small, time_limit="terminal"))
+    bootstrap_agent = make_agent(config_class(**small, time_limit="bootstrap"))
+    state = terminal_agent.init(jax.random.PRNGKey(0))
+    y_terminal = np.asarray(jax.jit(terminal_agent.targets)(state, batch))
+    y_bootstrap = np.asarray(jax.jit(bootstrap_agent.targets)(state, batch))
+    reward = np.asarray(batch.reward)
+    # On the last step the author's target is y = r; with bootstrapping it is r + gamma Q'.
+    np.testing.assert_array_equal(y_terminal[[0, 2]], reward[[0, 2]])
+    assert np.all(np.abs(y_bootstrap[[0, 2]] - reward[[0, 2]]) > 0)
+    # Elsewhere both bootstrap, identically.
+    np.testing.assert_array_equal(y_terminal[[1, 3]], y_bootstrap[[1, 3]])
+    assert np.all(np.abs(y_terminal[[1, 3]] - reward[[1, 3]]) > 0)
+    # And the update regresses on these targets: the loss is the TD error against them.
+    _, metrics = terminal_agent.update(state, batch)
+    assert np.isfinite(float(metrics["critic_loss"]))
 
 
 def test_exploration_noise_restarts_each_episode():

@@ -13,6 +13,16 @@ def test_ddpg_defaults_are_table_4_1():
     assert c.warmup_steps == 50_000 and c.batch_norm == "off" and c.use_replay
 
 
+def test_ddpg_defaults_follow_the_authors_code_where_the_thesis_is_silent():
+    c = DDPGConfig()
+    assert c.noise_dt == 1.0                                    # ddpg.py line 54
+    assert (c.actor_final_init, c.critic_final_init) == (3e-3, 3e-4)  # ddpg_nets_dm.py
+    assert c.critic_action_layer == 1 and c.time_limit == "terminal"  # run.py line 81
+    assert DQNConfig().time_limit == "terminal"
+    with pytest.raises(ValueError, match="time_limit: unknown 'cut'; allowed: terminal, bootstrap"):
+        DDPGConfig(time_limit="cut")
+
+
 def test_overrides_parse_command_line_strings():
     c = with_overrides(DDPGConfig(), {"batch_size": "256", "use_replay": "false",
                                       "actor_hidden": "64,64", "target_update_rate": "0.005",

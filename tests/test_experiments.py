@@ -72,7 +72,7 @@ def test_any_changed_field_changes_the_hash():
     for f in dataclasses.fields(experiment.agent):
         value = getattr(experiment.agent, f.name)
         special = {"batch_norm": "canonical", "noise": "none", "warmup_policy": "uniform",
-                   "critic_action_layer": 0}
+                   "critic_action_layer": 0, "time_limit": "bootstrap"}
         if f.name in special:
             new = special[f.name]
         elif isinstance(value, bool):
@@ -89,6 +89,8 @@ def test_any_changed_field_changes_the_hash():
         experiment.task, reward_params={"shift": -0.1})))
     changed.append(dataclasses.replace(experiment, task=dataclasses.replace(
         experiment.task, episode_length=500)))
+    changed.append(dataclasses.replace(experiment, task=dataclasses.replace(
+        experiment.task, control_timestep=0.05)))
     changed.append(dataclasses.replace(experiment, run=dataclasses.replace(
         experiment.run, seeds=(0, 2))))
     changed.append(dataclasses.replace(experiment, run=dataclasses.replace(

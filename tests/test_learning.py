@@ -21,7 +21,8 @@ def _contextual_bandit_batches(n_batches, batch, seed, discrete_actions=None):
         actions = rng.integers(0, len(discrete_actions), (n_batches, batch)).astype(np.int32)
         values = np.asarray(discrete_actions)[actions]
     rewards = -((values - 0.5 * np.tanh(obs[..., 0])) ** 2).astype(np.float32)
-    return Transition(jnp.asarray(obs), jnp.asarray(actions), jnp.asarray(rewards), jnp.asarray(obs))
+    return Transition(jnp.asarray(obs), jnp.asarray(actions), jnp.asarray(rewards), jnp.asarray(obs),
+                      jnp.zeros(rewards.shape, bool))
 
 
 def _train_on(agent, state, batches):

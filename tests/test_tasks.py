@@ -71,9 +71,10 @@ def test_observation_sizes():
 
 
 @functools.lru_cache(maxsize=None)
-def _mjx_rollout(reward, params):
-    """One compiled MJX rollout per reward (compiling MJX takes seconds)."""
-    mjx_env = CartPoleMJX(TaskConfig(reward=reward, reward_params=dict(params)))
+def _mjx_rollout(reward, params, control_timestep=0.01):
+    """One compiled MJX rollout per task (compiling MJX takes seconds)."""
+    mjx_env = CartPoleMJX(TaskConfig(reward=reward, reward_params=dict(params),
+                                     control_timestep=control_timestep))
 
     @jax.jit
     def roll(state, actions):
@@ -98,7 +99,8 @@ def _rollout_both(config, qpos, qvel, actions):
         dm_states.append(env.task.state(env.physics))
         dm_rewards.append(ts.reward)
 
-    mjx_env, roll = _mjx_rollout(config.reward, tuple(sorted(config.reward_params.items())))
+    mjx_env, roll = _mjx_rollout(config.reward, tuple(sorted(config.reward_params.items())),
+                                 config.control_timestep)
     mjx_states, mjx_rewards = roll(mjx_env.from_qpos_qvel(qpos, qvel), jnp.asarray(actions))
     return (np.array(dm_states), np.array(dm_rewards),
             np.asarray(mjx_states), np.asarray(mjx_rewards))
@@ -116,6 +118,37 @@ def test_mjx_twin_follows_dm_control_for_100_steps(start_qpos, seed):
     diff[:, 1] = (diff[:, 1] + math.pi) % (2 * math.pi) - math.pi
     assert np.max(np.abs(diff)) < 1e-4, np.max(np.abs(diff), axis=0)
     assert np.max(np.abs(dm_s[:, 0])) > 0.01  # the cart really moved
+
+
+def test_control_timestep_holds_the_action_for_whole_physics_steps():
+    """At 0.05 s each action is held for five 0.01 s physics steps, on both backends, and
+    the twin still follows dm_control (20 control steps: the same 1 s as 100 above)."""
+    rng = np.random.default_rng(5)
+    actions = rng.uniform(-1, 1, (20, 1))
+    qpos, qvel = np.array([0.0, math.pi]), rng.normal(0, 0.1, 2)
+    coarse = TaskConfig(control_timestep=0.05, reward="swingup")
+    assert coarse.physics_steps == 5
+    dm_s, dm_r, mjx_s, mjx_r = _rollout_both(coarse, qpos, qvel, actions)
+    # dm_control at 0.05 s is dm_control at 0.01 s with every action repeated five times.
+    fine_s, fine_r, _, _ = _rollout_both(TaskConfig(reward="swingup"), qpos, qvel,
+                                         np.repeat(actions, 5, axis=0))
+    np.testing.assert_allclose(dm_s, fine_s[4::5], atol=1e-12)
+    np.testing.assert_allclose(dm_r, fine_r[4::5], atol=1e-12)  # one reward per control step
+    diff = dm_s - mjx_s
+    diff[:, 1] = (diff[:, 1] + math.pi) % (2 * math.pi) - math.pi
+    assert np.max(np.abs(diff)) < 1e-4, np.max(np.abs(diff), axis=0)
+    np.testing.assert_allclose(mjx_r, dm_r, atol=1e-4)
+    assert np.max(np.abs(dm_s[:, 0])) > 0.01  # the cart really moved
+
+
+@pytest.mark.parametrize("control_timestep", [0.0, 0.015, -0.05, True])
+def test_control_timestep_must_be_whole_physics_steps(control_timestep):
+    with pytest.raises(ValueError, match="control_timestep: must be"):
+        TaskConfig(control_timestep=control_timestep)
+
+
+def test_physics_timestep_is_the_models():
+    assert cartpole.load_model().opt.timestep == cartpole.PHYSICS_TIMESTEP
 
 
 @pytest.mark.parametrize("reward", sorted(REWARDS))
