@@ -133,3 +133,28 @@ experiments:
                 noise_dt: 0.01, time_limit: bootstrap}
     task: {reward: swingup, observation: dm_control}
     budget: 50000
+
+# Analyses of the task itself, without learning (python -m ddpg analyse NAME; ddpg.analysis).
+analyses:
+  reward_objective:
+    kind: reward_objective
+    title: What the reward asks of the pole
+    # For each reward, discount (per control step) and control step: the best discounted
+    # return from the hanging start of policies that swing up and hold the pole, and of
+    # policies that never bring it within 0.5 rad of upright, by the cross-entropy method
+    # over force sequences on the MJX twin (tasks.objective). 10 s episodes throughout.
+    control_timesteps: [0.01, 0.05]
+    episode_seconds: 10
+    discounts: [0.99, 1.0]
+    rewards:
+      - {reward: handcrafted}                          # the thesis's: spin weight 0.2
+      - {reward: handcrafted, params: {spin_cost: 0.1}}
+      - {reward: handcrafted, params: {spin_cost: 0.05}}
+      - {reward: handcrafted, params: {spin_cost: 0.03}}
+      - {reward: handcrafted, params: {spin_cost: 0.01}}
+      - {reward: handcrafted, params: {spin_cost: 0.0}}
+      - {reward: sparse, params: {magnitude: 1.0}}
+      - {reward: sparse, params: {magnitude: 4.0}}
+      - {reward: swingup}                              # dm_control's own
+    search: {population: 64, elites: 8, iterations: 30, feasibility_iterations: 20}
+    seed: 0

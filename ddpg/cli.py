@@ -1,4 +1,4 @@
-"""Command line: ``python -m ddpg train|run|status|cancel ...``.
+"""Command line: ``python -m ddpg train|run|analyse|status|cancel ...``.
 
 Everything is validated before anything runs or is written: an unknown reward, a
 mistyped config field, a negative step count or a batch larger than the memory fails
@@ -47,7 +47,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a parameter of the reward, e.g. magnitude=4 or shift=-0.5 (repeatable)")
     t.add_argument("--start", default="swingup", help=f"one of {', '.join(STARTS)}")
     t.add_argument("--observation", default="state", help=f"one of {', '.join(OBSERVATIONS)}")
-    t.add_argument("--episode-length", type=int, default=1000)
+    t.add_argument("--episode-length", type=int, default=TaskConfig.episode_length,
+                   help="control steps per episode")
+    t.add_argument("--control-timestep", type=float, default=TaskConfig.control_timestep,
+                   help="seconds per control step, a multiple of the 0.01 s physics step")
     t.add_argument("--set", action="append", metavar="FIELD=VALUE", dest="overrides",
                    help="any field of the algorithm's config, e.g. batch_size=64 (repeatable)")
     t.add_argument("--steps", type=int, required=True, help="environment steps per seed")
@@ -68,6 +71,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--time", type=int, default=24 * 60, help="job time limit, minutes")
     r.add_argument("--gpus", type=int, default=0, help="GPUs per SLURM job")
     r.add_argument("--experiments", type=Path, default=None, help="another experiments file")
+    a = sub.add_parser("analyse", help="run a declared analysis of the task (experiments.yaml)")
+    a.add_argument("name", help="the analysis's name")
+    a.add_argument("--experiments", type=Path, default=None, help="another experiments file")
+    a.add_argument("--no-progress", action="store_true")
     s = sub.add_parser("status", help="list every declared run: state, progress, wall time")
     s.add_argument("--profile", default=None, help="only this profile")
     s.add_argument("--experiments", type=Path, default=None)
@@ -93,6 +100,16 @@ def run_command(args) -> int:
               f"{record['executor']} job {record['job_id']}")
     if args.executor == "inline":
         print(jobs.format_table(jobs.status_table([args.profile], registry)))
+    return 0
+
+
+def analyse_command(args) -> int:
+    from ddpg import analysis
+    from ddpg.experiments import load_registry
+
+    spec = load_registry(args.experiments).resolve_analysis(args.name)
+    result = analysis.run(spec, show_progress=not args.no_progress)
+    print(f"wrote {analysis.results_folder(spec.name)} in {result['manifest']['wall_time_s']:.0f} s")
     return 0
 
 
@@ -124,7 +141,8 @@ def resolve_train(args):
                       reward_params=_numbers(_key_values(args.reward_param, "--reward-param"),
                                              "--reward-param"),
                       start=args.start, observation=args.observation,
-                      episode_length=args.episode_length)
+                      episode_length=args.episode_length,
+                      control_timestep=args.control_timestep)
     run = RunConfig(total_steps=args.steps, seeds=tuple(args.seeds), eval_every=args.eval_every,
                     eval_episodes=args.eval_episodes, backend=args.backend)
     run.validate(task.episode_length)
@@ -155,8 +173,8 @@ def train_command(args) -> int:
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        commands = {"train": train_command, "run": run_command, "status": status_command,
-                    "cancel": cancel_command}
+        commands = {"train": train_command, "run": run_command, "analyse": analyse_command,
+                    "status": status_command, "cancel": cancel_command}
         return commands[args.command](args)
     except ValueError as error:
         print(f"error: {error}", file=sys.stderr)

@@ -71,16 +71,20 @@ class Registry:
             raise ValueError(f"{self.path}: cannot read the experiments file ({error})") from None
         except yaml.YAMLError as error:
             raise ValueError(f"{self.path}: not valid YAML ({error})") from None
-        if not isinstance(raw, dict) or set(raw) != {"profiles", "experiments"}:
-            raise ValueError(f"{self.path}: needs exactly two top-level keys, profiles and "
-                             "experiments")
+        if (not isinstance(raw, dict) or not {"profiles", "experiments"} <= set(raw)
+                or set(raw) - {"profiles", "experiments", "analyses"}):
+            raise ValueError(f"{self.path}: needs the top-level keys profiles and experiments "
+                             "(and optionally analyses), nothing else")
         self.profiles: dict[str, dict] = raw["profiles"] or {}
         self.experiments: dict[str, dict] = raw["experiments"] or {}
+        self.analyses: dict[str, dict] = raw.get("analyses") or {}
         for name, spec in self.profiles.items():
             self._check_profile(name, spec)
         for name in self.experiments:
             for profile in self.profiles:
                 self.resolve(name, profile)  # every experiment resolves in every profile
+        for name in self.analyses:
+            self.resolve_analysis(name)
 
     def _error(self, where: str, message: str) -> ValueError:
         return ValueError(f"{self.path}: {where}: {message}")
@@ -105,6 +109,15 @@ class Registry:
     @property
     def names(self) -> list[str]:
         return list(self.experiments)
+
+    def resolve_analysis(self, name: str):
+        """The declared analysis `name` (see `ddpg.analysis`), validated."""
+        from ddpg import analysis
+
+        if name not in self.analyses:
+            raise ValueError(f"{self.path}: unknown analysis {name!r}; allowed: "
+                             f"{', '.join(self.analyses) or '(none declared)'}")
+        return analysis.resolve(name, self.analyses[name], str(self.path))
 
     def resolve(self, name: str, profile: str) -> Experiment:
         if name not in self.experiments:
@@ -275,6 +288,19 @@ def run_or_load(name: str, profile: str, registry: Registry | None = None,
             f"{format_duration(estimate)}, more than the {format_duration(bound)} allowed "
             f"(DDPG_MAX_RUN_MINUTES). Run it first: {experiment.command}")
     return store.run_experiment(experiment, show_progress=show_progress)
+
+
+def load_analysis(name: str, registry: Registry | None = None) -> dict:
+    """The stored result of a declared analysis (it is never run from here: it takes
+    tens of minutes); raises ExperimentNotRun with the command when none matches."""
+    from ddpg import analysis
+
+    spec = (registry or load_registry()).resolve_analysis(name)
+    stored = analysis.load(spec)
+    if stored is None:
+        raise ExperimentNotRun(f"analysis {name!r} has no stored result for its settings "
+                               f"(hash {spec.config_hash}); run it first: {spec.command}")
+    return stored
 
 
 class Policy:

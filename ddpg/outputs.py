@@ -61,16 +61,25 @@ def restore_params(template, arrays, trial: int):
 
 def write_run(folder: Path, config: dict, result: TrainResult, manifest: dict) -> Path:
     """Write a complete run folder atomically; an existing folder is replaced."""
-    folder = Path(folder)
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=folder.name + ".tmp-", dir=folder.parent))
-    try:
+    def write(tmp: Path):
         (tmp / "config.json").write_text(json.dumps(config, indent=2, sort_keys=True))
         np.savez(tmp / "metrics.npz", **result.arrays())
         if result.final_state is not None:
             np.savez(tmp / "final_params.npz", **flatten_params(result.final_state))
         (tmp / "manifest.json").write_text(json.dumps({**manifest, "status": "complete"},
                                                       indent=2, sort_keys=True))
+
+    return write_folder_atomic(folder, write)
+
+
+def write_folder_atomic(folder: Path, write) -> Path:
+    """`write(tmp)` fills a temporary sibling folder, which then replaces `folder` by
+    renames: a killed writer leaves at most a ``.tmp-*`` folder, never a half-written one."""
+    folder = Path(folder)
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=folder.name + ".tmp-", dir=folder.parent))
+    try:
+        write(tmp)
         if folder.exists():
             old = folder.with_name(folder.name + f".old-{os.getpid()}")
             folder.rename(old)

@@ -1,0 +1,195 @@
+"""Declared analyses of the task itself (no learning): specified in experiments.yaml under
+``analyses``, run once with ``python -m ddpg analyse NAME``, stored under
+results/analysis/NAME/ with a manifest, and loaded by the book through
+`ddpg.experiments.load_analysis`.
+
+``reward_objective`` asks, for every reward, discount and control step it lists, whether
+the optimum of the discounted objective swings the pole up (`tasks.objective`).
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ddpg import manifest as manifest_lib
+from ddpg import outputs, store
+from tasks import objective
+from tasks.config import TaskConfig
+from tasks.rewards import make_reward
+
+# Bumped whenever the search or the scoring changes what a stored result would hold.
+ANALYSIS_VERSION = 1
+KINDS = ("reward_objective",)
+SPEC_FIELDS = ("kind", "title", "control_timesteps", "episode_seconds", "discounts", "rewards",
+               "search", "seed")
+
+
+@dataclasses.dataclass(frozen=True)
+class Analysis:
+    """One resolved analysis: its settings and their hash."""
+
+    name: str
+    title: str
+    control_timesteps: tuple[float, ...]
+    episode_seconds: float
+    discounts: tuple[float, ...]
+    rewards: tuple[tuple[str, tuple[tuple[str, float], ...]], ...]
+    search: objective.SearchConfig
+    seed: int
+
+    def config_dict(self) -> dict:
+        return {"analysis": self.name, "version": ANALYSIS_VERSION,
+                "control_timesteps": list(self.control_timesteps),
+                "episode_seconds": self.episode_seconds, "discounts": list(self.discounts),
+                "rewards": [{"reward": r, "params": dict(p)} for r, p in self.rewards],
+                "search": dataclasses.asdict(self.search), "seed": self.seed}
+
+    @property
+    def config_hash(self) -> str:
+        canonical = json.dumps(self.config_dict(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(canonical.encode()).hexdigest()[:16]
+
+    @property
+    def command(self) -> str:
+        return f"python -m ddpg analyse {self.name}"
+
+    def task(self, control_timestep: float) -> TaskConfig:
+        return TaskConfig(control_timestep=control_timestep,
+                          episode_length=int(round(self.episode_seconds / control_timestep)))
+
+    def settings(self) -> list[objective.Setting]:
+        """Rewards outermost, discounts innermost: index = reward * len(discounts) + gamma."""
+        return [objective.Setting(r, dict(p), g) for r, p in self.rewards for g in self.discounts]
+
+
+def resolve(name: str, spec: Any, where: str) -> Analysis:
+    """Validate one entry of ``analyses``; errors name the field and what it allows."""
+    def error(field, message):
+        return ValueError(f"{where}: analysis {name!r}: {field}: {message}")
+
+    if not isinstance(spec, dict):
+        raise error("(entry)", "must be a mapping")
+    for key in spec:
+        if key not in SPEC_FIELDS:
+            raise error(key, f"unknown field; allowed: {', '.join(SPEC_FIELDS)}")
+    for key in SPEC_FIELDS:
+        if key not in spec and key not in ("title", "search", "seed"):
+            raise error(key, "missing")
+    if spec["kind"] not in KINDS:
+        raise error("kind", f"unknown {spec['kind']!r}; allowed: {', '.join(KINDS)}")
+    steps = spec["control_timesteps"]
+    if not isinstance(steps, list) or not steps:
+        raise error("control_timesteps", "must be a non-empty list of seconds")
+    for step in steps:
+        try:
+            task = TaskConfig(control_timestep=step)
+        except ValueError as e:
+            raise error("control_timesteps", str(e)) from None
+        ratio = spec["episode_seconds"] / task.control_timestep
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise error("episode_seconds", f"must be a whole number of control steps of {step} s")
+    discounts = spec["discounts"]
+    if not isinstance(discounts, list) or not discounts or not all(
+            isinstance(g, (int, float)) and 0 < g <= 1 for g in discounts):
+        raise error("discounts", f"must be a non-empty list of numbers in (0, 1], got {discounts!r}")
+    rewards = []
+    for entry in spec["rewards"] or []:
+        if not isinstance(entry, dict) or "reward" not in entry or set(entry) - {"reward", "params"}:
+            raise error("rewards", f"each entry needs reward (and optional params), got {entry!r}")
+        params = entry.get("params") or {}
+        try:
+            make_reward(entry["reward"], params)
+        except ValueError as e:
+            raise error("rewards", str(e)) from None
+        rewards.append((entry["reward"], tuple(sorted((k, float(v)) for k, v in params.items()))))
+    if not rewards:
+        raise error("rewards", "must list at least one reward")
+    search_spec = spec.get("search") or {}
+    fields = {f.name for f in dataclasses.fields(objective.SearchConfig)}
+    for key in search_spec:
+        if key not in fields:
+            raise error("search", f"unknown field {key!r}; allowed: {', '.join(sorted(fields))}")
+    search = objective.SearchConfig(**search_spec)
+    if search.elites >= search.population or search.elites < 2:
+        raise error("search", "elites must be at least 2 and fewer than population")
+    return Analysis(name=name, title=str(spec.get("title", name)),
+                    control_timesteps=tuple(float(s) for s in steps),
+                    episode_seconds=float(spec["episode_seconds"]),
+                    discounts=tuple(float(g) for g in discounts), rewards=tuple(rewards),
+                    search=search, seed=int(spec.get("seed", 0)))
+
+
+def results_folder(name: str) -> Path:
+    return store.results_root() / "analysis" / name
+
+
+def load(analysis: Analysis) -> dict | None:
+    """The stored result of exactly this analysis, or None (missing, incomplete, stale)."""
+    folder = results_folder(analysis.name)
+    try:
+        manifest = json.loads((folder / "manifest.json").read_text())
+    except (OSError, ValueError):
+        return None
+    if manifest.get("status") != "complete" or manifest.get("config_hash") != analysis.config_hash:
+        return None
+    with np.load(folder / "result.npz") as data:
+        arrays = {k: data[k] for k in data.files}
+    return {"analysis": analysis, "manifest": manifest, **arrays}
+
+
+def run(analysis: Analysis, show_progress: bool = True) -> dict:
+    """Search every setting, then store the result atomically (a temporary folder renamed
+    into place: an interrupted run leaves nothing that looks complete)."""
+    from tqdm.auto import tqdm
+
+    started, wall_start = manifest_lib.now(), time.time()
+    settings = analysis.settings()
+    n_r, n_g = len(analysis.rewards), len(analysis.discounts)
+    shape = (len(analysis.control_timesteps), n_r, n_g, len(objective.CLASSES))
+    arrays = {"returns": np.full(shape, np.nan), "capture_step": np.full(shape, -1, np.int32),
+              "hanging_still": np.full(shape[:3], np.nan)}
+    total = len(analysis.control_timesteps) * len(objective.CLASSES) * analysis.search.iterations
+    with tqdm(total=total, disable=not show_progress, desc=f"analysis {analysis.name}") as bar:
+        for d, step in enumerate(analysis.control_timesteps):
+            task = analysis.task(step)
+            horizon = task.episode_length
+            states = np.zeros((n_r, n_g, len(objective.CLASSES), horizon, 4), np.float32)
+            actions = np.zeros((n_r, n_g, len(objective.CLASSES), horizon), np.float32)
+            history = np.full((n_r, n_g, len(objective.CLASSES), analysis.search.iterations), np.nan)
+            for c, klass in enumerate(objective.CLASSES):
+                found = objective.search_class(task, klass, settings, analysis.search,
+                                               seed=analysis.seed + 1000 * d + c,
+                                               progress=lambda i, n: bar.update(1))
+                for i, res in enumerate(found):
+                    r, g = divmod(i, n_g)
+                    arrays["returns"][d, r, g, c] = res["return"]
+                    arrays["capture_step"][d, r, g, c] = res["capture_step"]
+                    states[r, g, c] = res["states"]
+                    actions[r, g, c] = res["actions"][:, 0] if res["actions"].ndim == 2 else res["actions"]
+                    history[r, g, c] = res["history"]
+            for i, setting in enumerate(settings):
+                r, g = divmod(i, n_g)
+                arrays["hanging_still"][d, r, g] = objective.hanging_still_return(task, setting)
+            arrays[f"states_{d}"], arrays[f"actions_{d}"], arrays[f"history_{d}"] = states, actions, history
+    info = {"analysis": analysis.name, "config_hash": analysis.config_hash,
+            "config": analysis.config_dict(), "command": analysis.command,
+            "git_commit": manifest_lib.git_commit(), "packages": manifest_lib.package_versions(),
+            "device": manifest_lib.device_description(), "started": started,
+            "finished": manifest_lib.now(), "wall_time_s": round(time.time() - wall_start, 1),
+            "peak_memory_gib": manifest_lib.peak_memory_gib(), "status": "complete"}
+    _write(results_folder(analysis.name), arrays, info)
+    return load(analysis)
+
+
+def _write(folder: Path, arrays: dict, manifest: dict) -> None:
+    def write(tmp: Path):
+        np.savez_compressed(tmp / "result.npz", **arrays)
+        (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True))
+
+    outputs.write_folder_atomic(folder, write)
