@@ -17,6 +17,11 @@ profiles:
     steps: budget
     eval_every: 10000
     eval_episodes: 2
+  pilot:          # the bridge and the pilot curves: four trials (two per core), the budget
+    seeds: 4
+    steps: budget
+    eval_every: 10000
+    eval_episodes: 2
 
 experiments:
   baseline:
@@ -133,6 +138,28 @@ experiments:
                 noise_dt: 0.01, time_limit: bootstrap}
     task: {reward: swingup, observation: dm_control}
     budget: 50000
+
+# A bridge expands into experiments of its own (ddpg.experiments.Registry._expand_bridge):
+# NAME_stock, NAME_stock+CHANGE, NAME_thesis (every change) and NAME_thesis-CHANGE (that
+# change undone), each with the bridge's budget; run them in the pilot profile.
+bridges:
+  bridge:
+    title: From a stock setting that learns to Table 4.1, one change at a time
+    stock: sb3_defaults   # dm_control's swing-up reward and observation, 0.01 s steps
+    budget: 200000
+    # What Table 4.1 and the author's code set differently. (The replay memory, 1M at the
+    # stock end and 500k in Table 4.1, stays at 1M: 200k steps fill neither.)
+    changes:
+      batch_32: {overrides: {batch_size: 32}}
+      actor_lr_1e-4: {overrides: {actor_learning_rate: 0.0001}}
+      tau_1e-3: {overrides: {target_update_rate: 0.001}}
+      critic_l2: {overrides: {critic_weight_decay: 0.01}}
+      warmup_50k: {overrides: {warmup_steps: 50000, warmup_policy: initial}}
+      authors_noise: {overrides: {noise_dt: 1.0}}
+      small_final_layers: {overrides: {actor_final_init: 0.003, critic_final_init: 0.0003,
+                                       critic_action_layer: 1}}
+      thesis_state: {task: {observation: state}}
+      terminal_time_limit: {overrides: {time_limit: terminal}}
 
 # Analyses of the task itself, without learning (python -m ddpg analyse NAME; ddpg.analysis).
 analyses:

@@ -4,6 +4,7 @@ chapters:
   - file: foundations
   - file: deep_rl
   - file: implementation
+  - file: fidelity
   - file: evaluation
   - file: conclusion
   - file: summary

@@ -60,6 +60,16 @@ class Experiment:
         return f"python -m ddpg run {self.name} --profile {self.profile}"
 
 
+@dataclasses.dataclass(frozen=True)
+class BridgePoint:
+    """One experiment of a bridge: its end (``stock`` or ``thesis``) and the change made
+    to that end (None for the end itself)."""
+
+    side: str
+    change: str | None
+    experiment: str
+
+
 class Registry:
     """The experiments and profiles of one YAML file, validated on load."""
 
@@ -72,12 +82,15 @@ class Registry:
         except yaml.YAMLError as error:
             raise ValueError(f"{self.path}: not valid YAML ({error})") from None
         if (not isinstance(raw, dict) or not {"profiles", "experiments"} <= set(raw)
-                or set(raw) - {"profiles", "experiments", "analyses"}):
+                or set(raw) - {"profiles", "experiments", "bridges", "analyses"}):
             raise ValueError(f"{self.path}: needs the top-level keys profiles and experiments "
-                             "(and optionally analyses), nothing else")
+                             "(and optionally bridges and analyses), nothing else")
         self.profiles: dict[str, dict] = raw["profiles"] or {}
-        self.experiments: dict[str, dict] = raw["experiments"] or {}
+        self.experiments: dict[str, dict] = dict(raw["experiments"] or {})
         self.analyses: dict[str, dict] = raw.get("analyses") or {}
+        self.bridges: dict[str, list[BridgePoint]] = {}
+        for name, spec in (raw.get("bridges") or {}).items():
+            self.bridges[name] = self._expand_bridge(name, spec)
         for name, spec in self.profiles.items():
             self._check_profile(name, spec)
         for name in self.experiments:
@@ -109,6 +122,56 @@ class Registry:
     @property
     def names(self) -> list[str]:
         return list(self.experiments)
+
+    def _expand_bridge(self, name: str, spec) -> list["BridgePoint"]:
+        """A bridge declares a stock experiment (one that learns), the changes that lead
+        from it to Table 4.1, and a budget. It becomes experiments of its own: the stock
+        end, the stock end with each change, the thesis end (every change) and the thesis
+        end with each change undone (that field back at the stock end's value)."""
+        where = f"bridge {name!r}"
+        if not isinstance(spec, dict) or set(spec) - {"title", "stock", "budget", "changes"}:
+            raise self._error(where, "needs stock, budget and changes (and optionally title)")
+        stock_name = spec.get("stock")
+        if stock_name not in self.experiments:
+            raise self._error(f"{where}: stock", f"unknown experiment {stock_name!r}; allowed: "
+                                                 f"{', '.join(self.experiments)}")
+        stock = self.experiments[stock_name]
+        changes = spec.get("changes") or {}
+        if not isinstance(changes, dict) or not changes:
+            raise self._error(f"{where}: changes", "must map each change's name to its "
+                                                   "overrides and/or task fields")
+        cls = config_lib.config_class(stock["algorithm"])
+        defaults_agent = config_lib.to_dict(cls())
+        defaults_task = TaskConfig().to_dict()
+        stock_over, stock_task = dict(stock.get("overrides") or {}), dict(stock.get("task") or {})
+        thesis_over, thesis_task = dict(stock_over), dict(stock_task)
+        for change, fields in changes.items():
+            if not isinstance(fields, dict) or not fields or set(fields) - {"overrides", "task"}:
+                raise self._error(f"{where}: changes: {change}", "needs overrides and/or task")
+            thesis_over.update(fields.get("overrides") or {})
+            thesis_task.update(fields.get("task") or {})
+
+        def entry(label, overrides, task):
+            return {"figure": f"bridge {name}", "title": label, "algorithm": stock["algorithm"],
+                    "overrides": overrides, "task": task, "budget": spec.get("budget")}
+
+        points = [BridgePoint("stock", None, f"{name}_stock"),
+                  BridgePoint("thesis", None, f"{name}_thesis")]
+        self.experiments[points[0].experiment] = entry(f"{stock_name} (stock end)", stock_over, stock_task)
+        self.experiments[points[1].experiment] = entry("Table 4.1 end", thesis_over, thesis_task)
+        for change, fields in changes.items():
+            over, task = fields.get("overrides") or {}, fields.get("task") or {}
+            forward = BridgePoint("stock", change, f"{name}_stock+{change}")
+            self.experiments[forward.experiment] = entry(
+                f"stock end + {change}", {**stock_over, **over}, {**stock_task, **task})
+            undone_over = {k: stock_over.get(k, defaults_agent.get(k)) for k in over}
+            undone_task = {k: stock_task.get(k, defaults_task.get(k)) for k in task}
+            reverse = BridgePoint("thesis", change, f"{name}_thesis-{change}")
+            self.experiments[reverse.experiment] = entry(
+                f"Table 4.1 end - {change}", {**thesis_over, **undone_over},
+                {**thesis_task, **undone_task})
+            points += [forward, reverse]
+        return points
 
     def resolve_analysis(self, name: str):
         """The declared analysis `name` (see `ddpg.analysis`), validated."""

@@ -51,3 +51,68 @@ def parameter_counts(config: DDPGConfig | None = None, observation_size: int = 4
     layers = lambda p: {name: sum(int(v.size) for v in layer.values()) for name, layer in p.items()}
     return {"actor": networks.count_parameters(a_params), "critic": networks.count_parameters(c_params),
             "actor_layers": layers(a_params), "critic_layers": layers(c_params)}
+
+
+# Where the thesis is silent or ambiguous, the defaults follow its author's public code:
+# GitHub SimonRamstedt/ddpg at commit 8071dcf (2016-05-16), the commit nearest the thesis.
+AUTHORS_COMMIT = "8071dcf"
+# (topic, what the thesis says, the author's code: file:line and what it does, config fields)
+AUTHORS_CODE_ROWS = [
+    ("Exploration noise",
+     "M <- theta M + N(0, sigma); sigma 0.2, theta 0.15; 'overall noise variance 0.13'",
+     "ddpg.py:54-55: noise_var.assign_sub(ou_theta * noise_var - N(0, ou_sigma)), once per "
+     "action; reset every episode (ddpg.py:53, 137)",
+     ("noise_dt",)),
+    ("Final layers",
+     "'The layers are initialized with small random weights'",
+     "ddpg_nets_dm.py:25-26: policy U(+-3e-3); ddpg_nets_dm.py:47-48: critic U(+-3e-4); "
+     "hidden layers U(+-1/sqrt(fan-in)) (lines 7-10)",
+     ("actor_final_init", "critic_final_init")),
+    ("Where the action enters the critic",
+     "Figure 4.2: at the second layer",
+     "ddpg_nets_dm.py:55: h1a = concat(h1, act), into the second layer",
+     ("critic_action_layer",)),
+    ("The episode's last step",
+     "silent ('we used constant episode lengths')",
+     "run.py:81: term = (t >= t_max) or term; ddpg.py:85: target = r where term, else "
+     "r + gamma Q'",
+     ("time_limit",)),
+    ("Critic weight decay",
+     "'L2 cost for each parameter' 1e-2",
+     "ddpg.py:90: ql2 * tf.nn.l2_loss(var) over every critic variable, i.e. 0.01 sum(w^2) / 2",
+     ("critic_weight_decay",)),
+]
+
+# What the author's code did that the thesis does not describe and that belongs to his
+# other tasks: named in the book, not reproduced.
+AUTHORS_CODE_NOT_REPRODUCED = [
+    ("Actions scaled by 2 before clipping",
+     "run.py:31: env.step(np.clip(sc * a + c, l, h)) with sc = high - low = 2 for [-1, 1]"),
+    ("An extra action cost -0.1 a^2 added to every reward",
+     "ddpg.py:171-172: ra = -0.1 * mean(a^2); rint = external_reward + ra"),
+    ("His own environments at 0.05 s per step, 200-step episodes",
+     "run.py:50, 68: doublelink.DoubleLinkEnv, t_max = 200"),
+    ("The memory never samples an episode's very last transition and marks the one before "
+     "it as terminal",
+     "replay_memory.py:46-59: an index i is refused when terminals[i]; t2 = terminals[i + 1]"),
+]
+
+
+def _value_text(config, field: str) -> str:
+    value = getattr(config, field)
+    if field == "noise_dt":
+        var = noise.ou_stationary_variance(config.noise_sigma, config.noise_theta, value)
+        lag_one = 1.0 - config.noise_theta * value
+        return f"noise_dt = {value:g}: variance {var:.3f}, lag-one correlation {lag_one:.2f}"
+    if field == "time_limit":
+        return {"terminal": "time_limit = terminal: y = r on the last step",
+                "bootstrap": "time_limit = bootstrap: y = r + gamma Q' on the last step"}[value]
+    return f"{field} = {value:g}" if isinstance(value, float) else f"{field} = {value}"
+
+
+def authors_code_table(config: DDPGConfig | None = None) -> list[tuple[str, str, str, str]]:
+    """Rows (topic, thesis, author's code at 8071dcf, this book) with this book's values
+    read from the config."""
+    config = config or DDPGConfig()
+    return [(topic, thesis, code, "; ".join(_value_text(config, f) for f in fields))
+            for topic, thesis, code, fields in AUTHORS_CODE_ROWS]

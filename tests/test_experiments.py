@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from ddpg import jobs, store
+from ddpg.config import DDPGConfig
 from ddpg.experiments import ExperimentNotRun, Registry, load_policy, load_registry, run_or_load
 
 REQUIRED = {"baseline": "5.1", "batch_norm_canonical": "5.3", "batch_norm_ddpg_paper": "5.3",
@@ -238,3 +239,53 @@ def test_submitit_local_jobs_run_show_in_status_and_cancel(tiny):
     assert not store.result_folder("smoke", "tiny").exists()
     table = jobs.format_table(jobs.status_table(registry=tiny))
     assert "tiny_dqn" in table and "done" in table and "cancelled" in table
+
+
+def test_reward_shift_brings_the_initial_policys_return_to_about_zero():
+    """The declared shift is the one the thesis's section 5.1 describes: the initial
+    policy (which barely pushes, so the pole hangs) then scores about 0, not about -500."""
+    import jax
+
+    from ddpg.host_loop import evaluate_dm
+    from ddpg.train import make_agent
+
+    shifted = load_registry().resolve("reward_shift", "full")
+    plain = load_registry().resolve("baseline", "full")
+    assert shifted.agent == plain.agent
+    agent = make_agent(shifted.agent, shifted.task)
+    state = agent.init(jax.random.PRNGKey(0))
+    with_shift = float(evaluate_dm(agent, state, shifted.task, 1, seed=0)[0][0])
+    without = float(evaluate_dm(agent, state, plain.task, 1, seed=0)[0][0])
+    assert without < -450
+    assert abs(with_shift) < 0.02 * abs(without), (with_shift, without)
+
+
+def test_bridge_ends_are_the_stock_experiment_and_table_4_1():
+    registry = load_registry()
+    points = registry.bridges["bridge"]
+    stock = registry.resolve("bridge_stock", "pilot")
+    thesis = registry.resolve("bridge_thesis", "pilot")
+    sb3 = registry.resolve("sb3_defaults", "pilot")
+    assert stock.agent == sb3.agent and stock.task == sb3.task
+    assert stock.run.total_steps == thesis.run.total_steps == 200_000
+    # The thesis end is Table 4.1 and the author's defaults in every field but the memory
+    # (200k steps fill neither 500k nor 1M), on the stock end's reward.
+    assert dataclasses.replace(thesis.agent, replay_capacity=500_000) == DDPGConfig()
+    assert thesis.task == dataclasses.replace(stock.task, observation="state")
+    changes = {p.change for p in points if p.change}
+    assert len(points) == 2 + 2 * len(changes)
+    for p in points:
+        if p.change is None:
+            continue
+        e = registry.resolve(p.experiment, "pilot")
+        end = stock if p.side == "stock" else thesis
+        other = thesis if p.side == "stock" else stock
+        differ = {f.name for f in dataclasses.fields(e.agent)
+                  if getattr(e.agent, f.name) != getattr(end.agent, f.name)}
+        differ |= {f"task.{f.name}" for f in dataclasses.fields(e.task)
+                   if getattr(e.task, f.name) != getattr(end.task, f.name)}
+        assert differ, p  # a change changes something
+        for field in differ:  # ... and takes exactly the other end's value there
+            obj, name = (e.task, other.task) if field.startswith("task.") else (e.agent, other.agent)
+            key = field.removeprefix("task.")
+            assert getattr(obj, key) == getattr(name, key), (p, field)

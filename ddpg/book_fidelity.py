@@ -1,0 +1,209 @@
+"""What the book shows of the task's own objective and of the bridge to Table 4.1.
+
+Both read stored results only: the analysis through `ddpg.experiments.load_analysis`,
+the bridge's experiments through the store (a point not yet run is reported as such,
+never run from a chapter: the bridge takes hours on a CPU).
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from ddpg.experiments import ExperimentResult, Registry, load_registry
+from tasks import objective
+from tasks.rewards import reward_parameters
+
+LEARNED_RETURN = 400.0  # a swing-up reward test return above this: swung up and held a while
+
+
+# --- the objective -------------------------------------------------------------------------
+
+class Verdict(NamedTuple):
+    control_timestep: float
+    reward: str
+    params: dict
+    discount: float
+    swing_up: float      # best return found among swing-ups (a lower bound)
+    never_up: float      # best return found among policies that never come up
+    hanging: float       # return of hanging still
+
+    @property
+    def asks_for_swing_up(self) -> bool:
+        return bool(self.swing_up > self.never_up)
+
+    @property
+    def label(self) -> str:
+        return objective.Setting(self.reward, self.params, self.discount).label
+
+
+def verdicts(result: dict) -> list[Verdict]:
+    """One verdict per (control step, reward, discount) of a reward_objective result."""
+    spec = result["analysis"]
+    out = []
+    for d, step in enumerate(spec.control_timesteps):
+        for r, (reward, params) in enumerate(spec.rewards):
+            for g, gamma in enumerate(spec.discounts):
+                up, down = result["returns"][d, r, g]
+                out.append(Verdict(step, reward, dict(params), gamma, float(up), float(down),
+                                   float(result["hanging_still"][d, r, g])))
+    return out
+
+
+def spin_weight(v: Verdict) -> float | None:
+    """The handcrafted reward's spin weight (None for another reward)."""
+    if v.reward != "handcrafted":
+        return None
+    return float(v.params.get("spin_cost", reward_parameters("handcrafted")["spin_cost"]))
+
+
+def critical_spin_weight(result: dict, control_timestep: float, discount: float) -> float | None:
+    """The largest spin weight of the sweep at which the swing-up still beats staying
+    down (None if it never does)."""
+    feasible = [spin_weight(v) for v in verdicts(result)
+                if spin_weight(v) is not None and v.control_timestep == control_timestep
+                and v.discount == discount and v.asks_for_swing_up]
+    return max(feasible) if feasible else None
+
+
+def thesis_reward_verdict(result: dict, control_timestep: float, discount: float = 0.99) -> Verdict:
+    default = reward_parameters("handcrafted")["spin_cost"]
+    for v in verdicts(result):
+        if (v.control_timestep == control_timestep and v.discount == discount
+                and spin_weight(v) == default):
+            return v
+    raise ValueError(f"the analysis has no thesis reward at {control_timestep} s, gamma {discount}")
+
+
+def verdict_table(result: dict):
+    import pandas as pd
+
+    rows = [{"control step (s)": f"{v.control_timestep:g}", "reward": v.label.rsplit(", gamma", 1)[0],
+             "gamma": f"{v.discount:g}", "best swing-up": f"{v.swing_up:.1f}",
+             "best staying down": f"{v.never_up:.1f}", "hanging still": f"{v.hanging:.1f}",
+             "the objective asks for": "swing-up" if v.asks_for_swing_up else "staying down"}
+            for v in verdicts(result)]
+    return pd.DataFrame(rows).set_index(["control step (s)", "reward", "gamma"])
+
+
+def objective_figure(result: dict):
+    """Best return of each class against the handcrafted reward's spin weight, one panel
+    per control step and discount."""
+    import matplotlib.pyplot as plt
+
+    spec = result["analysis"]
+    fig, axes = plt.subplots(len(spec.discounts), len(spec.control_timesteps),
+                             figsize=(3.3 * len(spec.control_timesteps), 2.6 * len(spec.discounts)),
+                             squeeze=False)
+    vs = [v for v in verdicts(result) if spin_weight(v) is not None]
+    for d, step in enumerate(spec.control_timesteps):
+        for g, gamma in enumerate(spec.discounts):
+            ax = axes[g, d]
+            mine = sorted((v for v in vs if v.control_timestep == step and v.discount == gamma),
+                          key=spin_weight)
+            w = [spin_weight(v) for v in mine]
+            ax.plot(w, [v.swing_up for v in mine], "o-", color="tab:green", label="best swing-up")
+            ax.plot(w, [v.never_up for v in mine], "s--", color="tab:red", label="best staying down")
+            ax.set_title(f"{step:g} s per step, gamma {gamma:g}", fontsize=9)
+            ax.set_xlabel("spin weight (thesis: 0.2)", fontsize=8)
+            ax.set_ylabel("discounted return", fontsize=8)
+            ax.tick_params(labelsize=7)
+    axes[0, 0].legend(fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
+def trajectories_figure(result: dict, reward_index: int = 0, discount_index: int = 0):
+    """The pole angle of the best sequence of each class, per control step."""
+    import matplotlib.pyplot as plt
+
+    spec = result["analysis"]
+    fig, axes = plt.subplots(1, len(spec.control_timesteps), figsize=(3.6 * len(spec.control_timesteps), 2.6),
+                             squeeze=False, sharey=True)
+    for d, step in enumerate(spec.control_timesteps):
+        ax = axes[0, d]
+        states = result[f"states_{d}"][reward_index, discount_index]  # (classes, H, 4)
+        time = np.arange(states.shape[1]) * step
+        for c, (klass, colour) in enumerate(zip(objective.CLASSES, ("tab:green", "tab:red"))):
+            angle = states[c, :, 1] / np.pi
+            angle = angle.astype(float)
+            angle[1:][np.abs(np.diff(angle)) > 1.0] = np.nan  # the wrap at hanging
+            ax.plot(time, angle, color=colour, lw=1, label=klass.replace("_", " "))
+        ax.set_title(f"{step:g} s per step", fontsize=9)
+        ax.set_xlabel("time (s)", fontsize=8)
+    axes[0, 0].set_ylabel("pole angle $s_1 / \\pi$", fontsize=8)
+    axes[0, 0].legend(fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
+# --- the bridge ----------------------------------------------------------------------------
+
+class BridgeRow(NamedTuple):
+    side: str
+    change: str | None
+    experiment: str
+    result: ExperimentResult | None
+
+
+def bridge_rows(name: str = "bridge", profile: str = "pilot",
+                registry: Registry | None = None) -> list[BridgeRow]:
+    """Every point of a bridge with its stored result (None where not run yet)."""
+    from ddpg import store
+
+    registry = registry or load_registry()
+    return [BridgeRow(p.side, p.change, p.experiment, store.load(registry.resolve(p.experiment, profile)))
+            for p in registry.bridges[name]]
+
+
+def learning_measures(result: ExperimentResult) -> dict:
+    """Per trial: final test return, and the first evaluation step above LEARNED_RETURN
+    (nan if never)."""
+    returns = result.test_returns.mean(-1)  # (trials, evaluations)
+    above = returns > LEARNED_RETURN
+    first = np.where(above.any(1), result.eval_steps[np.argmax(above, 1)].astype(float), np.nan)
+    return {"final": returns[:, -1], "first_above": first, "learned": returns[:, -1] > LEARNED_RETURN}
+
+
+def bridge_table(rows: list[BridgeRow]):
+    import pandas as pd
+
+    table = []
+    for row in rows:
+        where = "stock end" if row.side == "stock" else "Table 4.1 end"
+        what = (f"+ {row.change}" if row.side == "stock" else f"- {row.change} (stock value)") \
+            if row.change else "(itself)"
+        entry = {"end": where, "change": what}
+        if row.result is None:
+            entry.update({"trials": "not run yet", "learned": "", "median final return": "",
+                          "median steps to learn": ""})
+        else:
+            m = learning_measures(row.result)
+            steps = np.nanmedian(m["first_above"]) if np.isfinite(m["first_above"]).any() else np.nan
+            entry.update({"trials": str(len(m["final"])),
+                          "learned": f"{int(m['learned'].sum())} of {len(m['learned'])}",
+                          "median final return": f"{np.median(m['final']):.0f}",
+                          "median steps to learn": "never" if np.isnan(steps) else f"{steps:,.0f}"})
+        table.append(entry)
+    return pd.DataFrame(table).set_index(["end", "change"])
+
+
+def bridge_figure(rows: list[BridgeRow]):
+    """Median final return (bars) and each trial (dots) of every point run so far."""
+    import matplotlib.pyplot as plt
+
+    done = [r for r in rows if r.result is not None]
+    fig, ax = plt.subplots(figsize=(7.0, 0.35 * max(len(done), 2) + 1.0))
+    for i, row in enumerate(done):
+        m = learning_measures(row.result)
+        colour = "tab:green" if row.side == "stock" else "tab:purple"
+        ax.barh(i, np.median(m["final"]), color=colour, alpha=0.35)
+        ax.plot(m["final"], np.full(len(m["final"]), i), "o", color=colour, ms=3)
+    labels = [(("stock + " if r.side == "stock" else "Table 4.1 - ") + r.change) if r.change
+              else ("stock end" if r.side == "stock" else "Table 4.1 end") for r in done]
+    ax.set_yticks(range(len(done)), labels, fontsize=7)
+    ax.axvline(LEARNED_RETURN, color="0.5", lw=0.8, ls=":")
+    ax.set_xlabel("test return at the end of the budget (dm_control's swing-up reward)", fontsize=8)
+    ax.invert_yaxis()
+    fig.tight_layout()
+    return fig

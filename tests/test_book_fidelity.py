@@ -1,0 +1,61 @@
+"""The fidelity chapter's measures, on hand-built results."""
+import numpy as np
+import pytest
+
+from ddpg import analysis, book_fidelity as fid
+from ddpg.experiments import ExperimentResult, load_registry
+
+SPEC = {"kind": "reward_objective", "control_timesteps": [0.01, 0.05], "episode_seconds": 1,
+        "discounts": [0.99, 1.0],
+        "rewards": [{"reward": "handcrafted"}, {"reward": "handcrafted", "params": {"spin_cost": 0.05}},
+                    {"reward": "handcrafted", "params": {"spin_cost": 0.0}},
+                    {"reward": "sparse", "params": {"magnitude": 4.0}}]}
+
+
+def _result(returns):
+    spec = analysis.resolve("x", SPEC, "test")
+    return {"analysis": spec, "returns": np.asarray(returns, float),
+            "hanging_still": np.full(np.shape(returns)[:3], -50.0)}
+
+
+def test_critical_spin_weight_is_the_largest_at_which_the_swing_up_wins():
+    returns = np.zeros((2, 4, 2, 2))
+    returns[..., 1] = -50.0                       # staying down
+    returns[0, :, 0, 0] = [-80.0, -45.0, -10.0, 20.0]  # 0.01 s, gamma 0.99: spin 0.2 loses
+    returns[1, :, 0, 0] = [-20.0, -15.0, -5.0, 20.0]   # 0.05 s: all swing-ups win
+    returns[:, :, 1, 0] = -60.0                   # gamma 1: nothing wins
+    result = _result(returns)
+    assert fid.critical_spin_weight(result, 0.01, 0.99) == 0.05
+    assert fid.critical_spin_weight(result, 0.05, 0.99) == 0.2
+    assert fid.critical_spin_weight(result, 0.01, 1.0) is None
+    thesis = fid.thesis_reward_verdict(result, 0.01)
+    assert (thesis.swing_up, thesis.never_up, thesis.asks_for_swing_up) == (-80.0, -50.0, False)
+    assert fid.thesis_reward_verdict(result, 0.05).asks_for_swing_up
+    table = fid.verdict_table(result)
+    assert len(table) == 2 * 4 * 2
+    assert (table["the objective asks for"] == "swing-up").sum() == 3 + 4
+
+
+def _bridge_result(name, finals):
+    experiment = load_registry().resolve(name, "pilot")
+    steps = np.arange(3) * 100_000
+    returns = np.zeros((len(finals), 3, 2))
+    returns[:, 1] = np.asarray(finals)[:, None] / 2
+    returns[:, 2] = np.asarray(finals)[:, None]
+    return ExperimentResult(experiment, {"eval_steps": steps, "test_returns": returns}, {}, None)
+
+
+def test_learning_measures_and_the_bridge_table():
+    result = _bridge_result("bridge_stock", [900.0, 74.0, 700.0, 74.0])
+    m = fid.learning_measures(result)
+    np.testing.assert_array_equal(m["learned"], [True, False, True, False])
+    np.testing.assert_array_equal(m["first_above"], [100_000, np.nan, 200_000, np.nan])
+    rows = [fid.BridgeRow("stock", None, "bridge_stock", result),
+            fid.BridgeRow("thesis", "batch_32", "bridge_thesis-batch_32", None)]
+    table = fid.bridge_table(rows).reset_index()
+    assert list(table["learned"]) == ["2 of 4", ""]
+    assert table["median final return"][0] == f"{np.median([900, 74, 700, 74]):.0f}"
+    assert table["median steps to learn"][0] == "150,000"
+    assert table["trials"][1] == "not run yet"
+    fig = fid.bridge_figure(rows)
+    assert len(fig.axes[0].patches) == 1  # one bar: the point that ran
