@@ -22,6 +22,11 @@ from ddpg.run_config import RunConfig
 from tasks.config import TaskConfig
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
+# Part of every config hash. Bump it with any change to the code that changes what a run
+# produces (its numbers, not only its speed), so that results of older code are never
+# loaded as current: `status` then lists them as stale. 2: the author's defaults
+# (noise once per step, final layers, terminal time limit) and the control time step.
+CODE_VERSION = 2
 EXPERIMENT_FIELDS = ("figure", "title", "algorithm", "overrides", "task", "budget")
 PROFILE_FIELDS = ("seeds", "steps", "eval_every", "eval_episodes")
 TASK_FIELDS = tuple(f.name for f in dataclasses.fields(TaskConfig))
@@ -45,7 +50,8 @@ class Experiment:
     run: RunConfig
 
     def config_dict(self) -> dict:
-        return {"experiment": self.name, "profile": self.profile, "algorithm": self.algorithm,
+        return {"experiment": self.name, "profile": self.profile, "code_version": CODE_VERSION,
+                "algorithm": self.algorithm,
                 "agent": config_lib.to_dict(self.agent), "task": self.task.to_dict(),
                 "run": self.run.to_dict()}
 

@@ -201,12 +201,12 @@ def cancel(name: str, profile: str, registry: Registry | None = None) -> str:
 
 
 def format_table(rows: list[dict]) -> str:
-    header = f"{'profile':<7} {'experiment':<24} {'figure':<16} {'state':<12} {'progress':>8} " \
+    header = f"{'profile':<7} {'experiment':<34} {'figure':<16} {'state':<12} {'progress':>8} " \
              f"{'wall time':>10}  device"
     lines = [header, "-" * len(header)]
     for r in rows:
         wall = "" if r["wall_time_s"] is None else f"{r['wall_time_s']:.0f} s"
-        lines.append(f"{r['profile']:<7} {r['experiment']:<24} {r['figure']:<16} {r['state']:<12} "
+        lines.append(f"{r['profile']:<7} {r['experiment']:<34} {r['figure']:<16} {r['state']:<12} "
                      f"{100 * r['progress']:>7.0f}% {wall:>10}  {r['device'] or ''}")
     return "\n".join(lines)
 

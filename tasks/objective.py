@@ -32,7 +32,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from tasks import cartpole
 from tasks.cartpole_mjx import CartPoleMJX
 from tasks.config import TaskConfig
 from tasks.rewards import make_reward

@@ -1,6 +1,5 @@
 """The fidelity chapter's measures, on hand-built results."""
 import numpy as np
-import pytest
 
 from ddpg import analysis, book_fidelity as fid
 from ddpg.experiments import ExperimentResult, load_registry

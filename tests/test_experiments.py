@@ -289,3 +289,13 @@ def test_bridge_ends_are_the_stock_experiment_and_table_4_1():
             obj, name = (e.task, other.task) if field.startswith("task.") else (e.agent, other.agent)
             key = field.removeprefix("task.")
             assert getattr(obj, key) == getattr(name, key), (p, field)
+
+
+def test_the_code_version_is_part_of_the_hash(monkeypatch):
+    from ddpg import experiments
+
+    experiment = load_registry().resolve("baseline", "smoke")
+    before = experiment.config_hash
+    assert experiment.config_dict()["code_version"] == experiments.CODE_VERSION
+    monkeypatch.setattr(experiments, "CODE_VERSION", experiments.CODE_VERSION + 1)
+    assert experiment.config_hash != before
