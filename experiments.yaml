@@ -115,6 +115,23 @@ experiments:
     task: {reward: handcrafted}
     budget: 1000000
 
+  # Pilot curves (run in the pilot profile): which task setting makes Table 4.1 learn?
+  pilot_thesis_reward_0.05s:
+    figure: "pilot"
+    title: "The thesis's reward at 0.05 s per step (200 steps: the same 10 s)"
+    algorithm: ddpg
+    task: {reward: handcrafted, control_timestep: 0.05, episode_length: 200}
+    budget: 1000000
+
+  pilot_spin_feasible:
+    figure: "pilot"
+    title: "Handcrafted reward with spin weight 0.03, at 0.01 s per step"
+    algorithm: ddpg
+    # 0.03: the largest spin weight of the sweep at which the reward_objective analysis
+    # finds the swing-up the optimum at 0.01 s and gamma 0.99 (the book checks it).
+    task: {reward: handcrafted, reward_params: {spin_cost: 0.03}}
+    budget: 1000000
+
   dqn:
     figure: "DQN beside DDPG"
     title: DQN on five discrete forces, handcrafted reward

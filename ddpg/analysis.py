@@ -173,9 +173,9 @@ def run(analysis: Analysis, show_progress: bool = True) -> dict:
                     states[r, g, c] = res["states"]
                     actions[r, g, c] = res["actions"][:, 0] if res["actions"].ndim == 2 else res["actions"]
                     history[r, g, c] = res["history"]
-            for i, setting in enumerate(settings):
+            for i, value in enumerate(objective.hanging_still_returns(task, settings)):
                 r, g = divmod(i, n_g)
-                arrays["hanging_still"][d, r, g] = objective.hanging_still_return(task, setting)
+                arrays["hanging_still"][d, r, g] = value
             arrays[f"states_{d}"], arrays[f"actions_{d}"], arrays[f"history_{d}"] = states, actions, history
     info = {"analysis": analysis.name, "config_hash": analysis.config_hash,
             "config": analysis.config_dict(), "command": analysis.command,

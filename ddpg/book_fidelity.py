@@ -125,13 +125,12 @@ def trajectories_figure(result: dict, reward_index: int = 0, discount_index: int
         states = result[f"states_{d}"][reward_index, discount_index]  # (classes, H, 4)
         time = np.arange(states.shape[1]) * step
         for c, (klass, colour) in enumerate(zip(objective.CLASSES, ("tab:green", "tab:red"))):
-            angle = states[c, :, 1] / np.pi
-            angle = angle.astype(float)
-            angle[1:][np.abs(np.diff(angle)) > 1.0] = np.nan  # the wrap at hanging
+            # |s1| / pi: 0 upright, 1 hanging, with no wrap to draw across.
+            angle = np.abs(states[c, :, 1].astype(float)) / np.pi
             ax.plot(time, angle, color=colour, lw=1, label=klass.replace("_", " "))
         ax.set_title(f"{step:g} s per step", fontsize=9)
         ax.set_xlabel("time (s)", fontsize=8)
-    axes[0, 0].set_ylabel("pole angle $s_1 / \\pi$", fontsize=8)
+    axes[0, 0].set_ylabel("$|s_1| / \\pi$ (0: upright)", fontsize=8)
     axes[0, 0].legend(fontsize=7)
     fig.tight_layout()
     return fig

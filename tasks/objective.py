@@ -256,10 +256,11 @@ def search_class(task: TaskConfig, klass: str, settings: Sequence[Setting],
     return results
 
 
-def hanging_still_return(task: TaskConfig, setting: Setting) -> float:
-    """The return of never pushing (a = 0) from the exact hanging start."""
+def hanging_still_returns(task: TaskConfig, settings: Sequence[Setting]) -> list[float]:
+    """The return of never pushing (a = 0) from the exact hanging start, per setting
+    (one rollout serves them all)."""
     env = CartPoleMJX(task)
     rollout = make_rollout(env, "never_up", np.zeros(4), task.episode_length * task.control_timestep)
     n = len(jax.local_devices())
     states, actions, _, _ = rollout(np.zeros((n, 2)))
-    return float(discounted_returns(states[0], actions[0], setting))
+    return [float(discounted_returns(states[0], actions[0], s)) for s in settings]

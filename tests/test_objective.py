@@ -25,10 +25,9 @@ def test_knot_schedule_interpolates_and_stops_after_its_span():
 def test_hanging_still_scores_the_closed_form_return():
     """From the exact hanging start with no push the pole stays down: r = -0.5 each step,
     so J = -0.5 (1 - gamma^H) / (1 - gamma)."""
-    setting = objective.Setting("handcrafted", {}, 0.99)
-    got = objective.hanging_still_return(SHORT, setting)
+    got, undiscounted = objective.hanging_still_returns(
+        SHORT, [objective.Setting("handcrafted", {}, 0.99), objective.Setting("handcrafted", {}, 1.0)])
     assert got == pytest.approx(-0.5 * (1 - 0.99**200) / 0.01, rel=1e-5)
-    undiscounted = objective.hanging_still_return(SHORT, objective.Setting("handcrafted", {}, 1.0))
     assert undiscounted == pytest.approx(-100.0, rel=1e-5)
 
 
