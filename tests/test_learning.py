@@ -72,6 +72,16 @@ def test_dqn_learns_the_best_discrete_action_of_a_contextual_bandit():
 # makes no reliable quick test. What checks DDPG on the cart-pole is therefore the slow
 # cross-check below (3 seeds, 50k steps), whose figures are in benchmarks/RESULTS.md; the
 # bandit test above checks Table 4.1's update itself.
+#
+# Retried with the author's defaults (noise once per step, final layers U(+-3e-3) and
+# U(+-3e-4), the time limit terminal), balance start, 500-step episodes, warm-up 5k, 2 seeds
+# x 40k steps (~2 minutes each here): the handcrafted reward went from about -1,090 to
+# spinning (-16,600 and -700 at the end); dm_control's swing-up reward from 347 to the
+# cart pinned at a rail (75 and 179); with tau 5e-3, erratic (-2,700 and -1,100); with
+# stock final layers and the action at the critic's input, -250 and -1,400. Table 4.1
+# still does not learn an easy task within minutes. The bridge (experiments.yaml,
+# `bridges`) is what names the nearest setting that does; a cart-pole learning test will
+# use that setting once the bridge has run.
 
 def _test_returns(config, task, steps, seeds, eval_every):
     from ddpg.run_config import RunConfig
