@@ -96,7 +96,7 @@ experiments:
     budget: 1000000
 
   reward_shift:
-    figure: "5.1 (reward bias, section 5.1)"
+    figure: "5.1 (shift)"
     title: Handcrafted reward shifted by +0.5, so that hanging still scores about 0
     algorithm: ddpg
     # With the time limit terminal (the author's replay memory), a constant added to every

@@ -26,6 +26,9 @@ TINY = ["--set", "actor_hidden=16,16", "--set", "critic_hidden=16,16", "--set", 
     (["--algorithm", "ppo"], "algorithm: unknown 'ppo'; allowed: ddpg, dqn"),
     (["--backend", "tpu"], "backend: unknown 'tpu'; allowed: mjx, dm_control"),
     (["--start", "upright"], "start: unknown 'upright'"),
+    (["--control-timestep", "0.015"], "control_timestep: must be a positive multiple of the "
+                                      "physics step 0.01 s"),
+    (["--set", "time_limit=never"], "time_limit: unknown 'never'; allowed: terminal, bootstrap"),
 ])
 def test_bad_input_fails_before_anything_is_written(tmp_path, capsys, args, message):
     out = tmp_path / "run"

@@ -120,6 +120,13 @@ def test_any_changed_field_changes_the_hash():
      "profile 'smoke': seeds: must be an integer >= 1, got 'two'"),
     (lambda y: y.replace("budget: 2000\n  tiny_dqn", "budget: -1\n  tiny_dqn"),
      "experiment 'tiny': budget: must be an integer >= 1"),
+    (lambda y: y + "bridges:\n  b: {stock: nope, budget: 2000, changes: {x: {overrides: {batch_size: 4}}}}\n",
+     "bridge 'b': stock: unknown experiment 'nope'; allowed: tiny, tiny_dqn"),
+    (lambda y: y + "bridges:\n  b: {stock: tiny, budget: 2000, changes: {x: {overides: {}}}}\n",
+     "bridge 'b': changes: x: needs overrides and/or task"),
+    (lambda y: y + "bridges:\n  b: {stock: tiny, budget: 2000, changes: {x: {overrides: {batchsize: 4}}}}\n",
+     "experiment 'b_thesis': overrides: DDPGConfig: unknown field 'batchsize'"),
+    (lambda y: y + "extras: {}\n", "needs the top-level keys profiles and experiments"),
 ])
 def test_bad_experiments_file_names_file_experiment_and_field(tmp_path, edit, message):
     path = tmp_path / "experiments.yaml"
