@@ -3,7 +3,7 @@
 Everything is written into a temporary sibling folder, which is renamed into place
 only when complete; a killed run leaves at most a ``.tmp-*`` folder, never a folder
 that looks finished. A complete folder holds ``config.json``, ``metrics.npz``,
-``final_params.npz`` and ``manifest.json`` with ``"status": "complete"``.
+``final_params.npz`` (the acting network of every trial) and ``manifest.json`` with ``"status": "complete"``.
 """
 from __future__ import annotations
 
@@ -26,7 +26,9 @@ def is_complete(folder: Path) -> bool:
         return False
 
 
-NETWORKS = ("actor", "critic", "q")
+# The networks a stored result keeps: what acts (DDPG's policy, DQN's Q-network). The
+# critic only served training; leaving it out halves a result's size.
+NETWORKS = ("actor", "q")
 
 
 def _path_name(path) -> str:
@@ -46,7 +48,8 @@ def flatten_params(tree) -> dict[str, np.ndarray]:
 
 
 def restore_params(template, arrays, trial: int):
-    """`template` (an agent state) with its networks replaced by trial `trial` of `arrays`."""
+    """`template` (an agent state) with its acting network replaced by trial `trial` of
+    `arrays`; everything else (the critic included) stays the template's."""
     replaced = {}
     for name in NETWORKS:
         network = getattr(template, name, None)

@@ -57,6 +57,7 @@ def test_train_writes_a_complete_run_and_refuses_to_overwrite_it(tmp_path, capsy
     assert metrics["train_returns"].shape == (2, 4)
     params = np.load(out / "final_params.npz")
     assert any(k.startswith("actor/") for k in params.files)
+    assert not any(k.startswith("critic/") for k in params.files)  # only what acts is kept
     capsys.readouterr()
     assert main(argv) == 2
     assert "already holds a complete run" in capsys.readouterr().err
