@@ -9,7 +9,6 @@ the optimum of the discounted objective swings the pole up (`tasks.objective`).
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import time
 from pathlib import Path
@@ -19,6 +18,7 @@ import numpy as np
 
 from ddpg import manifest as manifest_lib
 from ddpg import outputs, store
+from ddpg.experiments import config_hash
 from tasks import objective
 from tasks.config import TaskConfig
 from tasks.rewards import make_reward
@@ -52,8 +52,7 @@ class Analysis:
 
     @property
     def config_hash(self) -> str:
-        canonical = json.dumps(self.config_dict(), sort_keys=True, separators=(",", ":"))
-        return hashlib.sha256(canonical.encode()).hexdigest()[:16]
+        return config_hash(self.config_dict())
 
     @property
     def command(self) -> str:
@@ -132,10 +131,7 @@ def results_folder(name: str) -> Path:
 def load(analysis: Analysis) -> dict | None:
     """The stored result of exactly this analysis, or None (missing, incomplete, stale)."""
     folder = results_folder(analysis.name)
-    try:
-        manifest = json.loads((folder / "manifest.json").read_text())
-    except (OSError, ValueError):
-        return None
+    manifest = store.read_json(folder / "manifest.json") or {}
     if manifest.get("status") != "complete" or manifest.get("config_hash") != analysis.config_hash:
         return None
     with np.load(folder / "result.npz") as data:
@@ -171,7 +167,7 @@ def run(analysis: Analysis, show_progress: bool = True) -> dict:
                     arrays["returns"][d, r, g, c] = res["return"]
                     arrays["capture_step"][d, r, g, c] = res["capture_step"]
                     states[r, g, c] = res["states"]
-                    actions[r, g, c] = res["actions"][:, 0] if res["actions"].ndim == 2 else res["actions"]
+                    actions[r, g, c] = res["actions"]
                     history[r, g, c] = res["history"]
             for i, value in enumerate(objective.hanging_still_returns(task, settings)):
                 r, g = divmod(i, n_g)

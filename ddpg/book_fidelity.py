@@ -10,6 +10,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ddpg.book import trial_returns
 from ddpg.experiments import ExperimentResult, Registry, load_registry
 from tasks import objective
 from tasks.rewards import reward_parameters
@@ -158,7 +159,7 @@ def bridge_rows(name: str = "bridge", profile: str = "pilot",
 def learning_measures(result: ExperimentResult) -> dict:
     """Per trial: final test return, and the first evaluation step above LEARNED_RETURN
     (nan if never)."""
-    returns = result.test_returns.mean(-1)  # (trials, evaluations)
+    returns = trial_returns(result)  # (trials, evaluations)
     above = returns > LEARNED_RETURN
     first = np.where(above.any(1), result.eval_steps[np.argmax(above, 1)].astype(float), np.nan)
     return {"final": returns[:, -1], "first_above": first, "learned": returns[:, -1] > LEARNED_RETURN}

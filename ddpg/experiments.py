@@ -36,6 +36,12 @@ def experiments_path() -> Path:
     return Path(os.environ.get("DDPG_EXPERIMENTS", REPO_ROOT / "experiments.yaml"))
 
 
+def config_hash(config: dict) -> str:
+    """The key of a stored result: a hash of its resolved settings, canonically written."""
+    canonical = json.dumps(config, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(canonical.encode()).hexdigest()[:16]
+
+
 @dataclasses.dataclass(frozen=True)
 class Experiment:
     """One resolved experiment: everything a run needs, and its hash."""
@@ -58,8 +64,7 @@ class Experiment:
     @property
     def config_hash(self) -> str:
         """Changes with any field of the resolved config (not with title or figure)."""
-        canonical = json.dumps(self.config_dict(), sort_keys=True, separators=(",", ":"))
-        return hashlib.sha256(canonical.encode()).hexdigest()[:16]
+        return config_hash(self.config_dict())
 
     @property
     def command(self) -> str:

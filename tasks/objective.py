@@ -208,7 +208,7 @@ def search_class(task: TaskConfig, klass: str, settings: Sequence[Setting],
 
     Returns one dict per setting: ``return`` (the best discounted return found, or nan
     when no sample of the class was found), ``knots``, ``states`` (H, 4), ``actions`` (H,),
-    ``capture_step`` (the first step of the balancing feedback, or -1) and ``history``
+    ``capture_step`` (the first step within the capture angle, or -1) and ``history``
     (the best return after each iteration)."""
     env = CartPoleMJX(task)
     gain = lqr_gain(env)
@@ -220,8 +220,7 @@ def search_class(task: TaskConfig, klass: str, settings: Sequence[Setting],
     n, p, k = len(settings), search.population, search.knots
     means = np.tile(start, (n, 1))
     stds = np.full((n, k), std0)
-    best = [dict(score=-np.inf, knots=start, states=None, actions=None, engaged=None)
-            for _ in settings]
+    best = [dict(score=-np.inf, knots=start, feasible=False) for _ in settings]
     histories = [[] for _ in settings]
     for iteration in range(search.iterations):
         samples = np.clip(means[:, None] + stds[:, None] * rng.standard_normal((n, p, k)), -1, 1)
@@ -238,13 +237,13 @@ def search_class(task: TaskConfig, klass: str, settings: Sequence[Setting],
             if scores[j] > best[i]["score"]:
                 best[i] = dict(score=float(scores[j]), knots=samples[i, j], states=states[i, j],
                                actions=actions[i, j], feasible=bool(feasible[i, j]))
-            histories[i].append(best[i]["score"] if best[i].get("feasible") else np.nan)
+            histories[i].append(best[i]["score"] if best[i]["feasible"] else np.nan)
             means[i], stds[i] = _cem_update(means[i], stds[i], samples[i], scores, search)
         if progress is not None:
             progress(iteration + 1, search.iterations)
     results = []
     for b, history in zip(best, histories):
-        feasible = bool(b.get("feasible"))
+        feasible = b["feasible"]
         angle = np.abs(b["states"][:, 1])
         captured = np.flatnonzero(angle < CAPTURE_ANGLE) if klass == "swing_up" else []
         results.append({"return": b["score"] if feasible else float("nan"),

@@ -228,9 +228,10 @@ def test_td_target_is_the_reward_on_an_episodes_last_step_when_terminal(make_age
     # Elsewhere both bootstrap, identically.
     np.testing.assert_array_equal(y_terminal[[1, 3]], y_bootstrap[[1, 3]])
     assert np.all(np.abs(y_terminal[[1, 3]] - reward[[1, 3]]) > 0)
-    # And the update regresses on these targets: the loss is the TD error against them.
-    _, metrics = terminal_agent.update(state, batch)
-    assert np.isfinite(float(metrics["critic_loss"]))
+    # And the update regresses on these targets: its TD loss follows the switch.
+    terminal_loss = float(terminal_agent.update(state, batch)[1]["critic_loss"])
+    bootstrap_loss = float(bootstrap_agent.update(state, batch)[1]["critic_loss"])
+    assert terminal_loss != bootstrap_loss
 
 
 def test_exploration_noise_restarts_each_episode():
