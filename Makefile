@@ -33,6 +33,7 @@ book: $(BIN)/.installed
 book-smoke: $(BIN)/.installed
 	$(call fresh_cache,_build/smoke/_build/.jupyter_cache)
 	DDPG_BOOK_PROFILE=smoke $(BIN)/jupyter-book build book/ --path-output _build/smoke
+	DDPG_BOOK_PROFILE=smoke $(BIN)/python scripts/check_book.py _build/smoke/_build/html
 
 crosscheck: $(BIN)/.installed
 	$(BIN)/python benchmarks/crosscheck_sb3_defaults.py

@@ -18,6 +18,10 @@ parse:
     - colon_fence
 
 sphinx:
+  # MathJax served with the book (a copy from the package, not a CDN): formulas render
+  # offline.
+  extra_extensions:
+    - sphinx-mathjax-offline
   config:
     nb_execution_raise_on_error: true
     # Import-time chatter (GLFW without a display, MJX's optional warp) is not content.

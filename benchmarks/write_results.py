@@ -12,6 +12,8 @@ import sys
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))
+from ddpg import throughput  # noqa: E402  (the one reader of the throughput records)
 
 SB3_REFERENCE = """Compare with stable-baselines3's own figures at the same settings, quoted (not
 measured here) in the docstring of `benchmarks/crosscheck_sb3_defaults.py`: there, two of
@@ -103,8 +105,8 @@ def main() -> int:
     crosscheck = HERE / "results" / "crosscheck_sb3_defaults.json"
     if crosscheck.exists():
         sections.append(crosscheck_section(json.loads(crosscheck.read_text())))
-    for path in sorted((HERE / "results").glob("throughput_*.json")):
-        sections.append(throughput_section(json.loads(path.read_text())))
+    for record in throughput.records().values():
+        sections.append(throughput_section(record))
     (HERE / "RESULTS.md").write_text("\n".join(sections))
     return 0
 

@@ -4,7 +4,12 @@ Modules: `config` (Table 4.1 as frozen dataclasses), `networks` (Figure 4.2), `n
 (Ornstein-Uhlenbeck), `replay`, `losses`, `ddpg_agent` (Algorithm 2), `dqn_agent`
 (Algorithm 1), `fast_loop` (MJX, one compiled scan per chunk), `parallel` (the seeds
 over devices and cores), `jax_setup` (devices and compilation cache), `host_loop`
-(dm_control), `train` (one entry point), `outputs` and `manifest` (results on disk), `cli`.
+(dm_control), `train` (one entry point), `outputs` and `manifest` (results on disk).
+
+Experiments: `registry` (experiments.yaml resolved), `runner` (runs one, in trial
+groups), `checkpoint` (resumable runs), `store` (results, checksummed and merged),
+`experiments` (the door the book uses), `jobs` (submitit), `analysis` and
+`analysis_run` (the task's own objective), `cli` (``python -m ddpg``).
 """
 from ddpg import jax_setup
 

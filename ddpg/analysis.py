@@ -1,7 +1,7 @@
 """Declared analyses of the task itself (no learning): specified in experiments.yaml under
-``analyses``, run once with ``python -m ddpg analyse NAME``, stored under
+``analyses``, run once with ``python -m ddpg analyse NAME`` (`ddpg.analysis_run`), stored under
 results/analysis/NAME/ with a manifest, and loaded by the book through
-`ddpg.experiments.load_analysis`.
+`ddpg.experiments.load_analysis`. This module only resolves and validates them.
 
 ``reward_objective`` asks, for every reward, discount and control step it lists, whether
 the optimum of the discounted objective swings the pole up (`tasks.objective`).
@@ -9,16 +9,10 @@ the optimum of the discounted objective swings the pole up (`tasks.objective`).
 from __future__ import annotations
 
 import dataclasses
-import json
-import time
-from pathlib import Path
 from typing import Any
 
-import numpy as np
 
-from ddpg import manifest as manifest_lib
-from ddpg import outputs, store
-from ddpg.experiments import config_hash
+from ddpg.hashing import config_hash
 from tasks import objective
 from tasks.config import TaskConfig
 from tasks.rewards import make_reward
@@ -122,70 +116,3 @@ def resolve(name: str, spec: Any, where: str) -> Analysis:
                     episode_seconds=float(spec["episode_seconds"]),
                     discounts=tuple(float(g) for g in discounts), rewards=tuple(rewards),
                     search=search, seed=int(spec.get("seed", 0)))
-
-
-def results_folder(name: str) -> Path:
-    return store.results_root() / "analysis" / name
-
-
-def load(analysis: Analysis) -> dict | None:
-    """The stored result of exactly this analysis, or None (missing, incomplete, stale)."""
-    folder = results_folder(analysis.name)
-    manifest = store.read_json(folder / "manifest.json") or {}
-    if manifest.get("status") != "complete" or manifest.get("config_hash") != analysis.config_hash:
-        return None
-    with np.load(folder / "result.npz") as data:
-        arrays = {k: data[k] for k in data.files}
-    return {"analysis": analysis, "manifest": manifest, **arrays}
-
-
-def run(analysis: Analysis, show_progress: bool = True) -> dict:
-    """Search every setting, then store the result atomically (a temporary folder renamed
-    into place: an interrupted run leaves nothing that looks complete)."""
-    from tqdm.auto import tqdm
-
-    started, wall_start = manifest_lib.now(), time.time()
-    settings = analysis.settings()
-    n_r, n_g = len(analysis.rewards), len(analysis.discounts)
-    shape = (len(analysis.control_timesteps), n_r, n_g, len(objective.CLASSES))
-    arrays = {"returns": np.full(shape, np.nan), "capture_step": np.full(shape, -1, np.int32),
-              "hanging_still": np.full(shape[:3], np.nan)}
-    total = len(analysis.control_timesteps) * len(objective.CLASSES) * analysis.search.iterations
-    with tqdm(total=total, disable=not show_progress, desc=f"analysis {analysis.name}") as bar:
-        for d, step in enumerate(analysis.control_timesteps):
-            task = analysis.task(step)
-            horizon = task.episode_length
-            states = np.zeros((n_r, n_g, len(objective.CLASSES), horizon, 4), np.float32)
-            actions = np.zeros((n_r, n_g, len(objective.CLASSES), horizon), np.float32)
-            history = np.full((n_r, n_g, len(objective.CLASSES), analysis.search.iterations), np.nan)
-            for c, klass in enumerate(objective.CLASSES):
-                found = objective.search_class(task, klass, settings, analysis.search,
-                                               seed=analysis.seed + 1000 * d + c,
-                                               progress=lambda i, n: bar.update(1))
-                for i, res in enumerate(found):
-                    r, g = divmod(i, n_g)
-                    arrays["returns"][d, r, g, c] = res["return"]
-                    arrays["capture_step"][d, r, g, c] = res["capture_step"]
-                    states[r, g, c] = res["states"]
-                    actions[r, g, c] = res["actions"]
-                    history[r, g, c] = res["history"]
-            for i, value in enumerate(objective.hanging_still_returns(task, settings)):
-                r, g = divmod(i, n_g)
-                arrays["hanging_still"][d, r, g] = value
-            arrays[f"states_{d}"], arrays[f"actions_{d}"], arrays[f"history_{d}"] = states, actions, history
-    info = {"analysis": analysis.name, "config_hash": analysis.config_hash,
-            "config": analysis.config_dict(), "command": analysis.command,
-            "git_commit": manifest_lib.git_commit(), "packages": manifest_lib.package_versions(),
-            "device": manifest_lib.device_description(), "started": started,
-            "finished": manifest_lib.now(), "wall_time_s": round(time.time() - wall_start, 1),
-            "peak_memory_gib": manifest_lib.peak_memory_gib(), "status": "complete"}
-    _write(results_folder(analysis.name), arrays, info)
-    return load(analysis)
-
-
-def _write(folder: Path, arrays: dict, manifest: dict) -> None:
-    def write(tmp: Path):
-        np.savez_compressed(tmp / "result.npz", **arrays)
-        (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True))
-
-    outputs.write_folder_atomic(folder, write)

@@ -1,7 +1,7 @@
 """What the book shows of the task's own objective and of the bridge to Table 4.1.
 
 Both read stored results only: the analysis through `ddpg.experiments.load_analysis`,
-the bridge's experiments through the store (a point not yet run is reported as such,
+the bridge's experiments through `ddpg.experiments.load_stored` (a point not yet run is reported as such,
 never run from a chapter: the bridge takes hours on a CPU).
 """
 from __future__ import annotations
@@ -10,8 +10,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ddpg.book import trial_returns
-from ddpg.experiments import ExperimentResult, Registry, load_registry
+from ddpg.measures import trial_returns
+from ddpg.experiments import (DamagedResult, ExperimentResult, Registry, load_registry,
+                              load_stored)
 from tasks import objective
 from tasks.rewards import reward_parameters
 
@@ -144,16 +145,21 @@ class BridgeRow(NamedTuple):
     change: str | None
     experiment: str
     result: ExperimentResult | None
+    problem: str | None = None  # what is wrong with a damaged stored result
 
 
 def bridge_rows(name: str = "bridge", profile: str = "pilot",
                 registry: Registry | None = None) -> list[BridgeRow]:
-    """Every point of a bridge with its stored result (None where not run yet)."""
-    from ddpg import store
-
+    """Every point of a bridge with its stored result (None where not run yet or damaged)."""
     registry = registry or load_registry()
-    return [BridgeRow(p.side, p.change, p.experiment, store.load(registry.resolve(p.experiment, profile)))
-            for p in registry.bridges[name]]
+    rows = []
+    for p in registry.bridges[name]:
+        try:
+            rows.append(BridgeRow(p.side, p.change, p.experiment,
+                                  load_stored(p.experiment, profile, registry)))
+        except DamagedResult as damage:
+            rows.append(BridgeRow(p.side, p.change, p.experiment, None, damage.short))
+    return rows
 
 
 def learning_measures(result: ExperimentResult) -> dict:
@@ -175,12 +181,15 @@ def bridge_table(rows: list[BridgeRow]):
             if row.change else "(itself)"
         entry = {"end": where, "change": what}
         if row.result is None:
-            entry.update({"trials": "not run yet", "learned": "", "median final return": "",
+            entry.update({"trials": f"damaged ({row.problem})" if row.problem else "not run yet",
+                          "learned": "", "median final return": "",
                           "median steps to learn": ""})
         else:
             m = learning_measures(row.result)
             steps = np.nanmedian(m["first_above"]) if np.isfinite(m["first_above"]).any() else np.nan
-            entry.update({"trials": str(len(m["final"])),
+            declared = row.result.trials_declared
+            entry.update({"trials": str(len(m["final"])) if row.result.complete
+                          else f"{len(m['final'])} of {declared}",
                           "learned": f"{int(m['learned'].sum())} of {len(m['learned'])}",
                           "median final return": f"{np.median(m['final']):.0f}",
                           "median steps to learn": "never" if np.isnan(steps) else f"{steps:,.0f}"})

@@ -1,4 +1,4 @@
-"""Command line: ``python -m ddpg train|run|analyse|status|cancel ...``.
+"""Command line: ``python -m ddpg train|run|merge|analyse|status|cancel ...``.
 
 Everything is validated before anything runs or is written: an unknown reward, a
 mistyped config field, a negative step count or a batch larger than the memory fails
@@ -8,12 +8,17 @@ from __future__ import annotations
 
 import argparse
 import sys
+import typing
 from pathlib import Path
 
+from ddpg import cli_fields
 from ddpg import config as config_lib
 from ddpg import manifest, outputs
-from ddpg.run_config import BACKENDS, RunConfig
-from tasks.config import OBSERVATIONS, STARTS, TaskConfig
+from ddpg.store import DamagedResult, RunInProgress
+from ddpg.run_config import CHOICES as RUN_CHOICES
+from ddpg.run_config import RunConfig
+from tasks.config import CHOICES as TASK_CHOICES
+from tasks.config import TaskConfig
 
 
 def _key_values(pairs, flag):
@@ -39,38 +44,44 @@ def _numbers(params: dict, flag: str) -> dict:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m ddpg", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
-    t = sub.add_parser("train", help="train DDPG or DQN on the cart-pole and write the results")
-    t.add_argument("--algorithm", default="ddpg", help="ddpg or dqn")
-    t.add_argument("--reward", default="handcrafted",
-                   help="handcrafted, sparse, swingup or swingup_sparse")
-    t.add_argument("--reward-param", action="append", metavar="NAME=VALUE",
-                   help="a parameter of the reward, e.g. magnitude=4 or shift=-0.5 (repeatable)")
-    t.add_argument("--start", default="swingup", help=f"one of {', '.join(STARTS)}")
-    t.add_argument("--observation", default="state", help=f"one of {', '.join(OBSERVATIONS)}")
-    t.add_argument("--episode-length", type=int, default=TaskConfig.episode_length,
-                   help="control steps per episode")
-    t.add_argument("--control-timestep", type=float, default=TaskConfig.control_timestep,
-                   help="seconds per control step, a multiple of the 0.01 s physics step")
-    t.add_argument("--set", action="append", metavar="FIELD=VALUE", dest="overrides",
-                   help="any field of the algorithm's config, e.g. batch_size=64 (repeatable)")
-    t.add_argument("--steps", type=int, required=True, help="environment steps per seed")
-    t.add_argument("--seeds", type=int, nargs="+", default=[0])
-    t.add_argument("--eval-every", type=int, default=10_000)
-    t.add_argument("--eval-episodes", type=int, default=2)
-    t.add_argument("--backend", default="mjx", help=f"one of {', '.join(BACKENDS)}")
+    t = sub.add_parser("train", help="train DDPG or DQN on the cart-pole and write the results",
+                       description="Train DDPG or DQN on the cart-pole and write the results. "
+                       "Every field of the agent's config (Table 4.1), of the task and of the "
+                       "run is a flag; values are checked by the config, with its messages.")
+    t.add_argument("--algorithm", default="ddpg", help=f"one of {', '.join(config_lib.CONFIGS)}")
     t.add_argument("--out", type=Path, required=True, help="output folder")
     t.add_argument("--overwrite", action="store_true", help="replace a complete output folder")
     t.add_argument("--no-progress", action="store_true")
+    t.add_argument("--set", action="append", metavar="FIELD=VALUE", dest="overrides",
+                   help="any field of the algorithm's config, e.g. batch_size=64 (repeatable; "
+                        "the same as its own flag)")
+    t.add_argument("--reward-param", action="append", metavar="NAME=VALUE",
+                   help="a parameter of the reward (TaskConfig.reward_params), e.g. magnitude=4 "
+                        "or shift=-0.5 (repeatable)")
+    cli_fields.add_config_flags(t, "agent", {a: c for a, c in config_lib.CONFIGS.items()},
+                                config_lib.CHOICES)
+    cli_fields.add_config_flags(t, "task", {"task": TaskConfig}, TASK_CHOICES,
+                                skip=("reward_params",))
+    cli_fields.add_config_flags(t, "run", {"run": RunConfig}, RUN_CHOICES,
+                                aliases={"total_steps": ("--steps",)}, nargs={"seeds": "+"})
     r = sub.add_parser("run", help="run declared experiments (experiments.yaml), one job each")
     r.add_argument("names", nargs="*", help="experiment names (or --all)")
     r.add_argument("--all", action="store_true", help="every declared experiment")
     r.add_argument("--profile", default="smoke", help="a profile of experiments.yaml")
+    r.add_argument("--trials", default=None, metavar="TRIALS",
+                   help="run only these trials (seeds) of the profile, e.g. 0-4 or 0,2,5-6; "
+                        "each group is merged into the stored result (default: every trial "
+                        "not stored yet)")
     r.add_argument("--executor", default="inline",
                    help="inline (here, one after another), local (subprocess jobs) or slurm")
     r.add_argument("--partition", default=None, help="SLURM partition")
     r.add_argument("--time", type=int, default=24 * 60, help="job time limit, minutes")
     r.add_argument("--gpus", type=int, default=0, help="GPUs per SLURM job")
     r.add_argument("--experiments", type=Path, default=None, help="another experiments file")
+    m = sub.add_parser("merge", help="merge results produced elsewhere (another machine's "
+                                     "results/<profile>/ folder) into this store as trial groups")
+    m.add_argument("folder", type=Path, help="a results folder: <profile>/<experiment>/ inside")
+    m.add_argument("--experiments", type=Path, default=None, help="another experiments file")
     a = sub.add_parser("analyse", help="run a declared analysis of the task (experiments.yaml)")
     a.add_argument("name", help="the analysis's name")
     a.add_argument("--experiments", type=Path, default=None, help="another experiments file")
@@ -87,14 +98,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def run_command(args) -> int:
     from ddpg import jobs
-    from ddpg.experiments import load_registry
+    from ddpg.registry import load_registry
 
     registry = load_registry(args.experiments)
     if args.all == bool(args.names):
         raise ValueError("run: give experiment names or --all, not both or neither")
     names = registry.names if args.all else args.names
     options = jobs.SlurmOptions(partition=args.partition, time_minutes=args.time, gpus=args.gpus)
-    records = jobs.submit(names, args.profile, args.executor, options, registry)
+    records = jobs.submit(names, args.profile, args.executor, options, registry, args.trials)
     for record in records:
         print(f"submitted {record['experiment']} [{record['profile']}]: "
               f"{record['executor']} job {record['job_id']}")
@@ -103,19 +114,38 @@ def run_command(args) -> int:
     return 0
 
 
+def merge_command(args) -> int:
+    from ddpg import store
+    from ddpg.registry import load_registry
+
+    registry = load_registry(args.experiments)
+    folders = sorted(p.parent for p in Path(args.folder).glob("*/*/manifest.json")
+                     if p.parent.parent.name != ".work")
+    if not folders:
+        raise ValueError(f"merge: {args.folder} holds no results (<profile>/<experiment>/manifest.json)")
+    for folder in folders:
+        profile, name = folder.parent.name, folder.name
+        experiment = registry.resolve(name, profile)
+        merged = store.import_result(experiment, folder)
+        print(f"merged {name} [{profile}]: now trials {store.format_trials(merged.trials)} "
+              f"of {len(experiment.run.seeds)}")
+    return 0
+
+
 def analyse_command(args) -> int:
-    from ddpg import analysis
-    from ddpg.experiments import load_registry
+    from ddpg import analysis_run
+    from ddpg.registry import load_registry
 
     spec = load_registry(args.experiments).resolve_analysis(args.name)
-    result = analysis.run(spec, show_progress=not args.no_progress)
-    print(f"wrote {analysis.results_folder(spec.name)} in {result['manifest']['wall_time_s']:.0f} s")
+    result = analysis_run.run(spec, show_progress=not args.no_progress)
+    print(f"wrote {analysis_run.results_folder(spec.name)} in "
+          f"{result['manifest']['wall_time_s']:.0f} s")
     return 0
 
 
 def status_command(args) -> int:
     from ddpg import jobs
-    from ddpg.experiments import load_registry
+    from ddpg.registry import load_registry
 
     registry = load_registry(args.experiments)
     profiles = [args.profile] if args.profile else None
@@ -127,7 +157,7 @@ def status_command(args) -> int:
 
 def cancel_command(args) -> int:
     from ddpg import jobs
-    from ddpg.experiments import load_registry
+    from ddpg.registry import load_registry
 
     print(jobs.cancel(args.name, args.profile, load_registry(args.experiments)))
     return 0
@@ -136,20 +166,34 @@ def cancel_command(args) -> int:
 def resolve_train(args):
     """Build and validate every config from the arguments; raises ValueError."""
     cls = config_lib.config_class(args.algorithm)
-    agent_config = config_lib.with_overrides(cls(), _key_values(args.overrides, "--set"))
-    task = TaskConfig(reward=args.reward,
-                      reward_params=_numbers(_key_values(args.reward_param, "--reward-param"),
-                                             "--reward-param"),
-                      start=args.start, observation=args.observation,
-                      episode_length=args.episode_length,
-                      control_timestep=args.control_timestep)
-    run = RunConfig(total_steps=args.steps, seeds=tuple(args.seeds), eval_every=args.eval_every,
-                    eval_episodes=args.eval_episodes, backend=args.backend)
+    agent_fields = cli_fields.given_fields(args, "agent")
+    cli_fields.check_owner(agent_fields, cls)
+    overrides = {**_key_values(args.overrides, "--set"), **agent_fields}
+    agent_config = config_lib.with_overrides(cls(), overrides)
+    task_fields = {k: _parse_field(TaskConfig, k, v)
+                   for k, v in cli_fields.given_fields(args, "task").items()}
+    task = TaskConfig(reward_params=_numbers(_key_values(args.reward_param, "--reward-param"),
+                                             "--reward-param"), **task_fields)
+    run_fields = cli_fields.given_fields(args, "run")
+    if "total_steps" not in run_fields:
+        raise ValueError("total_steps: required (--total-steps or --steps)")
+    if "seeds" in run_fields:
+        run_fields["seeds"] = tuple(_parse_field(RunConfig, "seeds", s) for s in run_fields["seeds"])
+    run = RunConfig(**{k: v if k == "seeds" else _parse_field(RunConfig, k, v)
+                       for k, v in run_fields.items()})
     run.validate(task.episode_length)
     if outputs.is_complete(args.out) and not args.overwrite:
         raise ValueError(f"--out: {args.out} already holds a complete run; "
                          "pass --overwrite to replace it")
     return agent_config, task, run
+
+
+def _parse_field(cls, name, value):
+    """A command-line string as the field's type (an element's type for a tuple)."""
+    kind = typing.get_type_hints(cls)[name]
+    if kind == tuple[int, ...] and name == "seeds":
+        kind = int
+    return config_lib.parse_value(name, kind, value)
 
 
 def train_command(args) -> int:
@@ -160,10 +204,7 @@ def train_command(args) -> int:
     result, wall = timed_train(agent_config, task, run, show_progress=not args.no_progress)
     config = {"algorithm": args.algorithm, "agent": config_lib.to_dict(agent_config),
               "task": task.to_dict(), "run": run.to_dict()}
-    info = {"command": "python -m ddpg " + " ".join(sys.argv[1:]), "git_commit": manifest.git_commit(),
-            "packages": manifest.package_versions(), "device": manifest.device_description(),
-            "started": started, "finished": manifest.now(), "wall_time_s": round(wall, 2),
-            "peak_memory_gib": manifest.peak_memory_gib()}
+    info = manifest.run_record("python -m ddpg " + " ".join(sys.argv[1:]), started, wall)
     folder = outputs.write_run(args.out, config, result, info)
     mean_final = result.test_returns[:, -1].mean()
     print(f"wrote {folder}: final test return {mean_final:.1f} (mean over seeds), {wall:.0f} s")
@@ -173,10 +214,10 @@ def train_command(args) -> int:
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        commands = {"train": train_command, "run": run_command, "analyse": analyse_command,
+        commands = {"train": train_command, "run": run_command, "merge": merge_command,
+                    "analyse": analyse_command,
                     "status": status_command, "cancel": cancel_command}
         return commands[args.command](args)
-    except ValueError as error:
+    except (ValueError, DamagedResult, RunInProgress) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    return 1

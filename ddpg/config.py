@@ -14,6 +14,9 @@ BATCH_NORM_MODES = ("off", "canonical", "ddpg_paper")
 NOISE_KINDS = ("ou", "none")
 WARMUP_POLICIES = ("initial", "uniform")
 TIME_LIMIT_MODES = ("terminal", "bootstrap")
+# The allowed values of the fields that take a name (what `--help` lists).
+CHOICES = {"batch_norm": BATCH_NORM_MODES, "noise": NOISE_KINDS,
+           "warmup_policy": WARMUP_POLICIES, "time_limit": TIME_LIMIT_MODES}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -186,7 +189,7 @@ def with_overrides(config, overrides: Mapping[str, Any]):
             hint = f" (did you mean {close[0]!r}?)" if close else ""
             raise ValueError(f"{type(config).__name__}: unknown field {name!r}{hint}; "
                              f"allowed: {', '.join(fields)}")
-        parsed[name] = _parse(name, _field_type(type(config), name), value)
+        parsed[name] = parse_value(name, _field_type(type(config), name), value)
     return dataclasses.replace(config, **parsed)
 
 
@@ -201,7 +204,7 @@ def _field_type(cls, name):
     return typing.get_type_hints(cls)[name]
 
 
-def _parse(name, kind, value):
+def parse_value(name, kind, value):
     """Parse a command-line string to `kind`; leave typed values to `_check_types`."""
     if not isinstance(value, str):
         if kind == tuple[int, ...] and isinstance(value, list):

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-import haiku as hk
 import jax
 import jax.numpy as jnp
 import optax
@@ -17,11 +16,7 @@ import optax
 from ddpg import losses, networks, noise, replay
 from ddpg.agent import Agent
 from ddpg.config import DDPGConfig
-
-
-class Network(NamedTuple):
-    params: hk.Params
-    state: hk.State  # batch norm statistics; {} without batch norm
+from ddpg.networks import Network, copy_tree, soft_update
 
 
 class DDPGState(NamedTuple):
@@ -35,22 +30,6 @@ class DDPGState(NamedTuple):
     noise: jax.Array   # the OU process M_t, (action_size,)
     rng: jax.Array
     step: jax.Array    # transitions stored so far, int32
-
-
-def copy_tree(tree):
-    return jax.tree_util.tree_map(jnp.copy, tree)
-
-
-def soft_update(target: Network, online: Network, rate: float) -> Network:
-    """theta' <- tau theta + (1 - tau) theta' (lines 12-13); rate 1 copies.
-    Batch-norm statistics are filtered the same way as the weights; integer leaves (the
-    statistics' step counters) are copied."""
-    def mix(t, o):
-        if jnp.issubdtype(t.dtype, jnp.floating):
-            return optax.incremental_update(o, t, rate)
-        return o
-
-    return jax.tree_util.tree_map(mix, target, online)
 
 
 def make_ddpg(config: DDPGConfig, observation_size: int, action_size: int = 1) -> Agent:
@@ -150,10 +129,7 @@ def make_ddpg(config: DDPGConfig, observation_size: int, action_size: int = 1) -
 
     def learn(state: DDPGState):
         rng, key = jax.random.split(state.rng)
-        if config.use_replay:
-            batch = replay.sample(state.replay, key, config.batch_size)
-        else:
-            batch = replay.latest(state.replay, config.batch_size)
+        batch = replay.minibatch(state.replay, key, config.batch_size, config.use_replay)
         return update(state._replace(rng=rng), batch)
 
     return Agent(init=init, explore=explore, greedy=greedy, env_action=lambda a: a,

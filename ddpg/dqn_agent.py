@@ -17,7 +17,7 @@ import optax
 from ddpg import losses, networks, replay
 from ddpg.agent import Agent
 from ddpg.config import DQNConfig
-from ddpg.ddpg_agent import Network, copy_tree, soft_update
+from ddpg.networks import Network, copy_tree, soft_update
 
 
 class DQNState(NamedTuple):
@@ -94,10 +94,7 @@ def make_dqn(config: DQNConfig, observation_size: int) -> Agent:
 
     def learn(state: DQNState):
         rng, key = jax.random.split(state.rng)
-        if config.use_replay:
-            batch = replay.sample(state.replay, key, config.batch_size)
-        else:
-            batch = replay.latest(state.replay, config.batch_size)
+        batch = replay.minibatch(state.replay, key, config.batch_size, config.use_replay)
         return update(state._replace(rng=rng), batch)
 
     return Agent(init=init, explore=explore, greedy=greedy, env_action=lambda a: values[a][None],

@@ -20,7 +20,7 @@ import numpy as np
 from ddpg.agent import Agent
 from ddpg.parallel import SeedLayout, seed_layout
 from ddpg.replay import Transition
-from ddpg.result import TrainResult
+from ddpg.result import History, TrainResult
 from ddpg.run_config import RunConfig
 from tasks.cartpole_mjx import CartPoleMJX, EnvState
 
@@ -125,20 +125,12 @@ def make_functions(agent: Agent, env: CartPoleMJX, run: RunConfig, layout: SeedL
             jax.pmap(layout.over_seeds(evaluate), devices=devices))
 
 
-class History(NamedTuple):
-    """What a run has gathered so far, one entry per evaluation or chunk, seeds first."""
-    test_returns: list
-    test_trajectories: list
-    train_returns: list
-    metrics: list
-
-
 def train_mjx(agent: Agent, env: CartPoleMJX, run: RunConfig,
               progress: Callable[[int], None] | None = None, checkpointer=None,
               layout: SeedLayout | None = None) -> TrainResult:
     """Train one trial per seed, all seeds at once, and test every `eval_every` steps.
 
-    With a `checkpointer` (see `ddpg.store.Checkpointer`) the run saves its carry and
+    With a `checkpointer` (see `ddpg.checkpoint.Checkpointer`) the run saves its carry and
     history at chunk boundaries, seeds first (whatever the layout), and resumes from the
     last save; on the CPU a resumed run ends bit-identical to an uninterrupted one, on
     any number of cores."""
@@ -169,10 +161,4 @@ def train_mjx(agent: Agent, env: CartPoleMJX, run: RunConfig,
             checkpointer.save(i + 1, layout.to_seeds(carry), history)
         if progress is not None:
             progress(run.eval_every)
-    return TrainResult(
-        eval_steps=np.arange(run.num_evaluations) * run.eval_every,
-        test_returns=np.stack(history.test_returns, 1),
-        test_trajectories=np.stack(history.test_trajectories, 1),
-        train_returns=np.concatenate(history.train_returns, axis=1),
-        train_metrics={k: np.stack([m[k] for m in history.metrics], 1) for k in history.metrics[0]},
-        final_state=layout.to_seeds(carry.agent))
+    return history.to_result(run.eval_every, final_state=layout.to_seeds(carry.agent))

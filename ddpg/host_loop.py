@@ -17,7 +17,7 @@ import numpy as np
 from ddpg.agent import Agent
 from ddpg.fast_loop import seed_keys
 from ddpg.replay import Transition
-from ddpg.result import TrainResult
+from ddpg.result import History, TrainResult
 from ddpg.run_config import RunConfig
 from tasks.cartpole_dm import make_environment
 from tasks.config import TaskConfig
@@ -66,18 +66,18 @@ def train_dm_control(agent: Agent, task: TaskConfig, run: RunConfig,
 
     store = jax.jit(agent.store, donate_argnums=0)
     greedy = greedy_action(agent)
-    per_seed = []
+    per_seed, final_states = [], []
     for seed in run.seeds:
         k_agent, k_env, k_eval = seed_keys(seed)
         env = make_environment(task, seed=_seed_int(k_env))
         eval_seed = _seed_int(k_eval)
         state = agent.init(k_agent)
-        test_returns, trajs, train_returns, metrics = [], [], [], []
+        history = History([], [], [], [])
         r, tr = evaluate_dm(agent, state, task, run.eval_episodes, eval_seed, greedy)
-        test_returns.append(r)
-        trajs.append(tr)
+        history.test_returns.append(r)
+        history.test_trajectories.append(tr)
         ts = env.reset()
-        episode_return, chunk_metrics = 0.0, []
+        episode_return, chunk_metrics, chunk_returns = 0.0, [], []
         for t in range(run.total_steps):
             obs = jnp.asarray(ts.observation)
             action, state = explore(state, obs)
@@ -91,29 +91,25 @@ def train_dm_control(agent: Agent, task: TaskConfig, run: RunConfig,
                 state = store(state, transition)
             episode_return += ts.reward
             if ts.last():
-                train_returns.append(episode_return)
+                chunk_returns.append(episode_return)
                 episode_return = 0.0
                 state = end_episode(state, True)
                 ts = env.reset()
             if (t + 1) % run.eval_every == 0:
-                metrics.append(_chunk_means(chunk_metrics, agent, state))
-                chunk_metrics = []
+                # eval_every is a multiple of the episode length: chunks hold whole episodes.
+                history.train_returns.append(chunk_returns)
+                history.metrics.append(_chunk_means(chunk_metrics, agent, state))
+                chunk_metrics, chunk_returns = [], []
                 r, tr = evaluate_dm(agent, state, task, run.eval_episodes, eval_seed, greedy)
-                test_returns.append(r)
-                trajs.append(tr)
+                history.test_returns.append(r)
+                history.test_trajectories.append(tr)
                 if progress is not None:
                     progress(run.eval_every)
-        per_seed.append((test_returns, trajs, train_returns, metrics, jax.device_get(state)))
+        per_seed.append(history)
+        final_states.append(jax.device_get(state))
 
-    names = per_seed[0][3][0].keys()
-    return TrainResult(
-        eval_steps=np.arange(run.num_evaluations) * run.eval_every,
-        test_returns=np.stack([np.stack(p[0]) for p in per_seed]),
-        test_trajectories=np.stack([np.stack(p[1]) for p in per_seed]),
-        train_returns=np.asarray([p[2] for p in per_seed], np.float32),
-        train_metrics={k: np.asarray([[m[k] for m in p[3]] for p in per_seed], np.float32)
-                       for k in names},
-        final_state=jax.tree_util.tree_map(lambda *xs: np.stack(xs), *[p[4] for p in per_seed]))
+    return History.of_seeds(per_seed).to_result(
+        run.eval_every, final_state=jax.tree_util.tree_map(lambda *xs: np.stack(xs), *final_states))
 
 
 def _chunk_means(chunk_metrics, agent, state):

@@ -13,9 +13,9 @@ import os
 import signal
 from pathlib import Path
 
-from ddpg import store
-from ddpg.experiments import Registry, experiments_path, load_registry
 from ddpg import manifest as manifest_lib
+from ddpg import runner, store
+from ddpg.registry import Registry, experiments_path, load_registry
 
 EXECUTORS = ("inline", "local", "slurm")
 
@@ -29,31 +29,38 @@ class SlurmOptions:
     mem_gb: int = 16
 
 
-def job_main(name: str, profile: str, experiments_file: str, results_root: str) -> str:
+def job_main(name: str, profile: str, experiments_file: str, results_root: str,
+             trials: tuple[int, ...] | None = None) -> str:
     """What a submitted job runs (in its own process): run or resume one experiment."""
     os.environ["DDPG_EXPERIMENTS"] = experiments_file
     os.environ["DDPG_RESULTS"] = results_root
     experiment = load_registry(Path(experiments_file)).resolve(name, profile)
-    result = store.run_experiment(experiment, show_progress=False)
+    result = runner.run_experiment(experiment, trials, show_progress=False)
     return str(result.folder)
 
 
 def submit(names: list[str], profile: str, executor: str = "local",
-           slurm: SlurmOptions | None = None, registry: Registry | None = None) -> list[dict]:
-    """Submit one job per experiment; returns the job records written to .work/."""
+           slurm: SlurmOptions | None = None, registry: Registry | None = None,
+           trials: str | None = None) -> list[dict]:
+    """Submit one job per experiment (of the trials `trials`, e.g. ``0-4``, or all);
+    returns the job records written to .work/."""
     if executor not in EXECUTORS:
         raise ValueError(f"--executor: unknown {executor!r}; allowed: {', '.join(EXECUTORS)}")
     registry = registry or load_registry()
     experiments = [registry.resolve(n, profile) for n in names]  # validate all first
+    groups = [None if trials is None else store.parse_trials(trials, len(e.run.seeds))
+              for e in experiments]
+    store.check_writable(profile)
     if executor == "inline":
-        for experiment in experiments:
-            store.run_experiment(experiment)
+        for experiment, group in zip(experiments, groups):
+            runner.run_experiment(experiment, group)
         return []
     import submitit
 
     records = []
-    for experiment in experiments:
-        if store.load(experiment) is not None:
+    for experiment, group in zip(experiments, groups):
+        stored = store.inspect(experiment).result
+        if stored is not None and set(group or experiment.run.seeds) <= set(stored.trials):
             print(f"{experiment.name}: already done for this config")
             continue
         work = store.work_folder(profile, experiment.name)
@@ -72,7 +79,7 @@ def submit(names: list[str], profile: str, executor: str = "local",
             params = {k: v for k, v in params.items() if v is not None}
         ex.update_parameters(**params)
         job = ex.submit(job_main, experiment.name, profile, str(registry.path),
-                        str(store.results_root()))
+                        str(store.results_root()), group)
         record = {"experiment": experiment.name, "profile": profile, "executor": executor,
                   "job_id": str(job.job_id), "submitted": manifest_lib.now(),
                   "config_hash": experiment.config_hash, "folder": str(work / "submitit")}
@@ -115,26 +122,36 @@ def _job_state(record: dict) -> str:
 
 
 def run_status(profile: str, name: str, registry: Registry) -> dict:
-    """One row of `python -m ddpg status`."""
+    """One row of `python -m ddpg status`; never raises on what it finds on disk."""
     experiment = registry.resolve(name, profile)
     work = store.work_folder(profile, name)
-    status = store.read_json(work / "status.json") or {}
+    status = _latest_status(work)
     job = store.read_json(work / "job.json")
+    declared = len(experiment.run.seeds)
     row = {"experiment": name, "profile": profile, "figure": experiment.figure,
-           "steps": experiment.run.total_steps, "trials": len(experiment.run.seeds),
-           "progress": 0.0, "wall_time_s": None, "device": None, "job": None}
+           "steps": experiment.run.total_steps, "trials": declared, "trials_stored": 0,
+           "progress": 0.0, "wall_time_s": None, "device": None, "job": None, "problem": None}
     if job and job.get("cancelled") and status.get("started", "") > job["cancelled"]:
         job = None  # a later run (inline, say) superseded the cancelled job
-    stored = store.load(experiment)
-    folder = store.result_folder(profile, name)
-    if stored is not None:
-        row.update(state="done", progress=1.0, wall_time_s=stored.manifest.get("wall_time_s"),
-                   device=describe_device(stored.manifest.get("device", {})),
-                   finished=stored.manifest.get("finished"))
+    found = store.inspect(experiment)
+    if found.state == "damaged":
+        row.update(state="damaged", problem=found.problem)
         return row
-    if status.get("config_hash") == experiment.config_hash:
-        row["progress"] = status.get("steps_done", 0) / max(1, experiment.run.total_steps)
-        row["wall_time_s"] = status.get("wall_time_s")
+    stored = found.result
+    if stored is not None:
+        row.update(trials_stored=len(stored.trials), wall_time_s=stored.manifest.get("wall_time_s"),
+                   device=describe_device(stored.manifest.get("device") or {}),
+                   finished=stored.manifest.get("finished"))
+        if stored.complete:
+            row.update(state="done", progress=1.0)
+            return row
+        row["progress"] = len(stored.trials) / declared
+    current = status.get("config_hash") == experiment.config_hash
+    if current and status.get("state") == "running":
+        row["progress"] += (status.get("steps_done", 0) / max(1, experiment.run.total_steps)
+                            * len(status.get("trials") or experiment.run.seeds) / declared)
+        if stored is None:
+            row["wall_time_s"] = status.get("wall_time_s")
     if job is not None and job.get("config_hash") == experiment.config_hash:
         row["job"] = f"{job['executor']}:{job['job_id']}"
         state = _job_state(job)
@@ -144,27 +161,29 @@ def run_status(profile: str, name: str, registry: Registry) -> dict:
             state = "queued"  # submitted, not yet started training
         row["state"] = state
         return row
-    if status.get("config_hash") == experiment.config_hash and status.get("state") == "running":
+    if current and status.get("state") == "running":
         row["state"] = "running" if _pid_alive(status.get("pid")) else "interrupted"
-    elif status.get("config_hash") == experiment.config_hash:
+    elif stored is not None:
+        row["state"] = "partial"
+    elif current:
         row["state"] = status.get("state", "not run")
-    elif outputs_exist(folder):
-        row["state"] = "stale"  # a complete result of an older config
     else:
-        row["state"] = "not run"
+        row["state"] = found.state  # stale (a result of an older config) or not run
     return row
+
+
+def _latest_status(work: Path) -> dict:
+    """The status file of the experiment's most recent run: of all its trials, or of the
+    latest group (each group keeps its own in a subfolder)."""
+    found = [store.read_json(p) for p in [work / "status.json", *work.glob("trials-*/status.json")]]
+    found = [s for s in found if s]
+    return max(found, key=lambda s: s.get("started", "")) if found else {}
 
 
 def describe_device(device: dict) -> str:
     if device.get("platform") == "cpu":
         return f"CPU: {device.get('cpu', '?')}, {device.get('cpu_count', '?')} cores"
     return f"{device.get('platform', '?').upper()}: {device.get('device_kind', '?')}"
-
-
-def outputs_exist(folder: Path) -> bool:
-    from ddpg import outputs
-
-    return outputs.is_complete(folder)
 
 
 def status_table(profiles: list[str] | None = None, registry: Registry | None = None) -> list[dict]:
@@ -178,7 +197,7 @@ def cancel(name: str, profile: str, registry: Registry | None = None) -> str:
     registry.resolve(name, profile)
     work = store.work_folder(profile, name)
     job = store.read_json(work / "job.json")
-    status = store.read_json(work / "status.json") or {}
+    status = _latest_status(work)
     if job is None:
         raise ValueError(f"{name}: no submitted job to cancel in profile {profile!r}")
     if job["executor"] == "local":
@@ -196,7 +215,10 @@ def cancel(name: str, profile: str, registry: Registry | None = None) -> str:
     store.write_json_atomic(work / "job.json", job)
     if status:
         status.update(state="cancelled", finished=job["cancelled"])
-        store.write_json_atomic(work / "status.json", status)
+        trials = status.get("trials")
+        whole = trials is None or tuple(trials) == tuple(registry.resolve(name, profile).run.seeds)
+        folder = work if whole else store.work_folder(profile, name, tuple(trials))
+        store.write_json_atomic(folder / "status.json", status)
     return f"cancelled {name} ({job['executor']} job {job['job_id']})"
 
 
@@ -206,9 +228,18 @@ def format_table(rows: list[dict]) -> str:
     lines = [header, "-" * len(header)]
     for r in rows:
         wall = "" if r["wall_time_s"] is None else f"{r['wall_time_s']:.0f} s"
-        lines.append(f"{r['profile']:<7} {r['experiment']:<34} {r['figure']:<16} {r['state']:<12} "
+        state = r["state"]
+        if state == "partial" or (r.get("trials_stored") and state != "done"):
+            state += f" {r['trials_stored']}/{r['trials']}"
+        lines.append(f"{r['profile']:<7} {r['experiment']:<34} {r['figure']:<16} {state:<12} "
                      f"{100 * r['progress']:>7.0f}% {wall:>10}  {r['device'] or ''}")
+        if r.get("problem"):
+            lines.append(f"{'':<8}{r['problem']}; {registry_command(r)} regenerates it")
     return "\n".join(lines)
+
+
+def registry_command(row: dict) -> str:
+    return f"python -m ddpg run {row['experiment']} --profile {row['profile']}"
 
 
 __all__ = ["submit", "status_table", "cancel", "format_table", "EXECUTORS", "SlurmOptions",

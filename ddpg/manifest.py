@@ -66,3 +66,11 @@ def peak_memory_gib() -> float:
 
 def now() -> str:
     return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+
+
+def run_record(command: str, started: str, wall_time_s: float, **extra) -> dict:
+    """Where, when and how a run was made: the one place a manifest's run fields are built
+    (a training run, a trial group, an analysis)."""
+    return {"command": command, "git_commit": git_commit(), "packages": package_versions(),
+            "device": device_description(), "started": started, "finished": now(),
+            "wall_time_s": round(wall_time_s, 2), "peak_memory_gib": peak_memory_gib(), **extra}

@@ -6,14 +6,41 @@ norm is off) and ``is_training`` is a Python bool chosen at trace time.
 
 Initialisation follows the thesis's author's code: hidden layers U(-1/sqrt(fan_in),
 1/sqrt(fan_in)), final layers small (U(+-3e-3) in the policy, U(+-3e-4) in the critic), so
-the initial policy and Q-values are near zero.
+the initial policy and Q-values are near zero. `Network`, `copy_tree` and `soft_update`
+(the target networks' low-pass update) serve both agents.
 """
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import haiku as hk
 import jax
 import jax.numpy as jnp
+import optax
 
+
+class Network(NamedTuple):
+    """A network's parameters and its Haiku state, as both agents keep them."""
+
+    params: hk.Params
+    state: hk.State  # batch norm statistics; {} without batch norm
+
+
+def copy_tree(tree):
+    return jax.tree_util.tree_map(jnp.copy, tree)
+
+
+def soft_update(target: Network, online: Network, rate: float) -> Network:
+    """theta' <- tau theta + (1 - tau) theta' (Algorithm 2, lines 12-13; Algorithm 1,
+    line 11); rate 1 copies.
+    Batch-norm statistics are filtered the same way as the weights; integer leaves (the
+    statistics' step counters) are copied."""
+    def mix(t, o):
+        if jnp.issubdtype(t.dtype, jnp.floating):
+            return optax.incremental_update(o, t, rate)
+        return o
+
+    return jax.tree_util.tree_map(mix, target, online)
 
 
 def _final_init(scale):

@@ -3,7 +3,8 @@
 Everything is written into a temporary sibling folder, which is renamed into place
 only when complete; a killed run leaves at most a ``.tmp-*`` folder, never a folder
 that looks finished. A complete folder holds ``config.json``, ``metrics.npz``,
-``final_params.npz`` (the acting network of every trial) and ``manifest.json`` with ``"status": "complete"``.
+``final_params.npz`` (the acting network of every trial, compressed) and ``manifest.json``
+with ``"status": "complete"`` and the size and SHA-256 of every other file.
 """
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
+from ddpg.hashing import file_sha256
 from ddpg.result import TrainResult
 
 
@@ -64,13 +66,26 @@ def restore_params(template, arrays, trial: int):
 
 def write_run(folder: Path, config: dict, result: TrainResult, manifest: dict) -> Path:
     """Write a complete run folder atomically; an existing folder is replaced."""
+    writers = {"config.json": lambda p: p.write_text(json.dumps(config, indent=2, sort_keys=True)),
+               "metrics.npz": lambda p: np.savez_compressed(p, **result.arrays())}
+    if result.final_state is not None:
+        writers["final_params.npz"] = lambda p: np.savez_compressed(
+            p, **flatten_params(result.final_state))
+    return write_checksummed_folder(folder, writers, manifest)
+
+
+def write_checksummed_folder(folder: Path, writers: dict, manifest: dict) -> Path:
+    """Write each file (name -> writer(path)) into a temporary sibling folder, record their
+    sizes and SHA-256 in ``manifest.json`` (``files``, with ``status: complete``), and
+    rename the folder into place (`write_folder_atomic`)."""
     def write(tmp: Path):
-        (tmp / "config.json").write_text(json.dumps(config, indent=2, sort_keys=True))
-        np.savez(tmp / "metrics.npz", **result.arrays())
-        if result.final_state is not None:
-            np.savez(tmp / "final_params.npz", **flatten_params(result.final_state))
-        (tmp / "manifest.json").write_text(json.dumps({**manifest, "status": "complete"},
-                                                      indent=2, sort_keys=True))
+        files = {}
+        for name, writer in writers.items():
+            writer(tmp / name)
+            files[name] = {"bytes": (tmp / name).stat().st_size,
+                           "sha256": file_sha256(tmp / name)}
+        (tmp / "manifest.json").write_text(json.dumps(
+            {**manifest, "files": files, "status": "complete"}, indent=2, sort_keys=True))
 
     return write_folder_atomic(folder, write)
 

@@ -58,3 +58,9 @@ def latest(replay: Replay, batch_size: int) -> Transition:
     """The last `batch_size` stored transitions, oldest first."""
     idx = (replay.position - batch_size + jnp.arange(batch_size)) % capacity(replay)
     return jax.tree_util.tree_map(lambda buf: buf[idx], replay.data)
+
+
+def minibatch(replay: Replay, key, batch_size: int, use_replay: bool = True) -> Transition:
+    """What an update trains on, for either agent: a uniform sample of the memory, or
+    (without replay) its last `batch_size` transitions in order."""
+    return sample(replay, key, batch_size) if use_replay else latest(replay, batch_size)

@@ -4,6 +4,7 @@ from __future__ import annotations
 import dataclasses
 
 BACKENDS = ("mjx", "dm_control")
+CHOICES = {"backend": BACKENDS}
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,29 +1,43 @@
-"""The results store: results/<profile>/<experiment>/, written atomically, resumable.
+"""The results store: results/<profile>/<experiment>/, written atomically, checksummed,
+built from trial groups.
 
-A complete result is a folder written by `ddpg.outputs.write_run` (config, metrics,
-final parameters, manifest with ``status: complete``) under the experiment's name.
-Work in progress lives beside it in ``results/<profile>/.work/<experiment>/``: the
-checkpoint (the whole training carry and history, saved at chunk boundaries), a
-``status.json`` (state, progress, process) and, for submitted jobs, ``job.json``.
-Nothing in ``.work`` is ever read as a result.
+A stored result is a folder holding ``config.json``, ``metrics.npz``, ``final_params.npz``
+(the acting network of every stored trial) and ``manifest.json``. The manifest says
+which trials the folder holds (``trials``), which run produced each of them (``groups``:
+commit, device, time), and the SHA-256 and size of every other file (``files``); loading
+checks them, so a damaged, truncated, edited or missing file is named, never read as good.
+
+A result may hold only some of its experiment's trials: groups run at different times
+(``python -m ddpg run NAME --trials 0-4``) are merged into one folder, each trial's run
+being bit-identical whatever its company. Work in progress lives beside the results in
+``results/<profile>/.work/<experiment>/`` (checkpoints, status, job records, locks), and
+nothing there is ever read as a result.
 """
 from __future__ import annotations
 
+import contextlib
+import dataclasses
+import fcntl
 import json
 import os
 import socket
 import tempfile
-import time
+import zipfile
 from pathlib import Path
 
-import jax
 import numpy as np
 
 from ddpg import manifest as manifest_lib
 from ddpg import outputs
-from ddpg.experiments import REPO_ROOT, Experiment, ExperimentResult
+from ddpg.hashing import file_sha256
+from ddpg.registry import REPO_ROOT, Experiment
 
-CHECKPOINT_INTERVAL_S = float(os.environ.get("DDPG_CHECKPOINT_SECONDS", "60"))
+MANIFEST = "manifest.json"
+CONFIG = "config.json"
+METRICS = "metrics.npz"
+PARAMS = "final_params.npz"
+# The per-trial arrays of metrics.npz all lead with the trial axis; these do not.
+SHARED_METRICS = ("eval_steps",)
 
 
 def results_root() -> Path:
@@ -34,8 +48,11 @@ def result_folder(profile: str, name: str) -> Path:
     return results_root() / profile / name
 
 
-def work_folder(profile: str, name: str) -> Path:
-    return results_root() / profile / ".work" / name
+def work_folder(profile: str, name: str, trials: tuple[int, ...] | None = None) -> Path:
+    """Where a run keeps its checkpoint and status: one folder per experiment for a run of
+    all its trials, and a subfolder per group of trials."""
+    folder = results_root() / profile / ".work" / name
+    return folder if trials is None else folder / f"trials-{format_trials(trials)}"
 
 
 def write_json_atomic(path: Path, data: dict) -> None:
@@ -48,156 +65,404 @@ def write_json_atomic(path: Path, data: dict) -> None:
 
 def read_json(path: Path) -> dict | None:
     try:
-        return json.loads(Path(path).read_text())
+        data = json.loads(Path(path).read_text())
     except (OSError, ValueError):
         return None
+    return data if isinstance(data, dict) else None
+
+
+# --- trials ---------------------------------------------------------------------------
+
+def parse_trials(text: str, available: int) -> tuple[int, ...]:
+    """``0-4``, ``7`` or ``0,2,5-6`` -> sorted trial indices, each in 0..available-1."""
+    where = "--trials"
+    trials: set[int] = set()
+    for part in str(text).split(","):
+        part = part.strip()
+        try:
+            if "-" in part:
+                low, high = (int(x) for x in part.split("-", 1))
+                if low > high:
+                    raise ValueError
+                trials.update(range(low, high + 1))
+            else:
+                trials.add(int(part))
+        except ValueError:
+            raise ValueError(f"{where}: expected trial numbers such as 0-4, 7 or 0,2,5-6, "
+                             f"got {text!r}") from None
+    bad = sorted(t for t in trials if not 0 <= t < available)
+    if bad:
+        raise ValueError(f"{where}: trials must be 0 to {available - 1} for this profile, "
+                         f"got {', '.join(map(str, bad))}")
+    return tuple(sorted(trials))
+
+
+def format_trials(trials) -> str:
+    """(0, 1, 2, 4) -> ``0-2,4``."""
+    trials = sorted(trials)
+    runs, start = [], None
+    for i, t in enumerate(trials):
+        if start is None:
+            start = t
+        if i + 1 == len(trials) or trials[i + 1] != t + 1:
+            runs.append(str(start) if start == t else f"{start}-{t}")
+            start = None
+    return ",".join(runs)
+
+
+# --- the result ---------------------------------------------------------------------------
+
+@dataclasses.dataclass
+class ExperimentResult:
+    """A stored result: its arrays lead with the stored trials, in `trials` order.
+
+    `fallback_from` and `fallback_reason` are set by `ddpg.experiments.run_or_load` when
+    this result is another profile's, shown in place of the one asked for."""
+
+    experiment: Experiment
+    metrics: dict[str, np.ndarray]
+    manifest: dict
+    folder: Path | None
+    fallback_from: str | None = None
+    fallback_reason: str | None = None
+
+    @property
+    def trials(self) -> tuple[int, ...]:
+        """The trial numbers (seeds) stored, in the order of the arrays' first axis."""
+        if "trials" in self.manifest:
+            return tuple(self.manifest["trials"])
+        return tuple(range(len(self.test_returns)))
+
+    @property
+    def trials_declared(self) -> int:
+        return len(self.experiment.run.seeds)
+
+    @property
+    def complete(self) -> bool:
+        """Whether every trial the profile declares is stored (else the result is partial
+        and every verdict drawn from it provisional)."""
+        return set(self.trials) >= set(self.experiment.run.seeds)
+
+    @property
+    def eval_steps(self) -> np.ndarray:
+        return self.metrics["eval_steps"]
+
+    @property
+    def test_returns(self) -> np.ndarray:
+        """(trials, evaluations, episodes)."""
+        return self.metrics["test_returns"]
+
+    @property
+    def test_trajectories(self) -> np.ndarray:
+        return self.metrics["test_trajectories"]
+
+    @property
+    def train_returns(self) -> np.ndarray:
+        return self.metrics["train_returns"]
+
+
+class DamagedResult(RuntimeError):
+    """A stored result of the current config that cannot be trusted: a file is missing,
+    truncated or changed since it was written. The message names the file and the command
+    that regenerates the result."""
+
+    def __init__(self, folder: Path, file: str, reason: str, command: str | None = None):
+        self.folder, self.file, self.reason, self.command = Path(folder), file, reason, command
+        message = f"{self.folder / file}: {reason}; the result cannot be trusted"
+        if command:
+            message += f". Regenerate it (the damaged folder is replaced): {command}"
+        super().__init__(message)
+
+    @property
+    def short(self) -> str:
+        """For a caption or a status row: the file and what is wrong with it."""
+        return f"{self.file}: {self.reason}"
+
+
+class RunInProgress(RuntimeError):
+    """Another process is running some of the same trials of the same experiment."""
+
+
+# --- reading --------------------------------------------------------------------------
+
+def verify(folder: Path, manifest: dict, command: str | None = None) -> None:
+    """Raise DamagedResult unless every file the manifest lists is there with its size
+    and SHA-256. A manifest of the older format, with no checksums, is checked by reading
+    every array instead (the zip format's own CRCs catch a damaged member)."""
+    folder = Path(folder)
+    files = manifest.get("files")
+    if files is None:
+        for path in sorted(folder.glob("*.npz")):
+            read_npz(folder, path.name, command)
+        return
+    for name, expected in sorted(files.items()):
+        path = folder / name
+        if not path.is_file():
+            raise DamagedResult(folder, name, "missing", command)
+        size = path.stat().st_size
+        if size != expected["bytes"]:
+            raise DamagedResult(folder, name, f"{size} bytes, the manifest says "
+                                              f"{expected['bytes']} (truncated or replaced)", command)
+        if file_sha256(path) != expected["sha256"]:
+            raise DamagedResult(folder, name, "its checksum differs from the manifest's "
+                                              "(changed since it was written)", command)
+
+
+def read_npz(folder: Path, name: str, command: str | None = None) -> dict[str, np.ndarray]:
+    try:
+        with np.load(folder / name, allow_pickle=False) as data:
+            return {k: data[k] for k in data.files}
+    except FileNotFoundError:
+        raise DamagedResult(folder, name, "missing", command) from None
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as error:
+        raise DamagedResult(folder, name, f"unreadable ({type(error).__name__}: {error})",
+                            command) from None
+
+
+def _read_manifest(folder: Path, command: str | None) -> dict | None:
+    """The manifest, None if the folder holds no result, DamagedResult if unreadable."""
+    path = folder / MANIFEST
+    if not folder.exists():
+        return None
+    if not path.exists():
+        if any(folder.iterdir()):
+            raise DamagedResult(folder, MANIFEST, "missing", command)
+        return None
+    manifest = read_json(path)
+    if manifest is None:
+        raise DamagedResult(folder, MANIFEST, "not valid JSON (truncated?)", command)
+    if manifest.get("status") != "complete":
+        raise DamagedResult(folder, MANIFEST, f"status {manifest.get('status')!r}, "
+                                              "not 'complete'", command)
+    return manifest
+
+
+def _check_shapes(folder, metrics, manifest, command):
+    trials = manifest.get("trials")
+    n = len(trials) if trials is not None else None
+    for key, value in metrics.items():
+        if key in SHARED_METRICS:
+            continue
+        if n is None:
+            n = len(value)
+        if value.ndim == 0 or len(value) != n:
+            raise DamagedResult(folder, METRICS, f"{key} holds {value.shape[:1]} trials, "
+                                                 f"the manifest says {n}", command)
 
 
 def load(experiment: Experiment) -> ExperimentResult | None:
-    """The stored result of this exact config, or None (missing, incomplete or stale)."""
+    """The stored result of this exact config (all or some of its trials), or None when
+    there is none or only a stale one (another config or code version). Raises
+    DamagedResult when the result of this config is there but cannot be trusted."""
     folder = result_folder(experiment.profile, experiment.name)
-    if not outputs.is_complete(folder):
+    manifest = _read_manifest(folder, experiment.command)
+    if manifest is None or manifest.get("config_hash") != experiment.config_hash:
         return None
-    manifest = read_json(folder / "manifest.json") or {}
-    if manifest.get("config_hash") != experiment.config_hash:
-        return None
-    return ExperimentResult(experiment, outputs.read_metrics(folder), manifest, folder)
+    verify(folder, manifest, experiment.command)
+    metrics = read_npz(folder, METRICS, experiment.command)
+    _check_shapes(folder, metrics, manifest, experiment.command)
+    return ExperimentResult(experiment, metrics, manifest, folder)
 
 
-class Checkpointer:
-    """Saves the training carry and history at chunk boundaries, at most every
-    `interval_s` seconds (and always at the last chunk), atomically."""
-
-    def __init__(self, folder: Path, config_hash: str, total_chunks: int,
-                 interval_s: float = CHECKPOINT_INTERVAL_S, on_save=None):
-        self.path = Path(folder) / "checkpoint.npz"
-        self.config_hash = config_hash
-        self.total_chunks = total_chunks
-        self.interval_s = interval_s
-        self.on_save = on_save
-        self._last = time.monotonic()
-
-    def load(self, template_carry):
-        """(chunks done, carry, history) from the checkpoint of this config, or None.
-        `template_carry` gives the structure and dtypes (arrays or jax.ShapeDtypeStruct)."""
-        from ddpg.fast_loop import History
-
-        if not self.path.exists():
-            return None
-        with np.load(self.path, allow_pickle=False) as data:
-            meta = json.loads(str(data["meta"]))
-            if meta["config_hash"] != self.config_hash:
-                return None
-            leaves, treedef = jax.tree_util.tree_flatten(template_carry)
-            if meta["num_leaves"] != len(leaves):
-                return None
-            restored = [np.asarray(data[f"carry_{i}"]) for i in range(len(leaves))]
-            n_eval, n_chunks = meta["num_evaluations"], meta["chunks"]
-            history = History(
-                [data[f"test_returns_{i}"] for i in range(n_eval)],
-                [data[f"test_trajectories_{i}"] for i in range(n_eval)],
-                [data[f"train_returns_{i}"] for i in range(n_chunks)],
-                [{k: data[f"metric_{k}_{i}"] for k in meta["metric_names"]} for i in range(n_chunks)])
-        carry = jax.tree_util.tree_unflatten(
-            treedef, [jax.numpy.asarray(x, dtype=t.dtype) for x, t in zip(restored, leaves)])
-        return n_chunks, carry, history
-
-    def due(self, chunks_done: int) -> bool:
-        """Whether a save is due after `chunks_done` chunks: the interval has passed, or
-        this is the last chunk. Asked first, so that no carry leaves the devices for
-        nothing."""
-        last = chunks_done == self.total_chunks
-        return last or time.monotonic() - self._last >= self.interval_s
-
-    def save(self, chunks_done: int, carry, history) -> None:
-        arrays = {f"carry_{i}": np.asarray(x)
-                  for i, x in enumerate(jax.tree_util.tree_leaves(jax.device_get(carry)))}
-        metric_names = sorted(history.metrics[0]) if history.metrics else []
-        for i, x in enumerate(history.test_returns):
-            arrays[f"test_returns_{i}"] = x
-        for i, x in enumerate(history.test_trajectories):
-            arrays[f"test_trajectories_{i}"] = x
-        for i, x in enumerate(history.train_returns):
-            arrays[f"train_returns_{i}"] = x
-        for i, m in enumerate(history.metrics):
-            for k in metric_names:
-                arrays[f"metric_{k}_{i}"] = m[k]
-        meta = {"config_hash": self.config_hash, "chunks": chunks_done,
-                "num_evaluations": len(history.test_returns), "metric_names": metric_names,
-                "num_leaves": len(jax.tree_util.tree_leaves(carry))}
-        arrays["meta"] = np.array(json.dumps(meta))
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix="checkpoint.tmp-", suffix=".npz", dir=self.path.parent)
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **arrays)
-        os.replace(tmp, self.path)
-        self._last = time.monotonic()
-        if self.on_save is not None:
-            self.on_save(chunks_done)
+def read_params(result: ExperimentResult) -> dict[str, np.ndarray]:
+    """The final networks of the stored trials, name -> (trials, ...) arrays."""
+    return read_npz(result.folder, PARAMS, result.experiment.command)
 
 
-def run_experiment(experiment: Experiment, show_progress: bool = True,
-                   checkpoint_interval_s: float | None = None) -> ExperimentResult:
-    """Run (or resume) an experiment, checkpointing, and store its result atomically."""
-    from tqdm.auto import tqdm
+@dataclasses.dataclass(frozen=True)
+class Inspection:
+    """What is stored for an experiment, for `status`: never raises."""
 
-    from ddpg.fast_loop import train_mjx
-    from ddpg.train import make_agent
-    from tasks.cartpole_mjx import CartPoleMJX
+    state: str  # not run / stale / damaged / partial / done
+    result: ExperimentResult | None = None
+    problem: str | None = None
 
-    stored = load(experiment)
-    if stored is not None:
-        return stored
-    work = work_folder(experiment.profile, experiment.name)
-    work.mkdir(parents=True, exist_ok=True)
-    status_path = work / "status.json"
-    previous = read_json(status_path) or {}
-    started = manifest_lib.now()
-    total = experiment.run.total_steps
-    status = {"state": "running", "experiment": experiment.name, "profile": experiment.profile,
-              "config_hash": experiment.config_hash, "pid": os.getpid(),
-              "host": socket.gethostname(), "started": started, "steps_done": 0,
-              "total_steps": total,
-              "resumed_from": previous.get("steps_done", 0)
-              if previous.get("config_hash") == experiment.config_hash else 0}
-    write_json_atomic(status_path, status)
-    chunks = total // experiment.run.eval_every
-    wall_start = time.time()
 
-    def on_save(chunks_done):
-        status["steps_done"] = chunks_done * experiment.run.eval_every
-        status["wall_time_s"] = round(time.time() - wall_start, 1)
-        write_json_atomic(status_path, status)
-
-    checkpointer = Checkpointer(
-        work, experiment.config_hash, chunks, on_save=on_save,
-        interval_s=CHECKPOINT_INTERVAL_S if checkpoint_interval_s is None else checkpoint_interval_s)
-    agent = make_agent(experiment.agent, experiment.task)
+def inspect(experiment: Experiment) -> Inspection:
+    folder = result_folder(experiment.profile, experiment.name)
     try:
-        with tqdm(total=total, unit="step", disable=not show_progress, smoothing=0.3,
-                  desc=f"{experiment.name} [{experiment.profile}, {len(experiment.run.seeds)} seeds]"
-                  ) as bar:
-            result = train_mjx(agent, CartPoleMJX(experiment.task), experiment.run,
-                               progress=bar.update, checkpointer=checkpointer)
-    except BaseException as error:
-        status.update(state="failed" if isinstance(error, Exception) else "interrupted",
-                      error=repr(error)[:500], finished=manifest_lib.now())
-        write_json_atomic(status_path, status)
-        raise
-    wall = time.time() - wall_start
-    info = {"experiment": experiment.name, "profile": experiment.profile,
-            "figure": experiment.figure, "config_hash": experiment.config_hash,
-            "command": experiment.command, "git_commit": manifest_lib.git_commit(),
-            "packages": manifest_lib.package_versions(),
-            "device": manifest_lib.device_description(), "started": started,
-            "finished": manifest_lib.now(), "wall_time_s": round(wall, 2),
-            "peak_memory_gib": manifest_lib.peak_memory_gib(),
-            "resumed_from_step": status["resumed_from"]}
-    folder = outputs.write_run(result_folder(experiment.profile, experiment.name),
-                               experiment.config_dict(), result, info)
-    checkpointer.path.unlink(missing_ok=True)
-    status.update(state="done", steps_done=total, finished=info["finished"],
-                  wall_time_s=round(wall, 1))
-    write_json_atomic(status_path, status)
-    return ExperimentResult(experiment, outputs.read_metrics(folder), {**info, "status": "complete"},
-                            folder)
+        stored = load(experiment)
+    except DamagedResult as damage:
+        return Inspection("damaged", problem=damage.short)
+    if stored is not None:
+        return Inspection("done" if stored.complete else "partial", stored)
+    manifest = read_json(folder / MANIFEST)
+    return Inspection("stale" if manifest and manifest.get("status") == "complete" else "not run")
+
+
+# --- writing --------------------------------------------------------------------------
+
+def group_info(experiment: Experiment, trials, started: str, wall_time_s: float,
+               resumed_from_step: int = 0, command: str | None = None) -> dict:
+    """Which run produced a group of trials (`ddpg.manifest.run_record`)."""
+    return {"trials": list(trials), **manifest_lib.run_record(
+        command or experiment.command, started, wall_time_s, resumed_from_step=resumed_from_step)}
+
+
+@contextlib.contextmanager
+def _flock(path: Path, blocking: bool = True):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a+") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | (0 if blocking else fcntl.LOCK_NB))
+        except BlockingIOError:
+            f.seek(0)
+            yield None, f.read()
+            return
+        try:
+            yield f, None
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
+@contextlib.contextmanager
+def trial_locks(experiment: Experiment, trials):
+    """Hold one lock per trial for a run's lifetime: a second run of any of the same
+    trials (same experiment and profile) is refused at once, naming the running one.
+    The operating system drops a lock when its process dies, so a killed run never
+    blocks the next."""
+    folder = work_folder(experiment.profile, experiment.name) / "locks"
+    me = {"pid": os.getpid(), "host": socket.gethostname(), "started": manifest_lib.now(),
+          "trials": format_trials(trials)}
+    with contextlib.ExitStack() as stack:
+        for trial in trials:
+            f, holder = stack.enter_context(_flock(folder / f"trial-{trial}.lock", blocking=False))
+            if f is None:
+                who = _describe_holder(holder)
+                raise RunInProgress(f"{experiment.name} [{experiment.profile}]: trial {trial} is "
+                                    f"already being run ({who}); wait for it to finish or stop it")
+            f.seek(0)
+            f.truncate()
+            f.write(json.dumps(me))
+            f.flush()
+        yield
+
+
+def _describe_holder(text: str | None) -> str:
+    try:
+        holder = json.loads(text or "")
+        return (f"process {holder['pid']} on {holder['host']}, trials {holder['trials']}, "
+                f"since {holder['started']}")
+    except (ValueError, KeyError, TypeError):
+        return "by another process"
+
+
+def check_writable(profile: str) -> Path:
+    """Refuse, before any training, a results folder that cannot be written."""
+    folder = results_root() / profile
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".write-probe-", dir=folder)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as error:
+        raise ValueError(f"results folder {folder}: cannot be written ({error.strerror or error}); "
+                         "fix its permissions or set DDPG_RESULTS to a writable folder") from None
+    return folder
+
+
+def write_trials(experiment: Experiment, trials, metrics: dict[str, np.ndarray],
+                 params: dict[str, np.ndarray], group: dict) -> ExperimentResult:
+    """Merge a group of trials (arrays leading with `trials`) into the stored result of
+    this config and write it atomically; a stale result (older config) is replaced, a
+    damaged one of this config refuses. Serialised by a lock, so that two groups ending
+    at once both land."""
+    return merge(experiment, [(tuple(trials), metrics, params, [group])])
+
+
+def merge(experiment: Experiment, parts) -> ExperimentResult:
+    """Merge parts [(trials, metrics, params, groups)] into the stored result of this
+    config; no trial may come twice."""
+    folder = result_folder(experiment.profile, experiment.name)
+    with _flock(work_folder(experiment.profile, experiment.name) / "store.lock"):
+        stored = load(experiment)
+        if stored is not None:
+            parts = [(stored.trials, stored.metrics, read_params(stored),
+                      stored.manifest.get("groups")
+                      or [_legacy_group(stored.manifest, stored.trials)])] + list(parts)
+        trials = [t for part in parts for t in part[0]]
+        twice = sorted({t for t in trials if trials.count(t) > 1})
+        if twice:
+            raise ValueError(f"{experiment.name} [{experiment.profile}]: trials "
+                             f"{format_trials(twice)} would be stored twice; the stored result "
+                             f"has {format_trials(stored.trials) if stored else 'none'}")
+        order = np.argsort(trials, kind="stable")
+        metrics = _concatenate([p[1] for p in parts], order, SHARED_METRICS, experiment, "metrics")
+        params = _concatenate([p[2] for p in parts], order, (), experiment, "final parameters")
+        groups = sorted((g for p in parts for g in p[3]), key=lambda g: min(g["trials"]))
+        manifest = {"experiment": experiment.name, "profile": experiment.profile,
+                    "figure": experiment.figure, "config_hash": experiment.config_hash,
+                    "trials": sorted(trials), "trials_declared": len(experiment.run.seeds),
+                    "groups": groups,
+                    # The sums over groups, for a table that shows one line per result.
+                    "wall_time_s": round(sum(g["wall_time_s"] for g in groups), 2),
+                    "finished": max(g["finished"] for g in groups),
+                    "device": groups[-1]["device"], "git_commit": groups[-1]["git_commit"]}
+        outputs.write_checksummed_folder(folder, {
+            CONFIG: lambda p: p.write_text(json.dumps(experiment.config_dict(), indent=2,
+                                                      sort_keys=True)),
+            METRICS: lambda p: np.savez_compressed(p, **metrics),
+            PARAMS: lambda p: np.savez_compressed(p, **params)}, manifest)
+    return load(experiment)
+
+
+def set_aside_damaged(experiment: Experiment) -> Path | None:
+    """Move a damaged result of this config out of the way (into its work folder, where
+    nothing is read as a result), so that a new run can store its own; returns where it
+    went. Nothing is deleted."""
+    folder = result_folder(experiment.profile, experiment.name)
+    try:
+        load(experiment)
+        return None
+    except DamagedResult:
+        stamp = manifest_lib.now().replace(":", "")
+        target = work_folder(experiment.profile, experiment.name) / f"damaged-{stamp}"
+        target.parent.mkdir(parents=True, exist_ok=True)
+        folder.rename(target)
+        return target
+
+
+def _legacy_group(manifest: dict, trials) -> dict:
+    """A result written before trial groups: one group, its run's fields."""
+    keys = ("command", "git_commit", "packages", "device", "started", "finished",
+            "wall_time_s", "peak_memory_gib", "resumed_from_step")
+    return {"trials": list(trials), **{k: manifest.get(k) for k in keys}}
+
+
+def _concatenate(dicts, order, shared, experiment, what):
+    keys = set(dicts[0])
+    for d in dicts[1:]:
+        if set(d) != keys:
+            raise ValueError(f"{experiment.name}: the groups' {what} hold different arrays "
+                             f"({sorted(keys ^ set(d))}); they were not made by the same code")
+    out = {}
+    for key in sorted(keys):
+        if key in shared:
+            for d in dicts[1:]:
+                if not np.array_equal(d[key], dicts[0][key]):
+                    raise ValueError(f"{experiment.name}: the groups' {key} differ")
+            out[key] = dicts[0][key]
+        else:
+            out[key] = np.concatenate([d[key] for d in dicts])[order]
+    return out
+
+
+def import_result(experiment: Experiment, folder: Path) -> ExperimentResult:
+    """Merge a result produced elsewhere (another machine's results folder for this
+    experiment) into this store; refused unless it is of exactly this config."""
+    folder = Path(folder)
+    manifest = _read_manifest(folder, None)
+    if manifest is None:
+        raise ValueError(f"{folder}: holds no result")
+    if manifest.get("config_hash") != experiment.config_hash:
+        raise ValueError(f"{folder}: a result of another config (hash "
+                         f"{manifest.get('config_hash')}, the current config of "
+                         f"{experiment.name} [{experiment.profile}] is {experiment.config_hash}); "
+                         "it was made by other code or settings and is not merged")
+    verify(folder, manifest)
+    metrics = read_npz(folder, METRICS)
+    _check_shapes(folder, metrics, manifest, None)
+    params = read_npz(folder, PARAMS)
+    trials = tuple(manifest.get("trials") or range(len(metrics["test_returns"])))
+    groups = manifest.get("groups") or [_legacy_group(manifest, trials)]
+    return merge(experiment, [(trials, metrics, params, groups)])

@@ -14,7 +14,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-from mujoco import mjx
+from tasks.mjx_import import mjx
 
 from tasks import cartpole
 from tasks.config import TaskConfig

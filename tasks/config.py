@@ -5,10 +5,12 @@ import dataclasses
 from typing import Mapping
 
 from tasks import cartpole
-from tasks.rewards import make_reward
+from tasks.rewards import REWARDS, make_reward
 
 STARTS = ("swingup", "balance")
 OBSERVATIONS = ("state", "dm_control")
+# The allowed values of the fields that take a name (what a command line's help lists).
+CHOICES = {"reward": tuple(REWARDS), "start": STARTS, "observation": OBSERVATIONS}
 
 
 @dataclasses.dataclass(frozen=True)

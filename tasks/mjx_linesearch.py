@@ -20,7 +20,7 @@ from __future__ import annotations
 import contextlib
 
 import jax
-from mujoco import mjx
+from tasks.mjx_import import mjx
 
 try:
     from mujoco.mjx._src import solver as _solver

@@ -67,3 +67,30 @@ def test_book_profile_names_the_setting(monkeypatch):
         book.book_profile()
     monkeypatch.setenv(book.PROFILE_ENV, "smoke")
     assert book.book_profile() == "smoke"
+
+
+def test_claims_are_data_whose_rules_state_their_own_thresholds():
+    from ddpg import claims
+
+    registry = load_registry()
+    for claim in claims.CLAIMS:
+        for name in claim.experiments:
+            registry.resolve(name, "full")  # every experiment a claim rests on is declared
+    first = claims.CLAIMS[0]
+    assert f"{claims.CONSISTENT:.0%}" in first.rule
+    assert f"{claims.SWINGS:.0%}" in claims.CLAIMS[1].rule and f"{claims.FAILS:.0%}" in claims.CLAIMS[1].rule
+    names = book.claim_experiments()
+    assert names[0] == "baseline" and len(names) == len(set(names))
+    assert set(names) == {n for c in claims.CLAIMS for n in c.experiments}
+
+
+def test_a_verdict_on_partial_results_is_provisional_and_says_how_many_trials():
+    shown = _all("full")
+    part = _shown("baseline", "full", 5, 400.0, trials=5)
+    part.result.manifest["trials"] = [0, 1, 2, 3, 4]
+    shown["baseline"] = part
+    rows = book.reproduction_rows(shown)
+    assert rows[0]["verdict"] == "reproduced (provisional: 5 of 10 trials)"
+    assert "5 of 10 trials" in part.note and "provisional" in part.note
+    assert not any("provisional" in r["verdict"] for r in rows if "baseline" not in r["rule"]
+                   and r["claim of the thesis"].startswith(("Raising", "A longer")))

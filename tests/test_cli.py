@@ -1,6 +1,7 @@
 """The command line: bad input fails at once and writes nothing; a run writes a
 complete, atomic output folder."""
 import json
+import os
 import subprocess
 import sys
 
@@ -63,10 +64,69 @@ def test_train_writes_a_complete_run_and_refuses_to_overwrite_it(tmp_path, capsy
     assert "already holds a complete run" in capsys.readouterr().err
 
 
-def test_python_dash_m_ddpg_help():
+def test_train_help_lists_every_config_field_with_its_default():
+    import dataclasses
+    import re
+
+    from ddpg.config import DDPGConfig, DQNConfig
+    from ddpg.run_config import RunConfig
+    from tasks.config import TaskConfig
+
     done = subprocess.run([sys.executable, "-m", "ddpg", "train", "--help"], capture_output=True,
-                          text=True, check=True)
-    assert "--reward-param" in done.stdout and "--backend" in done.stdout
+                          text=True, check=True, env={**os.environ, "COLUMNS": "100"})
+    text = re.sub(r"\s+", " ", done.stdout)
+    assert "--reward-param" in text and "--set FIELD=VALUE" in text
+    # Each option's help: from its line of the options list to the next option's.
+    blocks, current = {}, None
+    for line in done.stdout.split("options:", 1)[1].splitlines():
+        if line.startswith("  -"):
+            current = line.split()[0].rstrip(",")
+            blocks[current] = line
+        elif current and line.startswith("   "):
+            blocks[current] += " " + line.strip()
+    for cls in (DDPGConfig, DQNConfig, TaskConfig, RunConfig):
+        for field in dataclasses.fields(cls):
+            if field.name == "reward_params":
+                continue  # --reward-param NAME=VALUE, repeatable
+            flag = "--" + field.name.replace("_", "-")
+            assert flag in blocks, flag
+            block = re.sub(r"\s+", " ", blocks[flag])
+            if field.default is dataclasses.MISSING:
+                assert "none: required" in block, (flag, block)
+                continue
+            value = field.default
+            shown = ",".join(map(str, value)) if isinstance(value, tuple) else \
+                str(value).lower() if isinstance(value, bool) else str(value)
+            assert shown in block, (flag, shown, block)
+    # Allowed values are listed for the fields that take a name.
+    assert "[allowed: off, canonical, ddpg_paper]" in text
+    assert "[allowed: terminal, bootstrap]" in text and "[allowed: mjx, dm_control]" in text
+
+
+@pytest.mark.parametrize("args,message", [
+    (["--num-actions", "3"], "--num-actions: not a field of DDPGConfig (--algorithm); allowed:"),
+    (["--batch-size", "x"], "batch_size: cannot read 'x' as an integer"),
+    (["--time-limit", "never"], "time_limit: unknown 'never'; allowed: terminal, bootstrap"),
+    (["--seeds", "0", "a"], "seeds: cannot read 'a' as an integer"),
+])
+def test_generated_flags_fail_with_the_configs_messages(tmp_path, capsys, args, message):
+    out = tmp_path / "run"
+    code = main(["train", "--steps", "1000", "--eval-every", "1000", "--out", str(out)] + args)
+    assert code == 2 and message in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_a_field_flag_is_the_same_as_set(tmp_path):
+    from ddpg.cli import build_parser, resolve_train
+
+    base = ["train", "--steps", "1000", "--eval-every", "1000", "--out", str(tmp_path / "r")]
+    by_flag = resolve_train(build_parser().parse_args(base + ["--batch-size", "64",
+                                                              "--actor-hidden", "8,8",
+                                                              "--use-replay", "false"]))
+    by_set = resolve_train(build_parser().parse_args(base + ["--set", "batch_size=64", "--set",
+                                                             "actor_hidden=8,8", "--set",
+                                                             "use_replay=false"]))
+    assert by_flag == by_set and by_flag[0].batch_size == 64 and by_flag[0].actor_hidden == (8, 8)
 
 
 def test_interrupted_write_leaves_nothing_that_looks_complete(tmp_path, monkeypatch):
@@ -78,7 +138,7 @@ def test_interrupted_write_leaves_nothing_that_looks_complete(tmp_path, monkeypa
     def boom(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(np, "savez", boom)
+    monkeypatch.setattr(np, "savez_compressed", boom)
     with pytest.raises(KeyboardInterrupt):
         outputs.write_run(tmp_path / "run", {}, result, {})
     assert list(tmp_path.iterdir()) == []

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ddpg import jobs, store
+from ddpg import jobs, runner, store
 from ddpg.config import DDPGConfig
 from ddpg.experiments import ExperimentNotRun, Registry, load_policy, load_registry, run_or_load
 
@@ -186,12 +186,13 @@ def test_killed_run_is_never_done_and_resumes_bit_identical(tiny, tmp_path, monk
     row = jobs.run_status("smoke", "tiny", tiny)
     assert row["state"] == "interrupted" and 0 < row["progress"] < 1
 
-    resumed = store.run_experiment(tiny.resolve("tiny", "smoke"), show_progress=False)
-    assert resumed.manifest["resumed_from_step"] >= 300
+    resumed = runner.run_experiment(tiny.resolve("tiny", "smoke"), show_progress=False)
+    [group] = resumed.manifest["groups"]
+    assert group["resumed_from_step"] >= 300 and group["trials"] == [0, 1]
     # The manifest says what the run took: time, and this process's peak memory
     # (more than the interpreter with JAX and MuJoCo loaded, less than the machine).
-    assert resumed.manifest["wall_time_s"] > 0
-    assert 0.2 < resumed.manifest["peak_memory_gib"] < 64
+    assert group["wall_time_s"] > 0 and resumed.manifest["wall_time_s"] == group["wall_time_s"]
+    assert 0.2 < group["peak_memory_gib"] < 64
     assert jobs.run_status("smoke", "tiny", tiny)["state"] == "done"
 
     monkeypatch.setenv("DDPG_RESULTS", str(tmp_path / "reference"))
@@ -207,10 +208,10 @@ def test_killed_run_is_never_done_and_resumes_bit_identical(tiny, tmp_path, monk
     assert policy(np.zeros(4)).shape == (1,)
     returns, trajectory = policy.evaluate(episodes=1)
     assert np.isfinite(returns).all() and trajectory.shape == (50, 3)
-    with pytest.raises(ValueError, match="trial: must be 0 to 1"):
+    with pytest.raises(ValueError, match="trial: must be one of the stored trials 0-1"):
         load_policy("tiny", "smoke", trial=2, registry=tiny)
     # And once stored, run_or_load loads without running.
-    monkeypatch.setattr(store, "run_experiment", lambda *a, **k: pytest.fail("ran again"))
+    monkeypatch.setattr(runner, "run_experiment", lambda *a, **k: pytest.fail("ran again"))
     again = run_or_load("tiny", "smoke", registry=tiny, max_seconds=0)
     np.testing.assert_array_equal(again.test_returns, reference.test_returns)
 
@@ -299,10 +300,10 @@ def test_bridge_ends_are_the_stock_experiment_and_table_4_1():
 
 
 def test_the_code_version_is_part_of_the_hash(monkeypatch):
-    from ddpg import experiments
+    from ddpg import registry
 
     experiment = load_registry().resolve("baseline", "smoke")
     before = experiment.config_hash
-    assert experiment.config_dict()["code_version"] == experiments.CODE_VERSION
-    monkeypatch.setattr(experiments, "CODE_VERSION", experiments.CODE_VERSION + 1)
+    assert experiment.config_dict()["code_version"] == registry.CODE_VERSION
+    monkeypatch.setattr(registry, "CODE_VERSION", registry.CODE_VERSION + 1)
     assert experiment.config_hash != before

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import yaml
 
-from ddpg import analysis
+from ddpg import analysis, analysis_run
 from ddpg.experiments import ExperimentNotRun, load_analysis, load_registry
 from tasks import objective
 from tasks.cartpole_mjx import CartPoleMJX
@@ -94,7 +94,7 @@ def test_analysis_is_stored_loaded_and_never_read_when_stale(tmp_path, monkeypat
     spec = registry.resolve_analysis("tiny")
     with pytest.raises(ExperimentNotRun, match="run it first: python -m ddpg analyse tiny"):
         load_analysis("tiny", registry)
-    result = analysis.run(spec, show_progress=False)
+    result = analysis_run.run(spec, show_progress=False)
     assert result["returns"].shape == (1, 1, 1, 2)
     # Staying down is found (hanging still is among the samples): at least hanging's return.
     assert result["returns"][0, 0, 0, 1] >= result["hanging_still"][0, 0, 0] - 1e-9

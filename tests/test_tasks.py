@@ -201,3 +201,12 @@ def test_early_exit_linesearch_is_bit_identical_to_mjx():
     assert np.max(np.abs(np.asarray(obs_scan)[:, 0])) > 1.5  # the cart reached a rail
     np.testing.assert_array_equal(np.asarray(obs_while), np.asarray(obs_scan))
     np.testing.assert_array_equal(np.asarray(r_while), np.asarray(r_scan))
+
+
+def test_importing_the_twin_prints_no_notice_of_an_optional_backend():
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-c", "import tasks.cartpole_mjx, ddpg.experiments"],
+                          capture_output=True, text=True, check=True)
+    assert "Failed to import" not in done.stdout + done.stderr

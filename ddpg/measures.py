@@ -1,0 +1,38 @@
+"""Outcome measures of a result: test returns per trial, and whether a test episode
+swings the pole up and balances it (read from the named fields of its trajectory)."""
+from __future__ import annotations
+
+import numpy as np
+
+from ddpg.result import TRAJECTORY_FIELDS
+from ddpg.store import ExperimentResult
+
+ANGLE = TRAJECTORY_FIELDS.index("pole_angle_over_pi")
+
+
+def trial_returns(result: ExperimentResult) -> np.ndarray:
+    """(trials, evaluations): each evaluation's test return, averaged over its episodes."""
+    return result.test_returns.mean(axis=-1)
+
+
+UPRIGHT = 0.1  # |s1 / pi| below this (18 degrees) counts as upright
+
+
+def balances(trajectory: np.ndarray, tail: float = 0.25) -> bool:
+    """Whether a test trajectory (steps, [a, s0, s1/pi]) keeps the pole upright over its
+    last `tail` fraction."""
+    last = trajectory[int(len(trajectory) * (1 - tail)):, ANGLE]
+    return bool(np.all(np.abs(last) < UPRIGHT))
+
+
+def swings_up(trajectory: np.ndarray) -> bool:
+    """Whether the pole is upright at some step of a test trajectory."""
+    return bool(np.any(np.abs(trajectory[:, ANGLE]) < UPRIGHT))
+
+
+def final_outcomes(result: ExperimentResult) -> dict:
+    """Per trial, at the last evaluation: return, swung up, balanced."""
+    final = result.test_trajectories[:, -1]  # (trials, steps, 3), the first test episode
+    return {"return": trial_returns(result)[:, -1],
+            "swings_up": np.array([swings_up(t) for t in final]),
+            "balances": np.array([balances(t) for t in final])}

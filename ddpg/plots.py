@@ -1,0 +1,74 @@
+"""The book's figures of results: learning curves in the layout of the thesis's Figures 5.2
+to 5.9, and test trajectories as its Figure 5.1."""
+from __future__ import annotations
+
+import numpy as np
+
+from ddpg.book_results import Shown
+from ddpg.measures import trial_returns
+from ddpg.result import TRAJECTORY_FIELDS
+
+# Colours of the thesis's Figure 5.1, per trajectory field: action blue, cart position
+# green, angle red.
+TRAJECTORY_STYLE = {"action": ("tab:blue", "action a"),
+                    "cart_position": ("tab:green", "cart position $s_0$"),
+                    "pole_angle_over_pi": ("tab:red", "pole angle $s_1/\\pi$")}
+
+
+def plot_returns(ax, shown: Shown, colour: str = "tab:blue", label: str | None = None):
+    """Mean test return over trials (line) and interquartile range (band) against steps,
+    the warm-up shaded: the layout of the thesis's Figures 5.2 to 5.9."""
+    result = shown.result
+    steps = result.eval_steps
+    returns = trial_returns(result)
+    q25, q75 = np.percentile(returns, [25, 75], axis=0)
+    ax.fill_between(steps, q25, q75, color=colour, alpha=0.3, lw=0,
+                    label=None if label else "interquartile range")
+    ax.plot(steps, returns.mean(0), color="black" if label is None else colour,
+            label=label or "mean")
+    warmup = getattr(result.experiment.agent, "warmup_steps", 0)
+    if warmup:
+        ax.axvspan(0, min(warmup, steps[-1]), color="0.85", zorder=0,
+                   label=None if label else "warm-up")
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("test return")
+    ax.set_xlim(0, steps[-1])
+
+
+def returns_figure(shown: Shown, title: str):
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 3.4))
+    plot_returns(ax, shown)
+    ax.set_title(title, fontsize=10)
+    ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def trajectories_figure(shown: Shown, trial: int | None = None, points: int = 4):
+    """Test trajectories of one stored trial (its number; the first stored by default) at `points`
+    evaluations spread over training: the action, the cart position and the normalised
+    pole angle (the thesis's Figure 5.1)."""
+    import matplotlib.pyplot as plt
+
+    result = shown.result
+    trial = result.trials[0] if trial is None else trial
+    chosen = np.unique(np.linspace(0, len(result.eval_steps) - 1, points).round().astype(int))
+    fig, axes = plt.subplots(1, len(chosen), figsize=(2.6 * len(chosen), 2.6), sharey=True)
+    axes = np.atleast_1d(axes)
+    for ax, index in zip(axes, chosen):
+        trajectory = result.test_trajectories[result.trials.index(trial), index]
+        time = np.arange(len(trajectory)) * result.experiment.task.control_timestep
+        for k, field in enumerate(TRAJECTORY_FIELDS):
+            values = trajectory[:, k].astype(float)
+            if field == "pole_angle_over_pi":  # wraps at +-1 (hanging): break the line there
+                values[1:][np.abs(np.diff(values)) > 1.0] = np.nan
+            colour, label = TRAJECTORY_STYLE[field]
+            ax.plot(time, values, color=colour, lw=1, label=label)
+        ax.set_title(f"after {result.eval_steps[index]:,} steps", fontsize=9)
+        ax.set_xlabel("time (s)")
+        ax.set_ylim(-1.05, 1.05)
+    axes[0].legend(fontsize=7, loc="lower left")
+    fig.tight_layout()
+    return fig

@@ -1,0 +1,258 @@
+"""The registry: experiments.yaml's profiles, experiments, bridges and analyses, validated
+on load and resolved into `Experiment`s (every setting a run needs, and its hash).
+
+Nothing here runs or stores anything: `ddpg.runner` runs an experiment, `ddpg.store`
+keeps its result, and `ddpg.experiments` is the door the book uses.
+"""
+from __future__ import annotations
+
+import dataclasses
+import os
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from ddpg import analysis
+from ddpg import config as config_lib
+from ddpg.hashing import config_hash
+from ddpg.paths import REPO_ROOT
+from ddpg.run_config import RunConfig
+from tasks.config import TaskConfig
+
+# Part of every config hash. Bump it with any change to the code that changes what a run
+# produces (its numbers, not only its speed), so that results of older code are never
+# loaded as current: `status` then lists them as stale. 2: the author's defaults
+# (noise once per step, final layers, terminal time limit) and the control time step.
+CODE_VERSION = 2
+EXPERIMENT_FIELDS = ("figure", "title", "algorithm", "overrides", "task", "budget")
+PROFILE_FIELDS = ("seeds", "steps", "eval_every", "eval_episodes")
+TASK_FIELDS = tuple(f.name for f in dataclasses.fields(TaskConfig))
+
+
+def experiments_path() -> Path:
+    return Path(os.environ.get("DDPG_EXPERIMENTS", REPO_ROOT / "experiments.yaml"))
+
+
+@dataclasses.dataclass(frozen=True)
+class Experiment:
+    """One resolved experiment: everything a run needs, and its hash."""
+
+    name: str
+    profile: str
+    figure: str
+    title: str
+    algorithm: str
+    agent: Any  # DDPGConfig or DQNConfig
+    task: TaskConfig
+    run: RunConfig
+
+    def config_dict(self) -> dict:
+        return {"experiment": self.name, "profile": self.profile, "code_version": CODE_VERSION,
+                "algorithm": self.algorithm,
+                "agent": config_lib.to_dict(self.agent), "task": self.task.to_dict(),
+                "run": self.run.to_dict()}
+
+    @property
+    def config_hash(self) -> str:
+        """Changes with any field of the resolved config (not with title or figure)."""
+        return config_hash(self.config_dict())
+
+    @property
+    def command(self) -> str:
+        return f"python -m ddpg run {self.name} --profile {self.profile}"
+
+
+@dataclasses.dataclass(frozen=True)
+class BridgePoint:
+    """One experiment of a bridge: its end (``stock`` or ``thesis``) and the change made
+    to that end (None for the end itself)."""
+
+    side: str
+    change: str | None
+    experiment: str
+
+
+class Registry:
+    """The experiments and profiles of one YAML file, validated on load."""
+
+    def __init__(self, path: Path | None = None):
+        self.path = Path(path or experiments_path())
+        try:
+            raw = yaml.safe_load(self.path.read_text())
+        except OSError as error:
+            raise ValueError(f"{self.path}: cannot read the experiments file ({error})") from None
+        except yaml.YAMLError as error:
+            raise ValueError(f"{self.path}: not valid YAML ({error})") from None
+        if (not isinstance(raw, dict) or not {"profiles", "experiments"} <= set(raw)
+                or set(raw) - {"profiles", "experiments", "bridges", "analyses"}):
+            raise ValueError(f"{self.path}: needs the top-level keys profiles and experiments "
+                             "(and optionally bridges and analyses), nothing else")
+        self.profiles: dict[str, dict] = raw["profiles"] or {}
+        self.experiments: dict[str, dict] = dict(raw["experiments"] or {})
+        self.analyses: dict[str, dict] = raw.get("analyses") or {}
+        self.bridges: dict[str, list[BridgePoint]] = {}
+        for name, spec in (raw.get("bridges") or {}).items():
+            self.bridges[name] = self._expand_bridge(name, spec)
+        for name, spec in self.profiles.items():
+            self._check_profile(name, spec)
+        for name in self.experiments:
+            for profile in self.profiles:
+                self.resolve(name, profile)  # every experiment resolves in every profile
+        for name in self.analyses:
+            self.resolve_analysis(name)
+
+    def _error(self, where: str, message: str) -> ValueError:
+        return ValueError(f"{self.path}: {where}: {message}")
+
+    def _check_profile(self, name, spec):
+        where = f"profile {name!r}"
+        if not isinstance(spec, dict):
+            raise self._error(where, "must be a mapping")
+        for key in spec:
+            if key not in PROFILE_FIELDS:
+                raise self._error(where, f"unknown field {key!r}; allowed: {', '.join(PROFILE_FIELDS)}")
+        for key in PROFILE_FIELDS:
+            if key not in spec:
+                raise self._error(where, f"missing field {key!r}")
+        for key in ("seeds", "eval_every", "eval_episodes"):
+            if not _is_int(spec[key]) or spec[key] < 1:
+                raise self._error(f"{where}: {key}", f"must be an integer >= 1, got {spec[key]!r}")
+        if spec["steps"] != "budget" and (not _is_int(spec["steps"]) or spec["steps"] < 1):
+            raise self._error(f"{where}: steps",
+                              f"must be an integer >= 1 or 'budget', got {spec['steps']!r}")
+
+    @property
+    def names(self) -> list[str]:
+        return list(self.experiments)
+
+    def _expand_bridge(self, name: str, spec) -> list["BridgePoint"]:
+        """A bridge declares a stock experiment (one that learns), the changes that lead
+        from it to Table 4.1, and a budget. It becomes experiments of its own: the stock
+        end, the stock end with each change, the thesis end (every change) and the thesis
+        end with each change undone (that field back at the stock end's value)."""
+        where = f"bridge {name!r}"
+        if not isinstance(spec, dict) or set(spec) - {"title", "stock", "budget", "changes"}:
+            raise self._error(where, "needs stock, budget and changes (and optionally title)")
+        stock_name = spec.get("stock")
+        if stock_name not in self.experiments:
+            raise self._error(f"{where}: stock", f"unknown experiment {stock_name!r}; allowed: "
+                                                 f"{', '.join(self.experiments)}")
+        stock = self.experiments[stock_name]
+        changes = spec.get("changes") or {}
+        if not isinstance(changes, dict) or not changes:
+            raise self._error(f"{where}: changes", "must map each change's name to its "
+                                                   "overrides and/or task fields")
+        cls = config_lib.config_class(stock["algorithm"])
+        defaults_agent = config_lib.to_dict(cls())
+        defaults_task = TaskConfig().to_dict()
+        stock_over, stock_task = dict(stock.get("overrides") or {}), dict(stock.get("task") or {})
+        thesis_over, thesis_task = dict(stock_over), dict(stock_task)
+        for change, fields in changes.items():
+            if not isinstance(fields, dict) or not fields or set(fields) - {"overrides", "task"}:
+                raise self._error(f"{where}: changes: {change}", "needs overrides and/or task")
+            thesis_over.update(fields.get("overrides") or {})
+            thesis_task.update(fields.get("task") or {})
+
+        def entry(label, overrides, task):
+            return {"figure": f"bridge {name}", "title": label, "algorithm": stock["algorithm"],
+                    "overrides": overrides, "task": task, "budget": spec.get("budget")}
+
+        points = [BridgePoint("stock", None, f"{name}_stock"),
+                  BridgePoint("thesis", None, f"{name}_thesis")]
+        self.experiments[points[0].experiment] = entry(f"{stock_name} (stock end)", stock_over, stock_task)
+        self.experiments[points[1].experiment] = entry("Table 4.1 end", thesis_over, thesis_task)
+        for change, fields in changes.items():
+            over, task = fields.get("overrides") or {}, fields.get("task") or {}
+            forward = BridgePoint("stock", change, f"{name}_stock+{change}")
+            self.experiments[forward.experiment] = entry(
+                f"stock end + {change}", {**stock_over, **over}, {**stock_task, **task})
+            undone_over = {k: stock_over.get(k, defaults_agent.get(k)) for k in over}
+            undone_task = {k: stock_task.get(k, defaults_task.get(k)) for k in task}
+            reverse = BridgePoint("thesis", change, f"{name}_thesis-{change}")
+            self.experiments[reverse.experiment] = entry(
+                f"Table 4.1 end - {change}", {**thesis_over, **undone_over},
+                {**thesis_task, **undone_task})
+            points += [forward, reverse]
+        return points
+
+    def resolve_analysis(self, name: str):
+        """The declared analysis `name` (see `ddpg.analysis`), validated."""
+        if name not in self.analyses:
+            raise ValueError(f"{self.path}: unknown analysis {name!r}; allowed: "
+                             f"{', '.join(self.analyses) or '(none declared)'}")
+        return analysis.resolve(name, self.analyses[name], str(self.path))
+
+    def resolve(self, name: str, profile: str) -> Experiment:
+        if name not in self.experiments:
+            raise ValueError(f"{self.path}: unknown experiment {name!r}; allowed: "
+                             f"{', '.join(self.experiments)}")
+        if profile not in self.profiles:
+            raise ValueError(f"{self.path}: unknown profile {profile!r}; allowed: "
+                             f"{', '.join(self.profiles)}")
+        spec = self.experiments[name]
+        where = f"experiment {name!r}"
+        if not isinstance(spec, dict):
+            raise self._error(where, "must be a mapping")
+        for key in spec:
+            if key not in EXPERIMENT_FIELDS:
+                raise self._error(where, f"unknown field {key!r}; allowed: "
+                                         f"{', '.join(EXPERIMENT_FIELDS)}")
+        for key in ("figure", "algorithm", "budget"):
+            if key not in spec:
+                raise self._error(where, f"missing field {key!r}")
+        if not _is_int(spec["budget"]) or spec["budget"] < 1:
+            raise self._error(f"{where}: budget", f"must be an integer >= 1, got {spec['budget']!r}")
+        try:
+            cls = config_lib.config_class(spec["algorithm"])
+        except ValueError as error:
+            raise self._error(where, str(error)) from None
+        overrides = spec.get("overrides") or {}
+        if not isinstance(overrides, dict):
+            raise self._error(f"{where}: overrides", "must be a mapping of config fields")
+        try:
+            agent = config_lib.with_overrides(cls(), _reject_quoted_values(cls, overrides))
+        except ValueError as error:
+            raise self._error(f"{where}: overrides", str(error)) from None
+        task_spec = spec.get("task") or {}
+        if not isinstance(task_spec, dict):
+            raise self._error(f"{where}: task", "must be a mapping")
+        for key in task_spec:
+            if key not in TASK_FIELDS:
+                raise self._error(f"{where}: task", f"unknown field {key!r}; allowed: "
+                                                    f"{', '.join(TASK_FIELDS)}")
+        try:
+            task = TaskConfig(**task_spec)
+        except (ValueError, TypeError) as error:
+            raise self._error(f"{where}: task", str(error)) from None
+        prof = self.profiles[profile]
+        steps = spec["budget"] if prof["steps"] == "budget" else prof["steps"]
+        run = RunConfig(total_steps=steps, seeds=tuple(range(prof["seeds"])),
+                        eval_every=prof["eval_every"], eval_episodes=prof["eval_episodes"],
+                        backend="mjx")
+        try:
+            run.validate(task.episode_length)
+        except ValueError as error:
+            raise self._error(f"{where} in profile {profile!r}", str(error)) from None
+        return Experiment(name=name, profile=profile, figure=str(spec["figure"]),
+                          title=str(spec.get("title", name)), algorithm=spec["algorithm"],
+                          agent=agent, task=task, run=run)
+
+
+def _is_int(value) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _reject_quoted_values(cls, overrides: dict) -> dict:
+    """YAML values arrive typed: a quoted value for a non-string field is a wrong type,
+    not something to parse (the command line's `--set` parses strings instead)."""
+    kinds = {f.name: f.type for f in dataclasses.fields(cls)}  # annotations as strings
+    for key, value in overrides.items():
+        if key in kinds and isinstance(value, str) and kinds[key] != "str":
+            raise ValueError(f"{key}: must be of type {kinds[key]}, got the string {value!r}")
+    return overrides
+
+
+def load_registry(path: Path | None = None) -> Registry:
+    return Registry(path)
+

@@ -1,0 +1,62 @@
+"""Checks a built book reads offline and cleanly: every script, style and font it loads is
+served with it (no CDN), and no page shows import noise. Exits 1 naming each problem.
+
+    python scripts/check_book.py [HTML_DIR]    (default: _build/smoke/_build/html)
+
+With DDPG_BOOK_PROFILE=smoke it also checks that the chapters with results say that
+they were built to check the pipeline.
+"""
+from __future__ import annotations
+
+import os
+import re
+import sys
+from pathlib import Path
+
+# What pages must never print: notices of optional backends and display-less GLFW.
+NOISE = ("Failed to import", "GLFWError", "DISPLAY environment variable")
+# Assets a page loads (not the links a reader may follow).
+ASSET = re.compile(r"""<(?:script|img|source)\b[^>]*\bsrc=["']([^"']+)["']|"""
+                   r"""<link\b[^>]*\brel=["'](?:stylesheet|preload|modulepreload)["'][^>]*"""
+                   r"""\bhref=["']([^"']+)["']""", re.I)
+SMOKE_PAGES = ("evaluation.html", "summary.html")
+SMOKE_NOTICE = "checks that the pipeline runs end to end"
+
+
+def problems(html_dir: Path, smoke: bool) -> list[str]:
+    found = []
+    pages = sorted(html_dir.glob("*.html"))
+    if not pages:
+        return [f"{html_dir}: no pages"]
+    for page in pages:
+        text = page.read_text(errors="replace")
+        for match in ASSET.finditer(text):
+            url = match.group(1) or match.group(2)
+            if re.match(r"^(https?:)?//", url):
+                found.append(f"{page.name}: loads {url} from the network")
+        for noise in NOISE:
+            if noise in text:
+                found.append(f"{page.name}: shows {noise!r}")
+        if "mathjax" in text.lower() and "_static/mathjax/" not in text:
+            found.append(f"{page.name}: MathJax is not the copy served with the book")
+    if not (html_dir / "_static" / "mathjax" / "tex-chtml.js").exists():
+        found.append(f"{html_dir}/_static/mathjax/tex-chtml.js: missing (sphinx-mathjax-offline)")
+    if smoke:
+        for name in SMOKE_PAGES:
+            page = html_dir / name
+            if page.exists() and SMOKE_NOTICE not in page.read_text(errors="replace"):
+                found.append(f"{name}: built on the smoke profile without saying so")
+    return found
+
+
+def main() -> int:
+    html_dir = Path(sys.argv[1] if len(sys.argv) > 1 else "_build/smoke/_build/html")
+    found = problems(html_dir, os.environ.get("DDPG_BOOK_PROFILE") == "smoke")
+    for problem in found:
+        print(problem, file=sys.stderr)
+    print(f"{html_dir}: {len(found)} problems")
+    return 1 if found else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

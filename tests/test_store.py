@@ -1,0 +1,197 @@
+"""The store: trial groups merged into one result, checksums that name a damaged file,
+runs that refuse to interleave, and a status table that never raises."""
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ddpg import book, jobs, runner, store
+from ddpg.experiments import DamagedResult, load_policy, load_registry, run_or_load
+
+TINY_YAML = """
+profiles:
+  smoke: {seeds: 3, steps: 300, eval_every: 100, eval_episodes: 1}
+  other: {seeds: 3, steps: 200, eval_every: 100, eval_episodes: 1}
+experiments:
+  tiny:
+    figure: "test"
+    algorithm: ddpg
+    overrides: {actor_hidden: [8, 8], critic_hidden: [8, 8], batch_size: 8,
+                replay_capacity: 300, warmup_steps: 50}
+    task: {episode_length: 50}
+    budget: 300
+"""
+
+
+@pytest.fixture
+def tiny(tmp_path, monkeypatch):
+    path = tmp_path / "experiments.yaml"
+    path.write_text(TINY_YAML)
+    monkeypatch.setenv("DDPG_EXPERIMENTS", str(path))
+    monkeypatch.setenv("DDPG_RESULTS", str(tmp_path / "results"))
+    return load_registry(path)
+
+
+@pytest.fixture(scope="module")
+def _template(tmp_path_factory):
+    """A complete tiny result, run once for all the fault tests."""
+    root = tmp_path_factory.mktemp("template")
+    (root / "experiments.yaml").write_text(TINY_YAML)
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("DDPG_RESULTS", str(root / "results"))
+        runner.run_experiment(load_registry(root / "experiments.yaml").resolve("tiny", "smoke"),
+                              show_progress=False)
+    return root / "results" / "smoke" / "tiny"
+
+
+@pytest.fixture
+def stored(tiny, _template):
+    """A copy of the template result in this test's store."""
+    shutil.copytree(_template, store.result_folder("smoke", "tiny"))
+    return store.load(tiny.resolve("tiny", "smoke"))
+
+
+def test_trials_parse_and_format():
+    assert store.parse_trials("0-4", 10) == (0, 1, 2, 3, 4)
+    assert store.parse_trials("7, 0,2-3", 10) == (0, 2, 3, 7)
+    assert store.format_trials((0, 1, 2, 4, 6, 7)) == "0-2,4,6-7"
+    with pytest.raises(ValueError, match="--trials: trials must be 0 to 9 for this profile, got 10"):
+        store.parse_trials("8-10", 10)
+    with pytest.raises(ValueError, match="--trials: expected trial numbers"):
+        store.parse_trials("first", 10)
+
+
+def test_groups_merge_into_the_result_of_one_run(tiny, tmp_path, monkeypatch):
+    experiment = tiny.resolve("tiny", "smoke")
+    first = runner.run_experiment(experiment, trials=(2,), show_progress=False)
+    assert first.trials == (2,) and not first.complete
+    # A partial result is shown as such: "n of N trials" and a provisional verdict.
+    shown = book.Shown(run_or_load("tiny", "smoke", tiny, max_seconds=0), "smoke", "smoke")
+    assert "1 of 3 trials" in shown.note and "provisional" in shown.note and shown.provisional
+    assert jobs.run_status("smoke", "tiny", tiny)["state"] == "partial"
+    assert "partial 1/3" in jobs.format_table(jobs.status_table(["smoke"], tiny))
+    # The rest (trials not stored yet) in a second sitting; trial 2 is not run again.
+    merged = runner.run_experiment(experiment, show_progress=False)
+    assert merged.trials == (0, 1, 2) and merged.complete
+    assert [g["trials"] for g in merged.manifest["groups"]] == [[0, 1], [2]]
+    assert all(g["git_commit"] and g["device"] and g["finished"] for g in merged.manifest["groups"])
+    assert not book.Shown(merged, "smoke", "smoke").provisional
+    # Bit-identical to all trials run together, metrics and final networks alike.
+    monkeypatch.setenv("DDPG_RESULTS", str(tmp_path / "together"))
+    together = runner.run_experiment(experiment, show_progress=False)
+    assert set(together.metrics) == set(merged.metrics)
+    for key in together.metrics:
+        np.testing.assert_array_equal(merged.metrics[key], together.metrics[key], err_msg=key)
+    a, b = store.read_params(merged), store.read_params(together)
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+
+def test_a_group_of_another_config_is_refused_and_one_of_this_config_merged(tiny, tmp_path,
+                                                                            monkeypatch):
+    experiment = tiny.resolve("tiny", "smoke")
+    monkeypatch.setenv("DDPG_RESULTS", str(tmp_path / "elsewhere"))
+    runner.run_experiment(experiment, trials=(0,), show_progress=False)
+    runner.run_experiment(tiny.resolve("tiny", "other"), trials=(1,), show_progress=False)
+    monkeypatch.setenv("DDPG_RESULTS", str(tmp_path / "results"))
+    runner.run_experiment(experiment, trials=(1,), show_progress=False)
+    elsewhere = tmp_path / "elsewhere"
+    # The other profile's folder under this experiment's name: another config.
+    with pytest.raises(ValueError, match="a result of another config .* is not merged"):
+        store.import_result(experiment, elsewhere / "other" / "tiny")
+    merged = store.import_result(experiment, elsewhere / "smoke" / "tiny")
+    assert merged.trials == (0, 1)
+    # The same trial twice is refused; nothing is lost.
+    with pytest.raises(ValueError, match="trials 0 would be stored twice"):
+        store.import_result(experiment, elsewhere / "smoke" / "tiny")
+    assert store.load(experiment).trials == (0, 1)
+    # The command line's merge walks a results folder: refuses the other config by name.
+    proc = subprocess.run([sys.executable, "-m", "ddpg", "merge", str(elsewhere)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2 and "tiny" in proc.stderr, proc.stderr[-2000:]
+
+
+def _damage(folder: Path, how: str) -> str:
+    path = folder / "metrics.npz"
+    if how == "truncated":
+        path.write_bytes(path.read_bytes()[:200])
+    elif how == "edited":
+        data = bytearray(path.read_bytes())
+        data[len(data) // 2] ^= 0xFF
+        path.write_bytes(bytes(data))
+    elif how == "missing":
+        path.unlink()
+    elif how == "manifest":
+        text = (folder / "manifest.json").read_text()
+        (folder / "manifest.json").write_text(text[: len(text) // 2])
+        return "manifest.json"
+    return "metrics.npz"
+
+
+@pytest.mark.parametrize("how,reason", [
+    ("truncated", "bytes, the manifest says"), ("edited", "checksum differs"),
+    ("missing", "missing"), ("manifest", "not valid JSON")])
+def test_a_damaged_result_is_named_never_read_and_status_still_prints(tiny, stored, how, reason):
+    name = _damage(stored.folder, how)
+    command = "python -m ddpg run tiny --profile smoke"
+    with pytest.raises(DamagedResult, match=reason) as caught:
+        run_or_load("tiny", "smoke", tiny, max_seconds=0)
+    assert name in str(caught.value) and command in str(caught.value)
+    with pytest.raises(DamagedResult):
+        load_policy("tiny", "smoke", 0, registry=tiny)
+    row = jobs.run_status("smoke", "tiny", tiny)
+    assert row["state"] == "damaged" and name in row["problem"]
+    table = jobs.format_table(jobs.status_table(registry=tiny))
+    assert "damaged" in table and command in table
+    proc = subprocess.run([sys.executable, "-m", "ddpg", "status"], capture_output=True, text=True)
+    assert proc.returncode == 0 and "damaged" in proc.stdout, proc.stderr[-2000:]
+
+
+def test_the_book_shows_a_damaged_results_fallback_and_the_damage(tiny, stored, monkeypatch):
+    _damage(stored.folder, "edited")
+    runner.run_experiment(tiny.resolve("tiny", "other"), show_progress=False)
+    result = run_or_load("tiny", "smoke", tiny, max_seconds=0, fallback="other")
+    assert result.experiment.profile == "other" and result.fallback_from == "smoke"
+    shown = book.Shown(result, "other", "smoke")
+    assert "damaged (metrics.npz" in shown.note and "python -m ddpg run tiny --profile smoke" in shown.note
+
+
+def test_rerunning_a_damaged_result_sets_it_aside_and_replaces_it(tiny, stored):
+    _damage(stored.folder, "truncated")
+    again = runner.run_experiment(tiny.resolve("tiny", "smoke"), show_progress=False)
+    np.testing.assert_array_equal(again.test_returns, stored.test_returns)
+    kept = list(store.work_folder("smoke", "tiny").glob("damaged-*/metrics.npz"))
+    assert len(kept) == 1  # nothing is lost: the damaged folder is kept aside, unread
+
+
+def test_a_second_run_of_the_same_trials_refuses_at_once(tiny):
+    experiment = tiny.resolve("tiny", "smoke")
+    with store.trial_locks(experiment, (1,)):
+        proc = subprocess.run([sys.executable, "-m", "ddpg", "run", "tiny", "--profile", "smoke",
+                               "--trials", "0-1"], capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 2, proc.stderr[-2000:]
+        assert "trial 1 is already being run (process" in proc.stderr
+        # Another group of the same experiment is not blocked by it.
+        other = runner.run_experiment(experiment, trials=(2,), show_progress=False)
+        assert other.trials == (2,)
+    assert not (store.result_folder("smoke", "tiny") / "metrics.npz").exists() or \
+        store.load(experiment).trials == (2,)
+
+
+def test_an_unwritable_results_folder_is_refused_before_training(tiny, tmp_path, monkeypatch):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    monkeypatch.setenv("DDPG_RESULTS", str(blocker / "results"))
+    monkeypatch.setattr(runner, "_run_group", lambda *a, **k: pytest.fail("trained"))
+    with pytest.raises(ValueError, match="results folder .*a_file/results/smoke: cannot be written"):
+        runner.run_experiment(tiny.resolve("tiny", "smoke"), show_progress=False)
+
+
+def test_every_file_of_a_result_is_checksummed(stored):
+    manifest = json.loads((stored.folder / "manifest.json").read_text())
+    assert set(manifest["files"]) == {"config.json", "metrics.npz", "final_params.npz"}
+    assert all(len(f["sha256"]) == 64 and f["bytes"] > 0 for f in manifest["files"].values())
