@@ -171,6 +171,56 @@ def learning_measures(result: ExperimentResult) -> dict:
     return {"final": returns[:, -1], "first_above": first, "learned": returns[:, -1] > LEARNED_RETURN}
 
 
+def bridge_findings(rows: list[BridgeRow]) -> str:
+    """What the bridge's stored points say so far, as sentences built from them: at the
+    Table 4.1 end, which single stock value (if any) makes it learn and which moves the
+    returns most; at the stock end, which single Table 4.1 value breaks learning."""
+    def median(row):
+        return float(np.median(learning_measures(row.result)["final"]))
+
+    def learned(row):
+        m = learning_measures(row.result)["learned"]
+        return int(m.sum()), len(m)
+
+    def ends(side):
+        end = next((r for r in rows if r.side == side and r.change is None and r.result), None)
+        points = [r for r in rows if r.side == side and r.change and r.result is not None]
+        total = len([r for r in rows if r.side == side and r.change])
+        return end, points, total
+
+    parts = []
+    end, points, total = ends("thesis")
+    if end is not None and points:
+        learners = [r for r in points if learned(r)[0] > 0]
+        best = max(points, key=median)
+        text = (f"At the Table 4.1 end (median final return {median(end):.0f}, "
+                f"{learned(end)[0]} of {learned(end)[1]} trials learned), {len(points)} of the "
+                f"{total} single stock values have run. ")
+        if learners:
+            text += "With " + ", ".join(
+                f"{r.change} back at its stock value {learned(r)[0]} of {learned(r)[1]} trials "
+                f"learned" for r in learners) + ". "
+        else:
+            text += "None of them alone makes a trial learn within the budget. "
+        text += (f"The largest change in the median comes from undoing {best.change} "
+                 f"({median(best):.0f}, {median(best) - median(end):+.0f}).")
+        parts.append(text)
+    end, points, total = ends("stock")
+    if end is not None:
+        text = (f"At the stock end {learned(end)[0]} of {learned(end)[1]} trials learned "
+                f"(median {median(end):.0f})")
+        if points:
+            breakers = [r for r in points if median(r) <= LEARNED_RETURN]
+            text += (f"; of the {len(points)} of {total} single Table 4.1 values run there, "
+                     + (", ".join(f"{r.change} (median {median(r):.0f})" for r in breakers)
+                        + " bring the median below the threshold" if breakers
+                        else "none brings the median below the threshold"))
+        parts.append(text + ".")
+    if not parts:
+        return "No point of the bridge has run yet."
+    return " ".join(parts)
+
+
 def bridge_table(rows: list[BridgeRow]):
     import pandas as pd
 

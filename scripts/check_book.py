@@ -37,8 +37,10 @@ def problems(html_dir: Path, smoke: bool) -> list[str]:
         for noise in NOISE:
             if noise in text:
                 found.append(f"{page.name}: shows {noise!r}")
-        if "mathjax" in text.lower() and "_static/mathjax/" not in text:
-            found.append(f"{page.name}: MathJax is not the copy served with the book")
+        # A page with formulas must load MathJax, and the copy served with the book.
+        if 'class="math' in text and not re.search(r'<script[^>]*src="_static/mathjax/', text):
+            found.append(f"{page.name}: has formulas but does not load the MathJax copy "
+                         "served with the book")
     if not (html_dir / "_static" / "mathjax" / "tex-chtml.js").exists():
         found.append(f"{html_dir}/_static/mathjax/tex-chtml.js: missing (sphinx-mathjax-offline)")
     if smoke:

@@ -58,3 +58,22 @@ def test_learning_measures_and_the_bridge_table():
     assert table["trials"][1] == "not run yet"
     fig = fid.bridge_figure(rows)
     assert len(fig.axes[0].patches) == 1  # one bar: the point that ran
+
+
+def test_the_bridge_findings_are_read_from_its_points():
+    row = lambda side, change, name, finals: fid.BridgeRow(  # noqa: E731
+        side, change, name, None if finals is None else _bridge_result(name, finals))
+    rows = [row("thesis", None, "bridge_thesis", [150.0, 150.0, 160.0, 140.0]),
+            row("thesis", "tau_1e-3", "bridge_thesis-tau_1e-3", [150.0, 140.0, 130.0, 150.0]),
+            row("thesis", "batch_32", "bridge_thesis-batch_32", [800.0, 150.0, 150.0, 150.0]),
+            row("thesis", "critic_l2", "bridge_thesis-critic_l2", None),
+            row("stock", None, "bridge_stock", [800.0, 900.0, 74.0, 850.0]),
+            row("stock", "tau_1e-3", "bridge_stock+tau_1e-3", [100.0, 90.0, 80.0, 95.0])]
+    text = fid.bridge_findings(rows)
+    assert "2 of the 3 single stock values have run" in text
+    assert "With batch_32 back at its stock value 1 of 4 trials learned" in text
+    assert "undoing batch_32 (150, +0)" in text
+    assert "At the stock end 3 of 4 trials learned" in text
+    assert "tau_1e-3 (median 92) bring the median below the threshold" in text
+    assert fid.bridge_findings([row("thesis", "x", "bridge_thesis-x", None)]) == \
+        "No point of the bridge has run yet."
