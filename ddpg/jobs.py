@@ -147,7 +147,7 @@ def run_status(profile: str, name: str, registry: Registry) -> dict:
             return row
         row["progress"] = len(stored.trials) / declared
     current = status.get("config_hash") == experiment.config_hash
-    if current and status.get("state") == "running":
+    if current and status.get("state") != "done":
         row["progress"] += (status.get("steps_done", 0) / max(1, experiment.run.total_steps)
                             * len(status.get("trials") or experiment.run.seeds) / declared)
         if stored is None:

@@ -21,6 +21,7 @@ import fcntl
 import json
 import os
 import socket
+import sys
 import tempfile
 import zipfile
 from pathlib import Path
@@ -375,7 +376,13 @@ def merge(experiment: Experiment, parts) -> ExperimentResult:
     config; no trial may come twice."""
     folder = result_folder(experiment.profile, experiment.name)
     with _flock(work_folder(experiment.profile, experiment.name) / "store.lock"):
-        stored = load(experiment)
+        try:
+            stored = load(experiment)
+        except DamagedResult as damage:
+            # Damaged since the run began: keep it aside rather than lose the new trials.
+            moved = set_aside_damaged(experiment)
+            print(f"{damage}; moved to {moved}", file=sys.stderr)
+            stored = None
         if stored is not None:
             parts = [(stored.trials, stored.metrics, read_params(stored),
                       stored.manifest.get("groups")

@@ -195,3 +195,18 @@ def test_every_file_of_a_result_is_checksummed(stored):
     manifest = json.loads((stored.folder / "manifest.json").read_text())
     assert set(manifest["files"]) == {"config.json", "metrics.npz", "final_params.npz"}
     assert all(len(f["sha256"]) == 64 and f["bytes"] > 0 for f in manifest["files"].values())
+
+
+def test_a_result_damaged_during_a_run_does_not_cost_the_new_trials(tiny, monkeypatch):
+    experiment = tiny.resolve("tiny", "smoke")
+    runner.run_experiment(experiment, trials=(0, 1), show_progress=False)
+    real_merge = store.merge
+
+    def damage_then_merge(e, parts):
+        _damage(store.result_folder("smoke", "tiny"), "edited")
+        return real_merge(e, parts)
+
+    monkeypatch.setattr(store, "merge", damage_then_merge)
+    kept = runner.run_experiment(experiment, trials=(2,), show_progress=False)
+    assert kept.trials == (2,)  # the new trial landed; the damaged ones are kept aside
+    assert len(list(store.work_folder("smoke", "tiny").glob("damaged-*/metrics.npz"))) == 1
