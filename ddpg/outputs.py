@@ -96,6 +96,9 @@ def write_folder_atomic(folder: Path, write) -> Path:
     folder = Path(folder)
     folder.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=folder.name + ".tmp-", dir=folder.parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    tmp.chmod(0o777 & ~umask)  # mkdtemp makes it private; a result is as readable as its parent
     try:
         write(tmp)
         if folder.exists():

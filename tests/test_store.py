@@ -210,3 +210,23 @@ def test_a_result_damaged_during_a_run_does_not_cost_the_new_trials(tiny, monkey
     kept = runner.run_experiment(experiment, trials=(2,), show_progress=False)
     assert kept.trials == (2,)  # the new trial landed; the damaged ones are kept aside
     assert len(list(store.work_folder("smoke", "tiny").glob("damaged-*/metrics.npz"))) == 1
+
+
+def test_a_result_of_the_older_format_loads_and_its_damage_is_still_caught(tiny, stored):
+    """Results written before checksums and trial groups (no `files`, `trials`, `groups`)
+    load as one group of every trial; a damaged array still fails, by the zip CRCs."""
+    experiment = tiny.resolve("tiny", "smoke")
+    folder = stored.folder
+    manifest = json.loads((folder / "manifest.json").read_text())
+    group = manifest["groups"][0]
+    legacy = {k: v for k, v in manifest.items() if k not in ("files", "trials", "groups",
+                                                            "trials_declared")}
+    legacy.update({k: group[k] for k in ("command", "started", "wall_time_s")})
+    (folder / "manifest.json").write_text(json.dumps(legacy))
+    np.savez(folder / "metrics.npz", **stored.metrics)  # uncompressed, as it was
+    loaded = store.load(experiment)
+    assert loaded.trials == (0, 1, 2) and loaded.complete
+    assert jobs.run_status("smoke", "tiny", tiny)["state"] == "done"
+    _damage(folder, "edited")
+    with pytest.raises(DamagedResult, match="metrics.npz: unreadable"):
+        store.load(experiment)
