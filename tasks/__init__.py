@@ -4,6 +4,7 @@
 functions, the observation functions, a dm_control environment and a pure-JAX
 environment that share all of them.
 """
+from tasks import headless  # noqa: F401  (before anything imports mujoco)
 from tasks.config import TaskConfig
 from tasks.rewards import REWARDS, make_reward
 

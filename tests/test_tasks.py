@@ -203,10 +203,17 @@ def test_early_exit_linesearch_is_bit_identical_to_mjx():
     np.testing.assert_array_equal(np.asarray(r_while), np.asarray(r_scan))
 
 
-def test_importing_the_twin_prints_no_notice_of_an_optional_backend():
+def test_importing_the_task_and_the_experiments_prints_no_noise():
+    """No notice of MJX's optional warp backend, and (with libEGL, no display and MUJOCO_GL
+    unset, as on a headless server) no GLFW error about the missing display."""
+    import ctypes.util
+    import os
     import subprocess
     import sys
 
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "DISPLAY")}
     done = subprocess.run([sys.executable, "-c", "import tasks.cartpole_mjx, ddpg.experiments"],
-                          capture_output=True, text=True, check=True)
+                          capture_output=True, text=True, check=True, env=env)
     assert "Failed to import" not in done.stdout + done.stderr
+    if ctypes.util.find_library("EGL"):
+        assert "GLFW" not in done.stderr, done.stderr
