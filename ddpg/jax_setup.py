@@ -6,12 +6,14 @@
 - A persistent compilation cache (or $DDPG_COMPILATION_CACHE; ``off`` disables it),
   since compiling the MJX step dominates short runs: a program compiled once, by a test,
   an experiment or a chapter, loads from disk the next time. $JAX_COMPILATION_CACHE_DIR,
-  when set, wins.
+  when set, wins. The cache is bounded (4 GiB), which makes JAX lock it: processes
+  running side by side share it safely.
 
 Both must happen before JAX starts its backends; afterwards `configure` changes nothing.
 """
 from __future__ import annotations
 
+import importlib.util
 import os
 from pathlib import Path
 
@@ -19,6 +21,7 @@ import jax
 
 CPU_DEVICES_ENV = "DDPG_CPU_DEVICES"
 CACHE_ENV = "DDPG_COMPILATION_CACHE"
+CACHE_MAX_BYTES = 4 * 2**30
 
 
 def default_cache_dir() -> Path:
@@ -48,3 +51,9 @@ def configure() -> None:
     cache = os.environ.get(CACHE_ENV, str(default_cache_dir()))
     if cache != "off" and not os.environ.get("JAX_COMPILATION_CACHE_DIR"):
         jax.config.update("jax_compilation_cache_dir", cache)
+    if importlib.util.find_spec("filelock") is not None:
+        # Unbounded, JAX's cache writes entries without a lock: a run that reads an entry
+        # another process is still writing (jobs started side by side compile the same
+        # programs) can abort inside XLA. With a bound, every read and write holds a
+        # file lock, and the oldest entries go first once the bound is reached.
+        jax.config.update("jax_compilation_cache_max_size", CACHE_MAX_BYTES)

@@ -128,3 +128,11 @@ def test_cpu_device_count_names_the_variable(monkeypatch):
         jax_setup.cpu_device_count()
     monkeypatch.setenv(jax_setup.CPU_DEVICES_ENV, "3")
     assert jax_setup.cpu_device_count() == 3
+
+
+def test_the_compilation_cache_is_bounded_so_that_jax_locks_it():
+    """Processes side by side (local jobs, a test beside a run) share the persistent
+    cache; JAX holds a file lock around each read and write only when it is bounded."""
+    import jax
+
+    assert jax.config.jax_compilation_cache_max_size == jax_setup.CACHE_MAX_BYTES
