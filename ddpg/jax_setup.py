@@ -26,7 +26,10 @@ CACHE_MAX_BYTES = 4 * 2**30
 
 def default_cache_dir() -> Path:
     base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "ddpg-thesis" / "xla"
+    # A bounded cache keeps an access-time file beside each entry, and refuses to write
+    # into a folder of entries without them: the folder of the unbounded cache ("xla")
+    # is left to older checkouts.
+    return Path(base) / "ddpg-thesis" / "xla-bounded"
 
 
 def cpu_device_count() -> int:
