@@ -82,6 +82,16 @@ def test_dqn_learns_the_best_discrete_action_of_a_contextual_bandit():
 # still does not learn an easy task within minutes. The bridge (experiments.yaml,
 # `bridges`) is what names the nearest setting that does; a cart-pole learning test will
 # use that setting once the bridge has run.
+#
+# The bridge's reverse side has named it: of Table 4.1's values undone one at a time, only
+# the critic's L2 weight decay (back at 0) makes it learn dm_control's swing-up within 200k
+# steps (bridge_thesis-critic_l2: 3 of 4 trials above 400, first after 70k-190k steps, a
+# 50k warm-up included). On the balance task that setting still does not learn within 40k
+# steps (warm-up 5k, 2 seeds, --critic-weight-decay 0): the handcrafted reward swings
+# between -17,000 and 248, dm_control's swing-up reward falls from 347 to about 250. So
+# no cart-pole test of Table 4.1's DDPG fits in minutes here; the nearest one is that
+# bridge point itself, about 15 minutes on this CPU (python -m ddpg run
+# bridge_thesis-critic_l2 --profile pilot).
 
 def _test_returns(config, task, steps, seeds, eval_every):
     from ddpg.run_config import RunConfig
