@@ -167,7 +167,9 @@ def _checkpoint_chunks(path: Path) -> int:
 
 
 def test_killed_run_is_never_done_and_resumes_bit_identical(tiny, tmp_path, monkeypatch):
-    env = {"DDPG_CHECKPOINT_SECONDS": "0"}
+    # The process is killed outright: it gets a compilation cache of its own, so that a
+    # write cut short can never leave a truncated entry in the cache everything shares.
+    env = {"DDPG_CHECKPOINT_SECONDS": "0", "DDPG_COMPILATION_CACHE": str(tmp_path / "xla")}
     proc = _run_subprocess(["run", "tiny", "--profile", "smoke"], env)
     checkpoint = store.work_folder("smoke", "tiny") / "checkpoint.npz"
     deadline = time.time() + 240
