@@ -45,6 +45,9 @@ def tiny(tmp_path, monkeypatch):
     path.write_text(TINY_YAML)
     monkeypatch.setenv("DDPG_EXPERIMENTS", str(path))
     monkeypatch.setenv("DDPG_RESULTS", str(tmp_path / "results"))
+    # Processes these tests start (and may kill) compile into a cache of their own: a
+    # write cut short could leave a truncated entry, and XLA crashes on reading one.
+    monkeypatch.setenv("DDPG_COMPILATION_CACHE", str(tmp_path / "xla"))
     return load_registry(path)
 
 
@@ -167,9 +170,7 @@ def _checkpoint_chunks(path: Path) -> int:
 
 
 def test_killed_run_is_never_done_and_resumes_bit_identical(tiny, tmp_path, monkeypatch):
-    # The process is killed outright: it gets a compilation cache of its own, so that a
-    # write cut short can never leave a truncated entry in the cache everything shares.
-    env = {"DDPG_CHECKPOINT_SECONDS": "0", "DDPG_COMPILATION_CACHE": str(tmp_path / "xla")}
+    env = {"DDPG_CHECKPOINT_SECONDS": "0"}  # (its compilation cache is its own: see `tiny`)
     proc = _run_subprocess(["run", "tiny", "--profile", "smoke"], env)
     checkpoint = store.work_folder("smoke", "tiny") / "checkpoint.npz"
     deadline = time.time() + 240
