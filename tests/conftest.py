@@ -1,6 +1,11 @@
 import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+# No persistent compilation cache in the tests (DDPG_COMPILATION_CACHE=DIR to use one):
+# in the full suite, reading back a pmapped program that this process had itself compiled
+# and cached crashed inside XLA's deserialisation (a segfault, in test_store, three runs
+# out of three; never in a file run alone). Programs still compile once per process.
+os.environ.setdefault("DDPG_COMPILATION_CACHE", "off")
 
 import pytest
 
