@@ -1,12 +1,6 @@
 import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
-# No persistent compilation cache in the tests (DDPG_COMPILATION_CACHE=DIR to use one):
-# in the full suite, loading a pmapped training program from the cache crashed inside
-# XLA's deserialisation (a segfault under jax's get_executable_and_time, in the same test
-# of test_store, three full runs out of three; never when that file ran alone). Programs
-# still compile once per process.
-os.environ.setdefault("DDPG_COMPILATION_CACHE", "off")
 
 import pytest
 
