@@ -13,7 +13,7 @@ $(BIN)/.installed: pyproject.toml
 
 # tests/test_store.py runs in a process of its own: in one process after the rest of the
 # suite, XLA aborted while compiling one of its programs (four full runs out of four, the
-# same test; the file alone always passes). See the closing note of that session.
+# same test; the file alone always passes).
 test: $(BIN)/.installed
 	$(BIN)/python -m pytest -q --ignore=tests/test_store.py
 	$(BIN)/python -m pytest -q tests/test_store.py
