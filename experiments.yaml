@@ -132,6 +132,17 @@ experiments:
     task: {reward: handcrafted, reward_params: {spin_cost: 0.03}}
     budget: 1000000
 
+  pilot_thesis_reward_0.05s_no_critic_l2:
+    figure: "pilot"
+    title: "The thesis's reward at 0.05 s per step, without the critic's L2 weight decay"
+    algorithm: ddpg
+    # The deviation the bridge points to: undoing the critic's L2 alone makes Table 4.1
+    # learn dm_control's swing-up, and at 0.05 s the thesis's own reward asks for the
+    # swing-up (reward_objective). Does Table 4.1 less the L2 learn on this task?
+    overrides: {critic_weight_decay: 0.0}
+    task: {reward: handcrafted, control_timestep: 0.05, episode_length: 200}
+    budget: 1000000
+
   dqn:
     figure: "DQN beside DDPG"
     title: DQN on five discrete forces, handcrafted reward
