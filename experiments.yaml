@@ -4,7 +4,9 @@
 # Per experiment: figure (the thesis figure it reproduces), title, algorithm (ddpg|dqn),
 # overrides (fields of DDPGConfig / DQNConfig; all others keep Table 4.1's defaults),
 # task (fields of tasks.TaskConfig) and budget (environment steps per trial in the full
-# profile). A profile changes only seeds, steps and the evaluation cadence.
+# profile). A profile changes only seeds, steps and the evaluation cadence, and, with
+# keep_networks (default true; not part of any config hash), whether the final networks
+# are stored.
 
 profiles:
   smoke:          # CI and quick checks: the whole pipeline, no learning to speak of
@@ -22,6 +24,9 @@ profiles:
     steps: budget
     eval_every: 10000
     eval_episodes: 2
+    # The book reads a pilot's curves and outcomes, never its policies; keeping every
+    # point's actors would take about 2 MB each of the repository's 100 MB.
+    keep_networks: false
 
 experiments:
   baseline:

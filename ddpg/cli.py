@@ -1,4 +1,4 @@
-"""Command line: ``python -m ddpg train|run|merge|analyse|status|cancel ...``.
+"""Command line: ``python -m ddpg train|run|merge|analyse|status|compact|cancel ...``.
 
 Everything is validated before anything runs or is written: an unknown reward, a
 mistyped config field, a negative step count or a batch larger than the memory fails
@@ -92,6 +92,13 @@ def build_parser() -> argparse.ArgumentParser:
                    "patterns, e.g. 'bridge_*' (default: all)")
     s.add_argument("--profile", default=None, help="only this profile")
     s.add_argument("--experiments", type=Path, default=None)
+    k = sub.add_parser("compact", help="write stored results again in the current storage "
+                                       "format (trajectories thinned, networks dropped where "
+                                       "the profile keeps none); nothing is trained")
+    k.add_argument("names", nargs="*", help="only experiments matching these names or shell "
+                   "patterns (default: all)")
+    k.add_argument("--profile", default=None, help="only this profile")
+    k.add_argument("--experiments", type=Path, default=None)
     c = sub.add_parser("cancel", help="cancel the queued or running jobs of an experiment")
     c.add_argument("name")
     c.add_argument("--profile", default="smoke")
@@ -151,7 +158,14 @@ def status_command(args) -> int:
     from ddpg.registry import load_registry
 
     registry = load_registry(args.experiments)
-    profiles = [args.profile] if args.profile else None
+    profiles, names = _selection(args, registry)
+    print(jobs.format_table(jobs.status_table(profiles, registry, names)))
+    return 0
+
+
+def _selection(args, registry) -> tuple[list[str] | None, list[str] | None]:
+    """The profiles and experiment names that --profile and the name patterns select
+    (None: all)."""
     if args.profile and args.profile not in registry.profiles:
         raise ValueError(f"--profile: unknown {args.profile!r}; allowed: {', '.join(registry.profiles)}")
     names = None
@@ -160,8 +174,28 @@ def status_command(args) -> int:
         if not names:
             raise ValueError(f"names: no declared experiment matches {' '.join(args.names)}; "
                              f"declared: {', '.join(registry.names)}")
-    print(jobs.format_table(jobs.status_table(profiles, registry, names)))
+    return ([args.profile] if args.profile else None), names
+
+
+def compact_command(args) -> int:
+    from ddpg import store
+    from ddpg.registry import load_registry
+
+    registry = load_registry(args.experiments)
+    profiles, names = _selection(args, registry)
+    for profile in profiles or list(registry.profiles):
+        for name in names or registry.names:
+            experiment = registry.resolve(name, profile)
+            folder = store.result_folder(profile, name)
+            before = _folder_bytes(folder)
+            if store.rewrite(experiment) is None:
+                continue
+            print(f"{name} [{profile}]: {before / 1e6:.2f} MB -> {_folder_bytes(folder) / 1e6:.2f} MB")
     return 0
+
+
+def _folder_bytes(folder: Path) -> int:
+    return sum(p.stat().st_size for p in Path(folder).glob("*") if p.is_file())
 
 
 def cancel_command(args) -> int:
@@ -224,7 +258,7 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
         commands = {"train": train_command, "run": run_command, "merge": merge_command,
-                    "analyse": analyse_command,
+                    "analyse": analyse_command, "compact": compact_command,
                     "status": status_command, "cancel": cancel_command}
         return commands[args.command](args)
     except (ValueError, DamagedResult, RunInProgress) as error:

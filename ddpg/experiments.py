@@ -167,9 +167,10 @@ def load_policies(name: str, profile: str, trials: tuple[int, ...] | None = None
             raise ValueError(f"trial: must be one of the stored trials "
                              f"{store.format_trials(stored.trials)} of {name!r} ({profile}), "
                              f"got {trial!r}")
+    params = store.read_params(stored)
     agent = make_agent(experiment.agent, experiment.task)
     template = agent.init(jax.random.PRNGKey(0))
-    params, act = store.read_params(stored), greedy_action(agent)
+    act = greedy_action(agent)
     return {t: Policy(experiment, t, agent,
                       restore_params(template, params, stored.trials.index(t)), act)
             for t in trials}

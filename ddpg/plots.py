@@ -48,13 +48,14 @@ def returns_figure(shown: Shown, title: str):
 
 def trajectories_figure(shown: Shown, trial: int | None = None, points: int = 4):
     """Test trajectories of one stored trial (its number; the first stored by default) at `points`
-    evaluations spread over training: the action, the cart position and the normalised
-    pole angle (the thesis's Figure 5.1)."""
+    evaluations spread over training, among those whose trajectories are kept: the action,
+    the cart position and the normalised pole angle (the thesis's Figure 5.1)."""
     import matplotlib.pyplot as plt
 
     result = shown.result
     trial = result.trials[0] if trial is None else trial
-    chosen = np.unique(np.linspace(0, len(result.eval_steps) - 1, points).round().astype(int))
+    steps = result.trajectory_steps
+    chosen = np.unique(np.linspace(0, len(steps) - 1, points).round().astype(int))
     fig, axes = plt.subplots(1, len(chosen), figsize=(2.6 * len(chosen), 2.6), sharey=True)
     axes = np.atleast_1d(axes)
     for ax, index in zip(axes, chosen):
@@ -66,7 +67,7 @@ def trajectories_figure(shown: Shown, trial: int | None = None, points: int = 4)
                 values[1:][np.abs(np.diff(values)) > 1.0] = np.nan
             colour, label = TRAJECTORY_STYLE[field]
             ax.plot(time, values, color=colour, lw=1, label=label)
-        ax.set_title(f"after {result.eval_steps[index]:,} steps", fontsize=9)
+        ax.set_title(f"after {int(steps[index]):,} steps", fontsize=9)
         ax.set_xlabel("time (s)")
         ax.set_ylim(-1.05, 1.05)
     axes[0].legend(fontsize=7, loc="lower left")

@@ -27,6 +27,8 @@ from tasks.config import TaskConfig
 CODE_VERSION = 2
 EXPERIMENT_FIELDS = ("figure", "title", "algorithm", "overrides", "task", "budget")
 PROFILE_FIELDS = ("seeds", "steps", "eval_every", "eval_episodes")
+# Optional, and not part of any config hash: they change what is stored, not what is run.
+PROFILE_STORAGE_FIELDS = ("keep_networks",)
 TASK_FIELDS = tuple(f.name for f in dataclasses.fields(TaskConfig))
 
 
@@ -46,6 +48,9 @@ class Experiment:
     agent: Any  # DDPGConfig or DQNConfig
     task: TaskConfig
     run: RunConfig
+    # Whether the stored result keeps the final networks (what load_policy needs); the
+    # profile's `keep_networks`. Storage only: not in the hash.
+    keep_networks: bool = True
 
     def config_dict(self) -> dict:
         return {"experiment": self.name, "profile": self.profile, "code_version": CODE_VERSION,
@@ -117,14 +122,18 @@ class Registry:
         if not isinstance(spec, dict):
             raise self._error(where, "must be a mapping")
         for key in spec:
-            if key not in PROFILE_FIELDS:
-                raise self._error(where, f"unknown field {key!r}; allowed: {', '.join(PROFILE_FIELDS)}")
+            if key not in PROFILE_FIELDS + PROFILE_STORAGE_FIELDS:
+                raise self._error(where, f"unknown field {key!r}; allowed: "
+                                         f"{', '.join(PROFILE_FIELDS + PROFILE_STORAGE_FIELDS)}")
         for key in PROFILE_FIELDS:
             if key not in spec:
                 raise self._error(where, f"missing field {key!r}")
         for key in ("seeds", "eval_every", "eval_episodes"):
             if not _is_int(spec[key]) or spec[key] < 1:
                 raise self._error(f"{where}: {key}", f"must be an integer >= 1, got {spec[key]!r}")
+        if not isinstance(spec.get("keep_networks", True), bool):
+            raise self._error(f"{where}: keep_networks",
+                              f"must be true or false, got {spec['keep_networks']!r}")
         if spec["steps"] != "budget" and (not _is_int(spec["steps"]) or spec["steps"] < 1):
             raise self._error(f"{where}: steps",
                               f"must be an integer >= 1 or 'budget', got {spec['steps']!r}")
@@ -265,7 +274,8 @@ class Registry:
             raise self._error(f"{where} in profile {profile!r}", str(error)) from None
         return Experiment(name=name, profile=profile, figure=str(spec["figure"]),
                           title=str(spec.get("title", name)), algorithm=spec["algorithm"],
-                          agent=agent, task=task, run=run)
+                          agent=agent, task=task, run=run,
+                          keep_networks=prof.get("keep_networks", True))
 
 
 def _is_int(value) -> bool:

@@ -38,7 +38,12 @@ CONFIG = "config.json"
 METRICS = "metrics.npz"
 PARAMS = "final_params.npz"
 # The per-trial arrays of metrics.npz all lead with the trial axis; these do not.
-SHARED_METRICS = ("eval_steps",)
+SHARED_METRICS = ("eval_steps", "trajectory_steps")
+# Test trajectories are kept at this many evaluations spread evenly over training, the
+# first and the last included (every 10th of a full run's 101): what the book draws (the
+# trajectory figure's few points, the outcome at the end), at a tenth of the size of all.
+# Returns are kept at every evaluation.
+TRAJECTORY_EVALUATIONS = 11
 # Stored at half precision: the test trajectories are most of a result's size, and their
 # fields (action, cart position in metres, pole angle / pi) lie within +-3, where float16
 # is exact to 2e-3, far finer than anything read from them (the upright band is 0.1).
@@ -177,7 +182,19 @@ class ExperimentResult:
 
     @property
     def test_trajectories(self) -> np.ndarray:
+        """(trials, kept evaluations, steps, 3): at `trajectory_steps`, the last included."""
         return self.metrics["test_trajectories"]
+
+    @property
+    def trajectory_steps(self) -> np.ndarray:
+        """The evaluations whose test trajectories are kept (all, in an older result)."""
+        return self.metrics.get("trajectory_steps", self.eval_steps)
+
+    @property
+    def has_networks(self) -> bool:
+        """Whether the final networks are stored (see the profile's keep_networks)."""
+        files = self.manifest.get("files")
+        return files is None or PARAMS in files
 
     @property
     def train_returns(self) -> np.ndarray:
@@ -289,6 +306,12 @@ def load(experiment: Experiment) -> ExperimentResult | None:
 
 def read_params(result: ExperimentResult) -> dict[str, np.ndarray]:
     """The final networks of the stored trials, name -> (trials, ...) arrays."""
+    if not result.has_networks:
+        experiment = result.experiment
+        raise ValueError(f"{experiment.name} [{experiment.profile}]: the stored result keeps no "
+                         f"network parameters (profile {experiment.profile!r} has keep_networks: "
+                         "false in the experiments file), so no policy can be loaded from it; "
+                         "run it in a profile that keeps them")
     return read_npz(result.folder, PARAMS, result.experiment.command)
 
 
@@ -405,7 +428,8 @@ def merge(experiment: Experiment, parts) -> ExperimentResult:
             print(f"{damage}; moved to {_move_aside(experiment)}", file=sys.stderr)
             stored = None
         if stored is not None:
-            parts = [(stored.trials, stored.metrics, read_params(stored),
+            parts = [(stored.trials, stored.metrics,
+                      read_params(stored) if stored.has_networks else {},
                       stored.groups)] + list(parts)
         trials = [t for part in parts for t in part[0]]
         twice = sorted({t for t in trials if trials.count(t) > 1})
@@ -414,23 +438,60 @@ def merge(experiment: Experiment, parts) -> ExperimentResult:
                              f"{format_trials(twice)} would be stored twice; the stored result "
                              f"has {format_trials(stored.trials) if stored else 'none'}")
         order = np.argsort(trials, kind="stable")
-        metrics = _concatenate([p[1] for p in parts], order, SHARED_METRICS, experiment, "metrics")
+        metrics = _concatenate([thin_trajectories(p[1]) for p in parts], order, SHARED_METRICS,
+                               experiment, "metrics")
         # Results written before only the acting network was kept also hold the critic:
         # keep what acts, so that old and new groups merge.
         params = _concatenate([{k: v for k, v in p[2].items()
                                 if k.split("/")[0] in outputs.NETWORKS} for p in parts],
-                              order, (), experiment, "final parameters")
+                              order, (), experiment, "final parameters") \
+            if experiment.keep_networks else None
         groups = sorted((g for p in parts for g in p[3]), key=lambda g: min(g["trials"]))
         manifest = {"experiment": experiment.name, "profile": experiment.profile,
                     "figure": experiment.figure, "config_hash": experiment.config_hash,
                     "trials": sorted(trials), "trials_declared": len(experiment.run.seeds),
                     "groups": groups}
-        outputs.write_checksummed_folder(folder, {
+        writers = {
             CONFIG: lambda p: p.write_text(json.dumps(experiment.config_dict(), indent=2,
                                                       sort_keys=True)),
-            METRICS: lambda p: np.savez_compressed(p, **_storage_dtypes(metrics)),
-            PARAMS: lambda p: np.savez_compressed(p, **params)}, manifest)
+            METRICS: lambda p: np.savez_compressed(p, **_storage_dtypes(metrics))}
+        if params is not None:
+            writers[PARAMS] = lambda p: np.savez_compressed(p, **params)
+        outputs.write_checksummed_folder(folder, writers, manifest)
     return load(experiment)
+
+
+def rewrite(experiment: Experiment) -> ExperimentResult | None:
+    """Write the stored result of this config again, in the current storage format (its
+    trials, metrics and groups unchanged; trajectories thinned, networks dropped where the
+    profile keeps none). None when there is no result of this config."""
+    if load(experiment) is None:
+        return None
+    return merge(experiment, [])
+
+
+def trajectory_indices(evaluations: int) -> np.ndarray:
+    """Which of a run's evaluations keep their test trajectories: `TRAJECTORY_EVALUATIONS`
+    spread evenly, the first and the last always among them."""
+    if evaluations < 1:
+        raise ValueError(f"evaluations must be >= 1, got {evaluations}")
+    points = min(evaluations, TRAJECTORY_EVALUATIONS)
+    return np.unique(np.linspace(0, evaluations - 1, points).round().astype(int))
+
+
+def thin_trajectories(metrics: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Keep the test trajectories at `trajectory_indices` only, recording their steps as
+    ``trajectory_steps``; metrics already thinned are returned as they are."""
+    if "trajectory_steps" in metrics or "test_trajectories" not in metrics:
+        return metrics
+    eval_steps = metrics["eval_steps"]
+    trajectories = metrics["test_trajectories"]
+    if trajectories.shape[1] != len(eval_steps):
+        raise ValueError(f"test_trajectories hold {trajectories.shape[1]} evaluations, "
+                         f"eval_steps {len(eval_steps)}")
+    kept = trajectory_indices(len(eval_steps))
+    return {**metrics, "test_trajectories": trajectories[:, kept],
+            "trajectory_steps": eval_steps[kept]}
 
 
 def load_setting_aside_damaged(experiment: Experiment) -> tuple[ExperimentResult | None, Path | None]:

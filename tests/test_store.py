@@ -273,3 +273,87 @@ def test_the_policies_of_every_trial_load_at_once_and_act_as_each_alone(tiny, st
     assert len(set(actions)) == 3  # each trial's own network
     for t in (0, 1, 2):
         assert float(load_policy("tiny", "smoke", t, registry=tiny)(obs)[0]) == actions[t]
+
+
+def test_trajectories_are_kept_at_evenly_spread_evaluations_the_first_and_last_included():
+    assert store.trajectory_indices(101).tolist() == list(range(0, 101, 10))
+    assert store.trajectory_indices(21).tolist() == list(range(0, 21, 2))
+    assert store.trajectory_indices(3).tolist() == [0, 1, 2]  # fewer than kept: all
+    assert store.trajectory_indices(1).tolist() == [0]
+    with pytest.raises(ValueError, match="evaluations must be >= 1"):
+        store.trajectory_indices(0)
+
+
+def test_a_stored_result_keeps_trajectories_at_those_evaluations_and_every_return(tiny, stored,
+                                                                                  monkeypatch):
+    """With 3 of the 4 evaluations kept: returns stay at all four, trajectories at the first,
+    the third and the last, equal (to half precision) to the ones trained; a result stored
+    with every trajectory is thinned when it is written again, and a new group merges."""
+    experiment = tiny.resolve("tiny", "smoke")
+    full = {k: v for k, v in stored.metrics.items()}
+    assert stored.test_trajectories.shape[1] == len(stored.eval_steps) == 4
+    np.testing.assert_array_equal(stored.trajectory_steps, stored.eval_steps)
+    monkeypatch.setattr(store, "TRAJECTORY_EVALUATIONS", 3)
+    # Trials 0-1 as an older store left them: every trajectory, no trajectory_steps.
+    np.savez(stored.folder / "metrics.npz",
+             **{k: v if k in store.SHARED_METRICS else v[:2] for k, v in full.items()
+                if k != "trajectory_steps"})
+    np.savez(stored.folder / "final_params.npz",
+             **{k: v[:2] for k, v in store.read_params(stored).items()})
+    _write_legacy_manifest(stored.folder)
+    merged = runner.run_experiment(experiment, show_progress=False)  # trial 2 alone runs
+    assert merged.trials == (0, 1, 2)
+    np.testing.assert_array_equal(merged.trajectory_steps, full["eval_steps"][[0, 2, 3]])
+    np.testing.assert_array_equal(merged.test_returns, full["test_returns"])
+    np.testing.assert_array_equal(merged.test_trajectories,
+                                  full["test_trajectories"][:, [0, 2, 3]].astype(np.float16))
+    # What the book reads at the end is the last evaluation's trajectory.
+    assert merged.trajectory_steps[-1] == merged.eval_steps[-1]
+
+
+def test_compact_rewrites_a_result_in_the_current_format_and_keeps_its_groups(tiny, stored,
+                                                                             monkeypatch):
+    experiment = tiny.resolve("tiny", "smoke")
+    # As an older store left it: every trajectory, no trajectory_steps.
+    np.savez(stored.folder / "metrics.npz",
+             **{k: v for k, v in stored.metrics.items() if k != "trajectory_steps"})
+    _write_legacy_manifest(stored.folder)
+    groups = store.load(experiment).groups
+    monkeypatch.setattr(store, "TRAJECTORY_EVALUATIONS", 2)
+    assert store.rewrite(tiny.resolve("tiny", "other")) is None  # nothing stored there
+    rewritten = store.rewrite(experiment)
+    assert rewritten.groups == groups and rewritten.trials == stored.trials
+    np.testing.assert_array_equal(rewritten.trajectory_steps, stored.eval_steps[[0, 3]])
+    np.testing.assert_array_equal(rewritten.test_returns, stored.test_returns)
+    np.testing.assert_array_equal(rewritten.test_trajectories, stored.test_trajectories[:, [0, 3]])
+    # The command line does the same to every stored result its patterns select; a result
+    # already thinned is written as it is.
+    proc = subprocess.run([sys.executable, "-m", "ddpg", "compact", "tin*", "--profile", "smoke"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert "tiny [smoke]:" in proc.stdout and "MB ->" in proc.stdout
+    again = store.load(experiment)
+    assert again.groups == groups
+    np.testing.assert_array_equal(again.test_trajectories, rewritten.test_trajectories)
+
+
+def test_a_profile_that_keeps_no_networks_stores_none_and_says_so_when_a_policy_is_asked(
+        tiny_registry):
+    yaml_text = TINY_YAML.replace("other: {seeds: 3,", "other: {keep_networks: false, seeds: 3,")
+    registry = tiny_registry(yaml_text)
+    lean = registry.resolve("tiny", "other")
+    assert not lean.keep_networks and registry.resolve("tiny", "smoke").keep_networks
+    # Storage only: the config hash is that of the same profile without the field.
+    assert lean.config_hash == tiny_registry(TINY_YAML).resolve("tiny", "other").config_hash
+    registry = tiny_registry(yaml_text)
+    result = runner.run_experiment(lean, trials=(0,), show_progress=False)
+    assert not (result.folder / "final_params.npz").exists() and not result.has_networks
+    assert store.load(lean).trials == (0,)
+    merged = runner.run_experiment(lean, show_progress=False)  # and groups still merge
+    assert merged.trials == (0, 1, 2) and not merged.has_networks
+    with pytest.raises(ValueError, match=r"tiny \[other\]: the stored result keeps no network "
+                                         r"parameters \(profile 'other' has keep_networks: false"):
+        load_policy("tiny", "other", 0, registry=registry)
+    with pytest.raises(ValueError, match="profile 'smoke': keep_networks: must be true or false, "
+                                         "got 'no'"):
+        tiny_registry(TINY_YAML.replace("smoke: {seeds: 3,", "smoke: {keep_networks: 'no', seeds: 3,"))
