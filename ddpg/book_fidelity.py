@@ -1,4 +1,5 @@
-"""What the book shows of the task's own objective and of the bridge to Table 4.1.
+"""What the book shows of the task's own objective, of the bridge to Table 4.1 and of the
+pilot curves that choose the task setting.
 
 Both read stored results only: the analysis through `ddpg.experiments.load_analysis`,
 the bridge's experiments through `ddpg.experiments.load_stored` (a point not yet run is reported as such,
@@ -6,15 +7,18 @@ never run from a chapter: the bridge takes hours on a CPU).
 """
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from typing import NamedTuple
 
 import numpy as np
 
-from ddpg.measures import trial_returns
+from ddpg import store
+from ddpg.config import DDPGConfig
+from ddpg.measures import final_outcomes, trial_returns
 from ddpg.experiments import (DamagedResult, ExperimentResult, Registry, load_registry,
                               load_stored)
-from ddpg.registry import PAIR_JOIN
+from ddpg.registry import PAIR_JOIN, Experiment
 from tasks import objective
 from tasks.rewards import reward_parameters
 
@@ -340,3 +344,154 @@ def critic_l2_finding(rows: list[BridgeRow], change: str = "critic_l2") -> str:
     if not parts:
         return ""
     return "Measured on the stored runs, " + "; ".join(parts) + "."
+
+
+# --- the pilot curves ---------------------------------------------------------------------
+
+# The candidate task settings for the thesis's experiments, in order of preference: the
+# thesis's reward at the author's own 0.05 s step, the handcrafted reward at the largest
+# feasible spin weight, and the sparse reward of Figure 5.9. Then the deviations: a
+# candidate run with the one Table 4.1 setting the bridge names as what stops learning.
+PILOTS = ("pilot_thesis_reward_0.05s", "pilot_spin_feasible", "sparse_k4_warmup100k")
+DEVIATION_PILOTS = ("pilot_thesis_reward_0.05s_no_critic_l2",)
+# A setting counts as learned when at least half of its trials hold the pole up at the
+# end (the last quarter of the last test episode), with at least this many stored.
+PILOT_MIN_TRIALS = 3
+
+
+class PilotRow(NamedTuple):
+    experiment: Experiment
+    result: ExperimentResult | None
+    problem: str | None = None  # what is wrong with a damaged stored result
+    deviation: bool = False
+
+    @property
+    def outcomes(self) -> dict | None:
+        return None if self.result is None else final_outcomes(self.result)
+
+    @property
+    def learns(self) -> bool:
+        """Whether enough trials swing up and hold the pole at the end (see PILOT_MIN_TRIALS)."""
+        if self.result is None:
+            return False
+        held = self.outcomes["balances"]
+        return len(held) >= PILOT_MIN_TRIALS and 2 * int(held.sum()) >= len(held)
+
+
+def pilot_rows(profile: str = "pilot", registry: Registry | None = None) -> list[PilotRow]:
+    """Every pilot setting (PILOTS, then DEVIATION_PILOTS) with its stored result."""
+    registry = registry or load_registry()
+    rows = []
+    for name in PILOTS + DEVIATION_PILOTS:
+        experiment = registry.resolve(name, profile)
+        deviation = name in DEVIATION_PILOTS
+        try:
+            rows.append(PilotRow(experiment, store.load(experiment), None, deviation))
+        except DamagedResult as damage:
+            rows.append(PilotRow(experiment, None, damage.short, deviation))
+    return rows
+
+
+def hanging_return(analysis: dict, task) -> float | None:
+    """What hanging still scores over the task's episode, undiscounted, from the
+    reward_objective analysis (None when the analysis has no such setting)."""
+    return next((v.hanging for v in verdicts(analysis)
+                 if (v.reward, v.params, v.control_timestep, v.discount)
+                 == (task.reward, dict(task.reward_params), task.control_timestep, 1.0)), None)
+
+
+def _differs_from_table_4_1(experiment: Experiment) -> str:
+    """The agent's fields that differ from Table 4.1's (the DDPG defaults), as text."""
+    table = DDPGConfig()
+    changed = [f"{f.name} {getattr(experiment.agent, f.name)!r}" for f in dataclasses.fields(table)
+               if getattr(experiment.agent, f.name) != getattr(table, f.name)]
+    return ", ".join(changed) or "nothing"
+
+
+def pilot_table(rows: list[PilotRow]):
+    import pandas as pd
+
+    from ddpg import budgets
+
+    table = []
+    for row in rows:
+        task = row.experiment.task
+        entry = {"experiment": row.experiment.name,
+                 "reward": f"{task.reward} {dict(task.reward_params) or ''}".strip(),
+                 "control step (s)": f"{task.control_timestep:g}",
+                 "episode (steps)": task.episode_length,
+                 "Table 4.1 but": _differs_from_table_4_1(row.experiment) if row.deviation else "",
+                 "command": row.experiment.command}
+        if row.result is None:
+            entry.update({"trials": f"damaged ({row.problem})" if row.problem else "not run yet",
+                          "median final return": "", "swing up / hold at the end": "",
+                          "the curve": ""})
+        else:
+            o, stored = row.outcomes, row.result
+            n = len(o["return"])
+            curve = budgets.settling(stored.eval_steps, trial_returns(stored),
+                                     row.experiment.agent.warmup_steps)
+            entry.update({"trials": str(n) if stored.complete else f"{n} of {stored.trials_declared}",
+                          "median final return": f"{np.median(o['return']):.0f}",
+                          "swing up / hold at the end": f"{int(o['swings_up'].sum())} / "
+                                                        f"{int(o['balances'].sum())} of {n}",
+                          "the curve": curve.sentence()})
+        table.append(entry)
+    columns = ["experiment", "reward", "control step (s)", "episode (steps)", "Table 4.1 but",
+               "trials", "median final return", "swing up / hold at the end", "the curve",
+               "command"]
+    return pd.DataFrame(table)[columns].set_index("experiment")
+
+
+def pilot_findings(rows: list[PilotRow], analysis: dict | None) -> str:
+    """Per pilot that has run: how many trials swing up and hold the pole at the end, beside
+    what hanging still scores there."""
+    parts = []
+    for row in rows:
+        if row.result is None:
+            continue
+        o, experiment = row.outcomes, row.experiment
+        n = len(o["return"])
+        hanging = None if analysis is None else hanging_return(analysis, experiment.task)
+        title = experiment.title[0].lower() + experiment.title[1:]
+        trials = (f"{n} trials" if row.result.complete
+                  else f"the {n} trials run so far (of {row.result.trials_declared})")
+        parts.append(
+            f"With {title}, {int(o['swings_up'].sum())} of {trials} swing the pole up "
+            f"at the end of {experiment.run.total_steps:,} steps and {int(o['balances'].sum())} "
+            f"hold it (median final test return {np.median(o['return']):.0f}"
+            + ("" if hanging is None else f"; hanging still scores {hanging:.0f}") + ").")
+    return " ".join(parts) or "No pilot setting has run yet."
+
+
+def pilot_choice(rows: list[PilotRow]) -> tuple[PilotRow | None, str]:
+    """The task setting the evaluation should use, and why, by the stated rule: the first
+    candidate (PILOTS, in order) on which Table 4.1 learns; failing all, the first
+    deviation that learns. None, with what is missing, while that cannot be decided."""
+    def complete(row):
+        return row.result is not None and row.result.complete
+
+    def name(row):
+        return row.experiment.name
+
+    for row in rows:
+        if not row.deviation and row.learns:
+            return row, (f"Table 4.1 learns the swing-up on {name(row)}: "
+                         f"{int(row.outcomes['balances'].sum())} of {len(row.outcomes['balances'])} "
+                         "trials hold the pole at the end.")
+    waiting = [name(r) for r in rows if not r.deviation and not complete(r)]
+    if waiting:
+        return None, ("No choice yet: Table 4.1 has learned on no candidate so far, and "
+                      + ", ".join(waiting) + " " + ("has" if len(waiting) == 1 else "have")
+                      + " not run all trials.")
+    for row in rows:
+        if row.deviation and row.learns:
+            return row, (f"Table 4.1 learns on none of the {len(PILOTS)} candidates; with "
+                         f"{_differs_from_table_4_1(row.experiment)} (the bridge's finding) it "
+                         f"learns on {name(row)}: {int(row.outcomes['balances'].sum())} of "
+                         f"{len(row.outcomes['balances'])} trials hold the pole at the end. "
+                         "That is a deviation from the thesis, named as one.")
+    return None, (f"Table 4.1 learns on none of the {len(PILOTS)} candidates, nor with the "
+                  "deviations run so far: "
+                  + ", ".join(f"{name(r)} ({'not run yet' if r.result is None else 'not learned'})"
+                              for r in rows if r.deviation) + ".")

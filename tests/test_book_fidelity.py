@@ -116,3 +116,69 @@ def test_a_pair_is_reported_apart_from_the_single_changes():
     assert "With critic_l2 and tau_1e-3 undone together, 3 of 4 trials learned (median 750)." in text
     table = fid.bridge_table(rows).reset_index()
     assert list(table["change"])[2] == "- critic_l2 & tau_1e-3 (stock values)"
+
+
+def _pilot_result(name, held, trials=4):
+    """A pilot's result whose first `held` trials end holding the pole up (angle 0) and the
+    others hanging (angle 1); returns 100 for a hold, -100 otherwise, over 12 evaluations."""
+    experiment = load_registry().resolve(name, "pilot")
+    evals, steps = 12, 20
+    trajectories = np.zeros((trials, evals, steps, 3), np.float32)
+    trajectories[held:, :, :, 2] = 1.0
+    finals = np.where(np.arange(trials) < held, 100.0, -100.0)
+    returns = np.repeat(finals[:, None, None], evals, 1).repeat(2, 2)
+    return ExperimentResult(experiment, {"eval_steps": np.arange(evals) * 10_000,
+                                         "test_returns": returns,
+                                         "test_trajectories": trajectories},
+                            {"trials": list(range(trials))}, None)
+
+
+def _pilot_rows(held: dict, trials: dict | None = None):
+    trials = trials or {}
+    rows = []
+    for name in fid.PILOTS + fid.DEVIATION_PILOTS:
+        result = None if held.get(name) is None else _pilot_result(name, held[name],
+                                                                   trials.get(name, 4))
+        rows.append(fid.PilotRow(load_registry().resolve(name, "pilot"), result, None,
+                                 name in fid.DEVIATION_PILOTS))
+    return rows
+
+
+def test_the_pilot_choice_follows_its_rule():
+    first, spin, sparse = fid.PILOTS
+    deviation = fid.DEVIATION_PILOTS[0]
+    # A candidate learns when half its trials (at least 3 stored) hold the pole at the end.
+    row = _pilot_rows({spin: 2})[1]
+    assert row.learns and not _pilot_rows({spin: 1})[1].learns
+    assert not _pilot_rows({spin: 2}, {spin: 2})[1].learns  # 2 trials: too few to say
+    # The first learning candidate in order wins, whatever comes after it.
+    chosen, why = fid.pilot_choice(_pilot_rows({first: 0, spin: 3, sparse: 4, deviation: 4}))
+    assert chosen.experiment.name == spin
+    assert why == f"Table 4.1 learns the swing-up on {spin}: 3 of 4 trials hold the pole at the end."
+    # Nothing is chosen while a candidate that has not learned is still missing trials.
+    chosen, why = fid.pilot_choice(_pilot_rows({first: 0, spin: 0, deviation: 4},
+                                               {first: 2}))
+    assert chosen is None and f"{first}, {sparse} have not run all trials" in why
+    # All candidates complete and none learned: the deviation, named as one.
+    chosen, why = fid.pilot_choice(_pilot_rows({first: 0, spin: 1, sparse: 0, deviation: 3}))
+    assert chosen.experiment.name == deviation
+    assert "with critic_weight_decay 0.0 (the bridge's finding) it learns on" in why
+    assert why.endswith("That is a deviation from the thesis, named as one.")
+    chosen, why = fid.pilot_choice(_pilot_rows({first: 0, spin: 1, sparse: 0}))
+    assert chosen is None and why.endswith(f"{deviation} (not run yet).")
+
+
+def test_the_pilot_table_and_findings_are_built_from_the_stored_results():
+    first, spin, sparse = fid.PILOTS
+    rows = _pilot_rows({first: 1, spin: 3})
+    table = fid.pilot_table(rows)
+    assert table.loc[first, "swing up / hold at the end"] == "1 / 1 of 4"
+    assert table.loc[first, "median final return"] == "-100"
+    assert table.loc[sparse, "trials"] == "not run yet"
+    assert table.loc[fid.DEVIATION_PILOTS[0], "Table 4.1 but"] == "critic_weight_decay 0.0"
+    assert table.loc[first, "Table 4.1 but"] == ""
+    text = fid.pilot_findings(rows, None)
+    assert text.startswith("With the thesis's reward at 0.05 s per step")
+    assert "1 of 4 trials swing the pole up at the end of 1,000,000 steps and 1 hold it" in text
+    assert "hanging still" not in text  # no analysis given
+    assert fid.pilot_findings(_pilot_rows({}), None) == "No pilot setting has run yet."
