@@ -273,7 +273,8 @@ def cancel(name: str, profile: str, registry: Registry | None = None) -> str:
 
 
 def format_table(rows: list[dict]) -> str:
-    header = f"{'profile':<7} {'experiment':<34} {'figure':<16} {'state':<12} {'progress':>8} " \
+    width = max([34] + [len(r["experiment"]) for r in rows])  # the longest name sets it
+    header = f"{'profile':<7} {'experiment':<{width}} {'figure':<16} {'state':<12} {'progress':>8} " \
              f"{'wall time':>10}  device"
     lines = [header, "-" * len(header)]
     for r in rows:
@@ -281,7 +282,7 @@ def format_table(rows: list[dict]) -> str:
         state = r["state"]
         if r.get("trials_stored") and state != "done":  # partial, or adding trials now
             state += f" {r['trials_stored']}/{r['trials']}"
-        lines.append(f"{r['profile']:<7} {r['experiment']:<34} {r['figure']:<16} {state:<12} "
+        lines.append(f"{r['profile']:<7} {r['experiment']:<{width}} {r['figure']:<16} {state:<12} "
                      f"{100 * r['progress']:>7.0f}% {wall:>10}  {r['device'] or ''}")
         if r.get("problem"):
             lines.append(f"{'':<8}{r['problem']}; {registry_command(r)} regenerates it")

@@ -182,3 +182,6 @@ def test_the_pilot_table_and_findings_are_built_from_the_stored_results():
     assert "1 of 4 trials swing the pole up at the end of 1,000,000 steps and 1 hold it" in text
     assert "hanging still" not in text  # no analysis given
     assert fid.pilot_findings(_pilot_rows({}), None) == "No pilot setting has run yet."
+    partial = fid.pilot_findings(_pilot_rows({first: 0}, {first: 2}), None)
+    assert "0 of the 2 trials run so far (of 4) swing the pole up" in partial
+    assert fid.pilot_table(_pilot_rows({first: 0}, {first: 2})).loc[first, "trials"] == "2 of 4"

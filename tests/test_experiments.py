@@ -374,3 +374,13 @@ def test_status_progress_adds_every_unfinished_group_once(tiny):
     # Each group has half of its trial done: half of the experiment; the older run of
     # both trials overlaps them and adds nothing.
     assert row["progress"] == pytest.approx(0.5) and row["state"] == "interrupted", row
+
+
+def test_the_status_table_widens_to_the_longest_name():
+    row = {"profile": "pilot", "figure": "pilot", "state": "not run", "progress": 0.0,
+           "wall_time_s": None, "device": None}
+    names = ["short", "a_name_longer_than_the_thirty_four_columns_of_the_table"]
+    lines = jobs.format_table([{**row, "experiment": n} for n in names]).splitlines()
+    # Every column after the names starts where the header's does.
+    starts = {line.index("pilot", len("pilot ")) for line in lines[2:]}
+    assert starts == {lines[0].index("figure")}
