@@ -83,6 +83,26 @@ def thesis_reward_verdict(result: dict, control_timestep: float, discount: float
     raise ValueError(f"the analysis has no thesis reward at {control_timestep} s, gamma {discount}")
 
 
+def objective_finding(result: dict, discount: float = 0.99) -> str:
+    """What the objective asks of the thesis's reward at the finest and the coarsest control
+    step of the analysis, and the critical spin weight at the finest, as sentences."""
+    steps = result["analysis"].control_timesteps
+    fine, coarse = min(steps), max(steps)
+    at_fine, at_coarse = thesis_reward_verdict(result, fine, discount), \
+        thesis_reward_verdict(result, coarse, discount)
+    critical = critical_spin_weight(result, fine, discount)
+    return (f"At dm_control's {fine:g} s step and a discount of {discount:g} per step, the "
+            "thesis's reward "
+            f"{'asks for the swing-up' if at_fine.asks_for_swing_up else 'asks the pole to stay down'}: "
+            f"the best swing-up found scores {at_fine.swing_up:.0f}, the best policy that never "
+            f"comes up {at_fine.never_up:.0f}. "
+            + ("No swept spin weight makes the swing-up the optimum there. " if critical is None
+               else f"Lowering the spin weight to {critical:g} makes the swing-up the optimum. ")
+            + f"At a {coarse:g} s step the thesis's own reward "
+            f"{'asks for the swing-up' if at_coarse.asks_for_swing_up else 'still asks to stay down'} "
+            f"({at_coarse.swing_up:.0f} against {at_coarse.never_up:.0f}).")
+
+
 def verdict_table(result: dict):
     import pandas as pd
 

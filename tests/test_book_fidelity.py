@@ -185,3 +185,16 @@ def test_the_pilot_table_and_findings_are_built_from_the_stored_results():
     partial = fid.pilot_findings(_pilot_rows({first: 0}, {first: 2}), None)
     assert "0 of the 2 trials run so far (of 4) swing the pole up" in partial
     assert fid.pilot_table(_pilot_rows({first: 0}, {first: 2})).loc[first, "trials"] == "2 of 4"
+
+
+def test_the_objective_finding_states_both_steps_and_the_critical_weight():
+    returns = np.zeros((2, 4, 2, 2))
+    returns[..., 1] = -50.0
+    returns[0, :, 0, 0] = [-80.0, -45.0, -10.0, 20.0]  # 0.01 s: the thesis's reward loses
+    returns[1, :, 0, 0] = [-20.0, -15.0, -5.0, 20.0]   # 0.05 s: it wins
+    text = fid.objective_finding(_result(returns))
+    assert text == ("At dm_control's 0.01 s step and a discount of 0.99 per step, the thesis's "
+                    "reward asks the pole to stay down: the best swing-up found scores -80, the "
+                    "best policy that never comes up -50. Lowering the spin weight to 0.05 makes "
+                    "the swing-up the optimum. At a 0.05 s step the thesis's own reward asks for "
+                    "the swing-up (-20 against -50).")
