@@ -442,6 +442,10 @@ def merge(experiment: Experiment, parts) -> ExperimentResult:
                                experiment, "metrics")
         # Results written before only the acting network was kept also hold the critic:
         # keep what acts, so that old and new groups merge.
+        if experiment.keep_networks and any(not p[2] for p in parts):
+            raise ValueError(f"{experiment.name} [{experiment.profile}]: a group to merge keeps no "
+                             "network parameters, and this profile keeps them (keep_networks); "
+                             "rerun that group here")
         params = _concatenate([{k: v for k, v in p[2].items()
                                 if k.split("/")[0] in outputs.NETWORKS} for p in parts],
                               order, (), experiment, "final parameters") \
@@ -558,7 +562,8 @@ def import_result(experiment: Experiment, folder: Path) -> ExperimentResult:
     verify(folder, manifest)
     metrics = read_npz(folder, METRICS)
     _check_shapes(folder, metrics, manifest, None)
-    params = read_npz(folder, PARAMS)
+    files = manifest.get("files")
+    params = read_npz(folder, PARAMS) if files is None or PARAMS in files else {}
     trials = tuple(manifest.get("trials") or range(len(metrics["test_returns"])))
     groups = manifest.get("groups") or [_legacy_group(manifest, trials)]
     return merge(experiment, [(trials, metrics, params, groups)])

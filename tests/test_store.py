@@ -1,5 +1,6 @@
 """The store: trial groups merged into one result, checksums that name a damaged file,
 runs that refuse to interleave, and a status table that never raises."""
+import dataclasses
 import json
 import shutil
 import subprocess
@@ -351,6 +352,17 @@ def test_a_profile_that_keeps_no_networks_stores_none_and_says_so_when_a_policy_
     assert store.load(lean).trials == (0,)
     merged = runner.run_experiment(lean, show_progress=False)  # and groups still merge
     assert merged.trials == (0, 1, 2) and not merged.has_networks
+    # A result without networks merges into a store of that profile, not of one keeping them.
+    elsewhere = store.result_folder("other", "tiny")
+    copy = elsewhere.parent.parent / "copy" / "tiny"
+    shutil.copytree(elsewhere, copy)
+    shutil.rmtree(elsewhere)
+    assert store.import_result(lean, copy).trials == (0, 1, 2)
+    keeping = dataclasses.replace(lean, keep_networks=True)
+    shutil.rmtree(elsewhere)
+    with pytest.raises(ValueError, match=r"a group to merge keeps no network parameters, and this "
+                                         r"profile keeps them"):
+        store.import_result(keeping, copy)
     with pytest.raises(ValueError, match=r"tiny \[other\]: the stored result keeps no network "
                                          r"parameters \(profile 'other' has keep_networks: false"):
         load_policy("tiny", "other", 0, registry=registry)
