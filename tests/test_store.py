@@ -352,6 +352,9 @@ def test_a_profile_that_keeps_no_networks_stores_none_and_says_so_when_a_policy_
     assert store.load(lean).trials == (0,)
     merged = runner.run_experiment(lean, show_progress=False)  # and groups still merge
     assert merged.trials == (0, 1, 2) and not merged.has_networks
+    with pytest.raises(ValueError, match=r"tiny \[other\]: the stored result keeps no network "
+                                         r"parameters \(profile 'other' has keep_networks: false"):
+        load_policy("tiny", "other", 0, registry=registry)
     # A result without networks merges into a store of that profile, not of one keeping them.
     elsewhere = store.result_folder("other", "tiny")
     copy = elsewhere.parent.parent / "copy" / "tiny"
@@ -363,9 +366,6 @@ def test_a_profile_that_keeps_no_networks_stores_none_and_says_so_when_a_policy_
     with pytest.raises(ValueError, match=r"a group to merge keeps no network parameters, and this "
                                          r"profile keeps them"):
         store.import_result(keeping, copy)
-    with pytest.raises(ValueError, match=r"tiny \[other\]: the stored result keeps no network "
-                                         r"parameters \(profile 'other' has keep_networks: false"):
-        load_policy("tiny", "other", 0, registry=registry)
     with pytest.raises(ValueError, match="profile 'smoke': keep_networks: must be true or false, "
                                          "got 'no'"):
         tiny_registry(TINY_YAML.replace("smoke: {seeds: 3,", "smoke: {keep_networks: 'no', seeds: 3,"))
