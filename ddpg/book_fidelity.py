@@ -19,6 +19,7 @@ from ddpg.measures import final_outcomes, trial_returns
 from ddpg.experiments import (DamagedResult, ExperimentResult, Registry, load_registry,
                               load_stored)
 from ddpg.registry import PAIR_JOIN, Experiment
+from ddpg.significance import rank_sum_p
 from tasks import objective
 from tasks.rewards import reward_parameters
 
@@ -234,7 +235,8 @@ def bridge_findings(rows: list[BridgeRow]) -> str:
         else:
             text += "None of them alone makes a trial learn within the budget. "
         text += (f"The largest change in the median comes from undoing {best.change} "
-                 f"({median(best):.0f}, {median(best) - median(end):+.0f}).")
+                 f"({median(best):.0f}, {median(best) - median(end):+.0f}; rank-sum "
+                 f"p = {p_against_end(rows, best):.2f} against the end's final returns).")
         for pair in (r for r in rows if len(r.changes) == 2 and r.result is not None):
             text += (f" With {' and '.join(pair.changes)} undone together, {learned(pair)[0]} "
                      f"of {learned(pair)[1]} trials learned (median {median(pair):.0f}).")
@@ -255,6 +257,22 @@ def bridge_findings(rows: list[BridgeRow]) -> str:
     return " ".join(parts)
 
 
+def end_of(rows: list[BridgeRow], row: BridgeRow) -> BridgeRow | None:
+    """The end a point of the bridge is changed from, where it has run (None for an end)."""
+    if not row.change:
+        return None
+    return next((r for r in rows if r.side == row.side and not r.change and r.result), None)
+
+
+def p_against_end(rows: list[BridgeRow], row: BridgeRow) -> float | None:
+    """The exact rank-sum p-value of a point's final returns against its end's (None for
+    an end, or where either has not run)."""
+    end = end_of(rows, row)
+    if end is None or row.result is None:
+        return None
+    return rank_sum_p(learning_measures(row.result)["final"], learning_measures(end.result)["final"])
+
+
 def bridge_table(rows: list[BridgeRow]):
     import pandas as pd
 
@@ -268,7 +286,7 @@ def bridge_table(rows: list[BridgeRow]):
         if row.result is None:
             entry.update({"trials": f"damaged ({row.problem})" if row.problem else "not run yet",
                           "learned": "", "median final return": "",
-                          "median steps to learn": ""})
+                          "median steps to learn": "", "p against its end": ""})
         else:
             m = learning_measures(row.result)
             steps = np.nanmedian(m["first_above"]) if np.isfinite(m["first_above"]).any() else np.nan
@@ -278,6 +296,8 @@ def bridge_table(rows: list[BridgeRow]):
                           "learned": f"{int(m['learned'].sum())} of {len(m['learned'])}",
                           "median final return": f"{np.median(m['final']):.0f}",
                           "median steps to learn": "never" if np.isnan(steps) else f"{steps:,.0f}"})
+        p = p_against_end(rows, row)
+        entry["p against its end"] = "" if p is None else f"{p:.2f}"
         table.append(entry)
     return pd.DataFrame(table).set_index(["end", "change"])
 

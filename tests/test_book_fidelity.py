@@ -56,6 +56,7 @@ def test_learning_measures_and_the_bridge_table():
     assert table["median final return"][0] == f"{np.median([900, 74, 700, 74]):.0f}"
     assert table["median steps to learn"][0] == "150,000"
     assert table["trials"][1] == "not run yet"
+    assert list(table["p against its end"]) == ["", ""]  # an end; a point not run
     fig = fid.bridge_figure(rows)
     assert len(fig.axes[0].patches) == 1  # one bar: the point that ran
 
@@ -72,7 +73,11 @@ def test_the_bridge_findings_are_read_from_its_points():
     text = fid.bridge_findings(rows)
     assert "2 of the 3 single stock values have run" in text
     assert "With batch_32 back at its stock value 1 of 4 trials learned" in text
-    assert "undoing batch_32 (150, +0)" in text
+    # 800/150/150/150 against 150/150/160/140: the ranks barely separate.
+    assert "undoing batch_32 (150, +0; rank-sum p = " in text
+    p = fid.p_against_end(rows, rows[2])
+    assert 0.3 < p <= 1.0 and fid.p_against_end(rows, rows[0]) is None
+    assert fid.p_against_end(rows, rows[3]) is None  # not run
     assert "At the stock end 3 of 4 trials learned" in text
     assert "tau_1e-3 (median 92) bring the median below the threshold" in text
     assert fid.bridge_findings([row("thesis", "x", "bridge_thesis-x", None)]) == \
