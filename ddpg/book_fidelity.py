@@ -248,8 +248,10 @@ def bridge_findings(rows: list[BridgeRow]) -> str:
         if points:
             breakers = [r for r in points if median(r) <= LEARNED_RETURN]
             text += (f"; of the {len(points)} of {total} single Table 4.1 values run there, "
-                     + (", ".join(f"{r.change} (median {median(r):.0f})" for r in breakers)
-                        + " bring the median below the threshold" if breakers
+                     + (", ".join(f"{r.change} (median {median(r):.0f}, p = "
+                                  f"{p_against_end(rows, r):.2f})" for r in breakers)
+                        + (" brings" if len(breakers) == 1 else " bring")
+                        + " the median below the threshold" if breakers
                         else "none brings the median below the threshold"))
         parts.append(text + ".")
     if not parts:

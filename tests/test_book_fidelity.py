@@ -79,7 +79,8 @@ def test_the_bridge_findings_are_read_from_its_points():
     assert 0.3 < p <= 1.0 and fid.p_against_end(rows, rows[0]) is None
     assert fid.p_against_end(rows, rows[3]) is None  # not run
     assert "At the stock end 3 of 4 trials learned" in text
-    assert "tau_1e-3 (median 92) bring the median below the threshold" in text
+    # 100/90/80/95 against 800/900/74/850: 24 of the 70 splits are as far apart.
+    assert "tau_1e-3 (median 92, p = 0.34) brings the median below the threshold" in text
     assert fid.bridge_findings([row("thesis", "x", "bridge_thesis-x", None)]) == \
         "No point of the bridge has run yet."
 
