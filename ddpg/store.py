@@ -440,12 +440,12 @@ def merge(experiment: Experiment, parts) -> ExperimentResult:
         order = np.argsort(trials, kind="stable")
         metrics = _concatenate([thin_trajectories(p[1]) for p in parts], order, SHARED_METRICS,
                                experiment, "metrics")
-        # Results written before only the acting network was kept also hold the critic:
-        # keep what acts, so that old and new groups merge.
         if experiment.keep_networks and any(not p[2] for p in parts):
             raise ValueError(f"{experiment.name} [{experiment.profile}]: a group to merge keeps no "
                              "network parameters, and this profile keeps them (keep_networks); "
                              "rerun that group here")
+        # Results written before only the acting network was kept also hold the critic:
+        # keep what acts, so that old and new groups merge.
         params = _concatenate([{k: v for k, v in p[2].items()
                                 if k.split("/")[0] in outputs.NETWORKS} for p in parts],
                               order, (), experiment, "final parameters") \
