@@ -13,7 +13,6 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ddpg import store
 from ddpg.config import DDPGConfig
 from ddpg.measures import final_outcomes, trial_returns
 from ddpg.experiments import (DamagedResult, ExperimentResult, Registry, load_registry,
@@ -409,6 +408,7 @@ class PilotRow(NamedTuple):
 
     @property
     def outcomes(self) -> dict | None:
+        """Per trial at the end: return, swung up, held (`ddpg.measures.final_outcomes`)."""
         return None if self.result is None else final_outcomes(self.result)
 
     @property
@@ -428,7 +428,7 @@ def pilot_rows(profile: str = "pilot", registry: Registry | None = None) -> list
         experiment = registry.resolve(name, profile)
         deviation = name in DEVIATION_PILOTS
         try:
-            rows.append(PilotRow(experiment, store.load(experiment), None, deviation))
+            rows.append(PilotRow(experiment, load_stored(name, profile, registry), None, deviation))
         except DamagedResult as damage:
             rows.append(PilotRow(experiment, None, damage.short, deviation))
     return rows

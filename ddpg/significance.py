@@ -17,17 +17,9 @@ MAX_SPLITS = 200_000  # C(20, 10) = 184,756: ten trials a side is the largest en
 
 def _midranks(values: np.ndarray) -> np.ndarray:
     """Ranks 1..n, ties given the mean of the ranks they span."""
-    order = np.argsort(values, kind="stable")
-    ranks = np.empty(len(values), float)
-    sorted_values = values[order]
-    i = 0
-    while i < len(values):
-        j = i
-        while j + 1 < len(values) and sorted_values[j + 1] == sorted_values[i]:
-            j += 1
-        ranks[order[i:j + 1]] = (i + j) / 2 + 1
-        i = j + 1
-    return ranks
+    _, group, counts = np.unique(values, return_inverse=True, return_counts=True)
+    last = np.cumsum(counts)  # the rank of each group's last member
+    return (last - (counts - 1) / 2)[group]
 
 
 def rank_sum_p(a, b) -> float:
