@@ -516,16 +516,16 @@ def pilot_choice(rows: list[PilotRow]) -> tuple[PilotRow | None, str]:
     def name(row):
         return row.experiment.name
 
-    for row in rows:
-        if not row.deviation and row.learns:
+    # In order: a candidate that learns is chosen; one not yet complete holds the choice
+    # back, since it would win over every later candidate if it learned.
+    for row in (r for r in rows if not r.deviation):
+        if row.learns:
             return row, (f"Table 4.1 learns the swing-up on {name(row)}: "
                          f"{int(row.outcomes['balances'].sum())} of {len(row.outcomes['balances'])} "
                          "trials hold the pole at the end.")
-    waiting = [name(r) for r in rows if not r.deviation and not complete(r)]
-    if waiting:
-        return None, ("No choice yet: Table 4.1 has learned on no candidate so far, and "
-                      + ", ".join(waiting) + " " + ("has" if len(waiting) == 1 else "have")
-                      + " not run all trials.")
+        if not complete(row):
+            return None, (f"No choice yet: Table 4.1 has learned on no candidate before "
+                          f"{name(row)}, which has not run all its trials.")
     for row in rows:
         if row.deviation and row.learns:
             return row, (f"Table 4.1 learns on none of the {len(PILOTS)} candidates; with "

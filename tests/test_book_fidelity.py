@@ -161,10 +161,13 @@ def test_the_pilot_choice_follows_its_rule():
     chosen, why = fid.pilot_choice(_pilot_rows({first: 0, spin: 3, sparse: 4, deviation: 4}))
     assert chosen.experiment.name == spin
     assert why == f"Table 4.1 learns the swing-up on {spin}: 3 of 4 trials hold the pole at the end."
-    # Nothing is chosen while a candidate that has not learned is still missing trials.
-    chosen, why = fid.pilot_choice(_pilot_rows({first: 0, spin: 0, deviation: 4},
-                                               {first: 2}))
-    assert chosen is None and f"{first}, {sparse} have not run all trials" in why
+    # Nothing is chosen while an earlier candidate that has not learned is still missing
+    # trials, even when a later one learns: the earlier would win if it learned.
+    chosen, why = fid.pilot_choice(_pilot_rows({first: 0, spin: 4, deviation: 4}, {first: 2}))
+    assert chosen is None and why == (f"No choice yet: Table 4.1 has learned on no candidate "
+                                      f"before {first}, which has not run all its trials.")
+    chosen, why = fid.pilot_choice(_pilot_rows({first: 0, spin: 0, deviation: 4}))
+    assert chosen is None and f"before {sparse}, which has not run" in why
     # All candidates complete and none learned: the deviation, named as one.
     chosen, why = fid.pilot_choice(_pilot_rows({first: 0, spin: 1, sparse: 0, deviation: 3}))
     assert chosen.experiment.name == deviation
