@@ -183,14 +183,25 @@ def compact_command(args) -> int:
 
     registry = load_registry(args.experiments)
     profiles, names = _selection(args, registry)
+    damaged = []
     for profile in profiles or list(registry.profiles):
         for name in names or registry.names:
             experiment = registry.resolve(name, profile)
             folder = store.result_folder(profile, name)
             before = _folder_bytes(folder)
-            if store.rewrite(experiment) is None:
+            try:
+                if store.rewrite(experiment) is None:
+                    continue
+            except DamagedResult as damage:
+                # One damaged result (left as it is) does not stop the others.
+                print(f"{name} [{profile}]: not compacted: {damage}", file=sys.stderr)
+                damaged.append(f"{name} [{profile}]")
                 continue
             print(f"{name} [{profile}]: {before / 1e6:.2f} MB -> {_folder_bytes(folder) / 1e6:.2f} MB")
+    if damaged:
+        print(f"compact: {len(damaged)} damaged result(s) left as they are: {', '.join(damaged)}",
+              file=sys.stderr)
+        return 1
     return 0
 
 

@@ -143,3 +143,32 @@ def test_interrupted_write_leaves_nothing_that_looks_complete(tmp_path, monkeypa
         outputs.write_run(tmp_path / "run", {}, result, {})
     assert list(tmp_path.iterdir()) == []
     assert not outputs.is_complete(tmp_path / "run")
+
+
+def test_compact_goes_past_a_damaged_result_names_it_and_fails(tiny_registry, monkeypatch, capsys,
+                                                               tmp_path):
+    from ddpg import store
+
+    tiny_registry("""
+profiles:
+  smoke: {seeds: 1, steps: 1000, eval_every: 1000, eval_episodes: 1}
+experiments:
+  first: {figure: "test", algorithm: ddpg, budget: 1000}
+  second: {figure: "test", algorithm: ddpg, budget: 1000}
+  third: {figure: "test", algorithm: ddpg, budget: 1000}
+""")
+    seen = []
+
+    def rewrite(experiment):
+        seen.append(experiment.name)
+        if experiment.name == "first":
+            raise store.DamagedResult(tmp_path, "metrics.npz", "truncated")
+        return None if experiment.name == "third" else object()
+
+    monkeypatch.setattr(store, "rewrite", rewrite)
+    assert main(["compact", "--profile", "smoke"]) == 1
+    assert seen == ["first", "second", "third"]  # the damaged one did not stop the rest
+    out, err = capsys.readouterr()
+    assert "second [smoke]:" in out and "first" not in out and "third" not in out
+    assert "first [smoke]: not compacted:" in err and "metrics.npz: truncated" in err
+    assert "compact: 1 damaged result(s) left as they are: first [smoke]" in err
