@@ -148,6 +148,17 @@ experiments:
     task: {reward: handcrafted, control_timestep: 0.05, episode_length: 200}
     budget: 1000000
 
+  pilot_swingup_no_critic_l2:
+    figure: "pilot"
+    title: "dm_control's swing-up reward at 0.01 s per step, without the critic's L2 weight decay"
+    algorithm: ddpg
+    # The bridge's own point that learns (bridge_thesis-critic_l2: 3 of 4 trials in 200k
+    # steps), carried to the pilots' budget with Table 4.1's replay memory: the setting to
+    # fall back on if the thesis's reward cannot be kept, even without the L2.
+    overrides: {critic_weight_decay: 0.0}
+    task: {reward: swingup}
+    budget: 1000000
+
   dqn:
     figure: "DQN beside DDPG"
     title: DQN on five discrete forces, handcrafted reward

@@ -394,9 +394,9 @@ def critic_l2_finding(rows: list[BridgeRow], change: str = "critic_l2") -> str:
 # feasible spin weight, and the sparse reward of Figure 5.9. Then the deviations: a
 # candidate run with the one Table 4.1 setting the bridge names as what stops learning.
 PILOTS = ("pilot_thesis_reward_0.05s", "pilot_spin_feasible", "sparse_k4_warmup100k")
-DEVIATION_PILOTS = ("pilot_thesis_reward_0.05s_no_critic_l2",)
+DEVIATION_PILOTS = ("pilot_thesis_reward_0.05s_no_critic_l2", "pilot_swingup_no_critic_l2")
 # A setting counts as learned when at least half of its trials hold the pole up at the
-# end (the last quarter of the last test episode), with at least this many stored.
+# end (the last quarter of the last test episode), with at least this many declared.
 PILOT_MIN_TRIALS = 3
 
 
@@ -412,12 +412,27 @@ class PilotRow(NamedTuple):
         return None if self.result is None else final_outcomes(self.result)
 
     @property
-    def learns(self) -> bool:
-        """Whether enough trials swing up and hold the pole at the end (see PILOT_MIN_TRIALS)."""
+    def verdict(self) -> str | None:
+        """"learns" when at least half of the declared trials (PILOT_MIN_TRIALS or more)
+        hold the pole up at the end, "fails" when not; None while the trials still missing
+        could change that. So a partial result is settled early only where every missing
+        trial holding, or none, would give the same verdict."""
+        declared = len(self.experiment.run.seeds)
+        if declared < PILOT_MIN_TRIALS:
+            return "fails"
         if self.result is None:
-            return False
-        held = self.outcomes["balances"]
-        return len(held) >= PILOT_MIN_TRIALS and 2 * int(held.sum()) >= len(held)
+            return None
+        held = int(self.outcomes["balances"].sum())
+        missing = len(set(self.experiment.run.seeds) - set(self.result.trials))
+        if 2 * held >= declared:
+            return "learns"
+        if 2 * (held + missing) < declared:
+            return "fails"
+        return None
+
+    @property
+    def learns(self) -> bool:
+        return self.verdict == "learns"
 
 
 def pilot_rows(profile: str = "pilot", registry: Registry | None = None) -> list[PilotRow]:
@@ -516,24 +531,35 @@ def pilot_choice(rows: list[PilotRow]) -> tuple[PilotRow | None, str]:
     def name(row):
         return row.experiment.name
 
-    # In order: a candidate that learns is chosen; one not yet complete holds the choice
-    # back, since it would win over every later candidate if it learned.
-    for row in (r for r in rows if not r.deviation):
+    def held(row):
+        o = row.outcomes["balances"]
+        return (f"{int(o.sum())} of {len(o)} trials"
+                + ("" if complete(row) else f" run so far (of {row.result.trials_declared})")
+                + " hold the pole at the end")
+
+    def pending(row):
+        return ("is damaged" if row.problem else "has not run yet" if row.result is None
+                else "has not run enough trials to say")
+
+    # In order: a setting that learns is chosen; one whose verdict is still open holds the
+    # choice back, since it would win over every later setting if it learned.
+    candidates = [r for r in rows if not r.deviation]
+    for row in candidates:
         if row.learns:
-            return row, (f"Table 4.1 learns the swing-up on {name(row)}: "
-                         f"{int(row.outcomes['balances'].sum())} of {len(row.outcomes['balances'])} "
-                         "trials hold the pole at the end.")
-        if not complete(row):
+            return row, f"Table 4.1 learns the swing-up on {name(row)}: {held(row)}."
+        if row.verdict is None:
             return None, (f"No choice yet: Table 4.1 has learned on no candidate before "
-                          f"{name(row)}, which has not run all its trials.")
-    for row in rows:
-        if row.deviation and row.learns:
-            return row, (f"Table 4.1 learns on none of the {len(PILOTS)} candidates; with "
-                         f"{_differs_from_table_4_1(row.experiment)} (the bridge's finding) it "
-                         f"learns on {name(row)}: {int(row.outcomes['balances'].sum())} of "
-                         f"{len(row.outcomes['balances'])} trials hold the pole at the end. "
+                          f"{name(row)}, which {pending(row)}.")
+    none = f"Table 4.1 learns on none of the {len(candidates)} candidates"
+    for row in (r for r in rows if r.deviation):
+        if row.learns:
+            return row, (f"{none}; with {_differs_from_table_4_1(row.experiment)} (the "
+                         f"bridge's finding) it learns on {name(row)} "
+                         f"({row.experiment.title}): {held(row)}. "
                          "That is a deviation from the thesis, named as one.")
-    return None, (f"Table 4.1 learns on none of the {len(PILOTS)} candidates, nor with the "
-                  "deviations run so far: "
-                  + ", ".join(f"{name(r)} ({'not run yet' if r.result is None else 'not learned'})"
+        if row.verdict is None:
+            return None, (f"No choice yet: {none}, nor on any deviation before "
+                          f"{name(row)}, which {pending(row)}.")
+    return None, (f"{none}, nor on any deviation: "
+                  + ", ".join(f"{name(r)} (not learned)"
                               for r in rows if r.deviation) + ".")

@@ -152,29 +152,51 @@ def _pilot_rows(held: dict, trials: dict | None = None):
 
 def test_the_pilot_choice_follows_its_rule():
     first, spin, sparse = fid.PILOTS
-    deviation = fid.DEVIATION_PILOTS[0]
-    # A candidate learns when half its trials (at least 3 stored) hold the pole at the end.
-    row = _pilot_rows({spin: 2})[1]
-    assert row.learns and not _pilot_rows({spin: 1})[1].learns
-    assert not _pilot_rows({spin: 2}, {spin: 2})[1].learns  # 2 trials: too few to say
+    deviation, fallback = fid.DEVIATION_PILOTS
+    # A setting learns when half its declared trials (4 here) hold the pole at the end.
+    assert _pilot_rows({spin: 2})[1].verdict == "learns"
+    assert _pilot_rows({spin: 1})[1].verdict == "fails"
+    # A partial result is settled only where the missing trials cannot change the verdict.
+    assert _pilot_rows({spin: 2}, {spin: 2})[1].verdict == "learns"  # >= 2 of 4 whatever
+    assert _pilot_rows({spin: 1}, {spin: 2})[1].verdict is None      # 1 to 3 of 4
+    assert _pilot_rows({spin: 0}, {spin: 2})[1].verdict is None      # 0 to 2 of 4
+    assert _pilot_rows({spin: 0}, {spin: 3})[1].verdict == "fails"   # at most 1 of 4
+    assert _pilot_rows({})[1].verdict is None                        # not run
     # The first learning candidate in order wins, whatever comes after it.
     chosen, why = fid.pilot_choice(_pilot_rows({first: 0, spin: 3, sparse: 4, deviation: 4}))
     assert chosen.experiment.name == spin
     assert why == f"Table 4.1 learns the swing-up on {spin}: 3 of 4 trials hold the pole at the end."
-    # Nothing is chosen while an earlier candidate that has not learned is still missing
-    # trials, even when a later one learns: the earlier would win if it learned.
+    chosen, why = fid.pilot_choice(_pilot_rows({first: 0, spin: 2}, {spin: 2}))
+    assert chosen.experiment.name == spin and why.endswith(
+        "2 of 2 trials run so far (of 4) hold the pole at the end.")
+    # Nothing is chosen while an earlier candidate's verdict is open, even when a later one
+    # learns: the earlier would win if it learned.
     chosen, why = fid.pilot_choice(_pilot_rows({first: 0, spin: 4, deviation: 4}, {first: 2}))
     assert chosen is None and why == (f"No choice yet: Table 4.1 has learned on no candidate "
-                                      f"before {first}, which has not run all its trials.")
+                                      f"before {first}, which has not run enough trials to say.")
     chosen, why = fid.pilot_choice(_pilot_rows({first: 0, spin: 0, deviation: 4}))
-    assert chosen is None and f"before {sparse}, which has not run" in why
-    # All candidates complete and none learned: the deviation, named as one.
-    chosen, why = fid.pilot_choice(_pilot_rows({first: 0, spin: 1, sparse: 0, deviation: 3}))
+    assert chosen is None and why.endswith(f"before {sparse}, which has not run yet.")
+    # All candidates settled and none learned: the first deviation that learns, named as one,
+    # again in order.
+    chosen, why = fid.pilot_choice(_pilot_rows({first: 0, spin: 1, sparse: 0, deviation: 3,
+                                                fallback: 4}))
     assert chosen.experiment.name == deviation
     assert "with critic_weight_decay 0.0 (the bridge's finding) it learns on" in why
     assert why.endswith("That is a deviation from the thesis, named as one.")
-    chosen, why = fid.pilot_choice(_pilot_rows({first: 0, spin: 1, sparse: 0}))
-    assert chosen is None and why.endswith(f"{deviation} (not run yet).")
+    chosen, why = fid.pilot_choice(_pilot_rows({first: 0, spin: 1, sparse: 0, deviation: 0,
+                                                fallback: 4}, {deviation: 2}))
+    assert chosen is None and why.endswith(
+        f"nor on any deviation before {deviation}, which has not run enough trials to say.")
+    chosen, why = fid.pilot_choice(_pilot_rows({first: 0, spin: 1, sparse: 0, deviation: 0,
+                                                fallback: 2}, {deviation: 3}))
+    assert chosen.experiment.name == fallback and "swing-up reward" in why
+    chosen, why = fid.pilot_choice(_pilot_rows({first: 0, spin: 1, sparse: 0, deviation: 1}))
+    assert chosen is None and why.endswith(f"before {fallback}, which has not run yet.")
+    chosen, why = fid.pilot_choice(_pilot_rows({first: 0, spin: 1, sparse: 0, deviation: 1,
+                                                fallback: 0}))
+    assert chosen is None and why == (
+        "Table 4.1 learns on none of the 3 candidates, nor on any deviation: "
+        f"{deviation} (not learned), {fallback} (not learned).")
 
 
 def test_the_pilot_table_and_findings_are_built_from_the_stored_results():
