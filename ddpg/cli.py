@@ -9,7 +9,6 @@ from __future__ import annotations
 import argparse
 import fnmatch
 import sys
-import typing
 from pathlib import Path
 
 from ddpg import cli_fields
@@ -244,7 +243,7 @@ def resolve_train(args):
 
 def _parse_field(cls, name, value):
     """A command-line string as the field's type (an element's type for a tuple)."""
-    kind = typing.get_type_hints(cls)[name]
+    kind = config_lib.type_hints(cls)[name]
     if kind == tuple[int, ...] and name == "seeds":
         kind = int
     return config_lib.parse_value(name, kind, value)

@@ -12,7 +12,8 @@ import argparse
 import dataclasses
 import inspect
 import re
-import typing
+
+from ddpg import config as config_lib
 
 FLAG_PREFIX = "field"  # argparse dest: field:<group>:<name>
 
@@ -86,7 +87,7 @@ def add_config_flags(parser, group: str, classes: dict[str, type], choices: dict
         owners = {label: cls for label, cls in classes.items()
                   if name in {f.name for f in dataclasses.fields(cls)}}
         label, cls = next(iter(owners.items()))
-        kind = typing.get_type_hints(cls)[name]
+        kind = config_lib.type_hints(cls)[name]
         text = field_docs(cls).get(name, "")
         defaults = {lab: _show(field_default(c, name)) if field_default(c, name) is not None
                     else "none: required" for lab, c in owners.items()}

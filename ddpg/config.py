@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import typing
 from typing import Any, Mapping
 
@@ -200,8 +201,16 @@ def to_dict(config) -> dict:
 
 # --- validation helpers -------------------------------------------------------------
 
+@functools.lru_cache(maxsize=None)
+def type_hints(cls) -> dict:
+    """`typing.get_type_hints` of a config class, once per class: it evaluates every
+    annotation afresh each call, and the registry validates hundreds of configs (it was
+    most of the time of loading experiments.yaml). Callers must not change the dict."""
+    return typing.get_type_hints(cls)
+
+
 def _field_type(cls, name):
-    return typing.get_type_hints(cls)[name]
+    return type_hints(cls)[name]
 
 
 def parse_value(name, kind, value):
@@ -235,7 +244,7 @@ def _type_name(kind) -> str:
 
 
 def _check_types(config):
-    hints = typing.get_type_hints(type(config))
+    hints = type_hints(type(config))
     for f in dataclasses.fields(config):
         value, kind = getattr(config, f.name), hints[f.name]
         if kind is float and isinstance(value, int) and not isinstance(value, bool):
