@@ -85,13 +85,18 @@ class BridgePoint:
 PAIR_JOIN = " & "
 
 
+# libyaml's safe loader where PyYAML was built with it (the same documents, about ten
+# times faster: the file is read by every chapter and most tests).
+_SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
 class Registry:
     """The experiments and profiles of one YAML file, validated on load."""
 
     def __init__(self, path: Path | None = None):
         self.path = Path(path or experiments_path())
         try:
-            raw = yaml.safe_load(self.path.read_text())
+            raw = yaml.load(self.path.read_text(), Loader=_SAFE_LOADER)
         except OSError as error:
             raise ValueError(f"{self.path}: cannot read the experiments file ({error})") from None
         except yaml.YAMLError as error:
