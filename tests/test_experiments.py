@@ -126,6 +126,7 @@ def test_any_changed_field_changes_the_hash():
                "{batch_size: 4}}}, pairs: [[x, y]]}\n",
      r"bridge 'b': pairs: each pair must name two different changes of x; got \['x', 'y'\]"),
     (lambda y: y + "extras: {}\n", "needs the top-level keys profiles and experiments"),
+    (lambda y: y + "  broken: [1, 2\n", "not valid YAML"),
 ])
 def test_bad_experiments_file_names_file_experiment_and_field(tmp_path, edit, message):
     path = tmp_path / "experiments.yaml"
