@@ -521,6 +521,74 @@ def pilot_findings(rows: list[PilotRow], analysis: dict | None) -> str:
     return " ".join(parts) or "No pilot setting has run yet."
 
 
+# The critic's estimate and hanging still's worth count as agreeing within this fraction
+# of the latter (or of 1, where hanging still earns about nothing).
+HANGING_Q_TOLERANCE = 0.1
+
+
+def replay_value_of_constant_reward(reward: float, episode_length: int, discount: float,
+                                    time_limit: str) -> float:
+    """What an exact critic averages over a replay memory of episodes that earn `reward` at
+    every step, each step sampled equally. With the time limit terminal (the author's
+    memory) the value k steps before the end is r (1 - g^k) / (1 - g); bootstrapped at the
+    limit, it is r / (1 - g) at every step."""
+    if time_limit == "bootstrap":
+        if discount >= 1.0:
+            raise ValueError("discount: a bootstrapped time limit needs a discount < 1")
+        return reward / (1.0 - discount)
+    k = np.arange(1, episode_length + 1)
+    to_go = k if discount == 1.0 else (1.0 - discount ** k) / (1.0 - discount)
+    return float(reward * to_go.mean())
+
+
+def _verdict_for(analysis: dict, task, discount: float) -> Verdict | None:
+    return next((v for v in verdicts(analysis)
+                 if (v.reward, v.params, v.control_timestep, v.discount)
+                 == (task.reward, dict(task.reward_params), task.control_timestep, discount)), None)
+
+
+def pilot_critic_finding(rows: list[PilotRow], analysis: dict | None) -> str:
+    """Per pilot that has run: the critic's median mean estimate on its minibatches at the
+    end, beside what hanging still is worth to an exact critic over the replay memory
+    (`replay_value_of_constant_reward`, from the analysis's hanging-still return). Where
+    they agree (HANGING_Q_TOLERANCE), the critic has learned the value of staying down: the
+    agent is in that optimum, local where the analysis finds a better swing-up."""
+    if analysis is None:
+        return ""
+    pairs, agreeing, below = [], [], []
+    for row in rows:
+        if row.result is None or "metric_q_mean" not in row.result.metrics:
+            continue
+        task, agent = row.experiment.task, row.experiment.agent
+        hanging = hanging_return(analysis, task)
+        if hanging is None:
+            continue
+        worth = replay_value_of_constant_reward(hanging / task.episode_length, task.episode_length,
+                                                agent.discount, agent.time_limit)
+        estimate = float(critic_estimates(row.result)[1][-1])
+        pairs.append(f"{row.experiment.name} {estimate:.1f} against {worth:.1f}")
+        if abs(estimate - worth) <= HANGING_Q_TOLERANCE * max(abs(worth), 1.0):
+            agreeing.append(row.experiment.name)
+            verdict = _verdict_for(analysis, task, agent.discount)
+            if verdict is not None and verdict.asks_for_swing_up:
+                below.append(row.experiment.name)
+    if not pairs:
+        return ""
+    text = ("At the end of the pilots, the critic's median mean estimate on its minibatches, "
+            "beside what hanging still is worth there to an exact critic that samples every "
+            "step of the replay memory alike: " + "; ".join(pairs) + ".")
+    if agreeing:
+        text += (f" Within {HANGING_Q_TOLERANCE:.0%} of each other on {', '.join(agreeing)}: "
+                 "there the critic has learned the value of staying down, and the policy it "
+                 "values is the one the agent follows. What fails is not the critic's estimate "
+                 "but the search for a better policy")
+        text += (f", since the analysis finds a swing-up worth more on {', '.join(below)}."
+                 if below else ".")
+    else:
+        text += " On none do they agree: no pilot's critic is valuing hanging still."
+    return text
+
+
 def pilot_choice(rows: list[PilotRow]) -> tuple[PilotRow | None, str]:
     """The task setting the evaluation should use, and why, by the stated rule: the first
     candidate (PILOTS, in order) on which Table 4.1 learns; failing all, the first

@@ -1,5 +1,6 @@
 """The fidelity chapter's measures, on hand-built results."""
 import numpy as np
+import pytest
 
 from ddpg import analysis, book_fidelity as fid
 from ddpg.experiments import ExperimentResult, load_registry
@@ -229,3 +230,37 @@ def test_the_objective_finding_states_both_steps_and_the_critical_weight():
                     "best policy that never comes up -50. Lowering the spin weight to 0.05 makes "
                     "the swing-up the optimum. At a 0.05 s step the thesis's own reward asks for "
                     "the swing-up (-20 against -50).")
+
+
+def test_the_worth_of_a_constant_reward_over_a_replay_memory():
+    # Three steps at discount 0.5: 1, 1.5 and 1.75 steps' worth before the (terminal) end.
+    assert np.isclose(fid.replay_value_of_constant_reward(-1.0, 3, 0.5, "terminal"), -4.25 / 3)
+    assert np.isclose(fid.replay_value_of_constant_reward(-1.0, 3, 0.5, "bootstrap"), -2.0)
+    assert np.isclose(fid.replay_value_of_constant_reward(-1.0, 3, 1.0, "terminal"), -2.0)
+    with pytest.raises(ValueError, match="discount: a bootstrapped time limit needs"):
+        fid.replay_value_of_constant_reward(-1.0, 3, 1.0, "bootstrap")
+
+
+def test_the_critic_finding_compares_its_estimate_with_hanging_still():
+    first, spin, _ = fid.PILOTS
+    deviation = fid.DEVIATION_PILOTS[0]
+    returns = np.zeros((2, 4, 2, 2))
+    returns[1, 0, 0] = [-23.0, -49.0]  # 0.05 s, the thesis's reward, gamma 0.99: swing-up wins
+    analysis_result = _result(returns)
+    analysis_result["hanging_still"][1, 0, 1] = -100.0  # hanging still over 200 steps
+    rows = _pilot_rows({first: 0, spin: 0, deviation: 0})
+    worth = fid.replay_value_of_constant_reward(-0.5, 200, 0.99, "terminal")
+    assert np.isclose(worth, -28.6, atol=0.05)
+    estimates = {first: -28.4, spin: -50.0, deviation: -40.0}
+    for row in rows:
+        if row.result is not None:
+            row.result.metrics["metric_q_mean"] = np.full((4, 11), estimates[row.experiment.name])
+    text = fid.pilot_critic_finding(rows, analysis_result)
+    # The spin pilot's setting is not in this analysis: left out.
+    assert f"{first} -28.4 against -28.6; {deviation} -40.0 against -28.6." in text
+    assert spin not in text
+    assert f"Within 10% of each other on {first}:" in text
+    assert text.endswith(f"since the analysis finds a swing-up worth more on {first}.")
+    rows[0].result.metrics["metric_q_mean"][:] = -20.0
+    assert "On none do they agree" in fid.pilot_critic_finding(rows, analysis_result)
+    assert fid.pilot_critic_finding(rows, None) == ""
