@@ -589,6 +589,39 @@ def pilot_critic_finding(rows: list[PilotRow], analysis: dict | None) -> str:
     return text
 
 
+def pilot_exploration_finding(rows: list[PilotRow], analysis: dict | None) -> str:
+    """Per pilot that has run: the best return of any training episode (exploration noise
+    on) beside what the analysis finds over the same episode, undiscounted, for the best
+    swing-up and for hanging still, and whether any pilot's best episode came halfway from
+    hanging still to that swing-up."""
+    if analysis is None:
+        return ""
+    parts, halfway = [], []
+    for row in rows:
+        result = row.result
+        if result is None or "train_returns" not in result.metrics:
+            continue
+        verdict = _verdict_for(analysis, row.experiment.task, 1.0)
+        if verdict is None:
+            continue
+        episodes = result.metrics["train_returns"]  # (trials, episodes)
+        best = float(np.nanmax(episodes))
+        parts.append(f"{row.experiment.name} {best:.0f} over {episodes.shape[0]} x "
+                     f"{episodes.shape[1]:,} episodes (swing-up {verdict.swing_up:.0f}, hanging "
+                     f"still {verdict.hanging:.0f})")
+        halfway.append(best >= (verdict.swing_up + verdict.hanging) / 2)
+    if not parts:
+        return ""
+    text = ("The best training episode, exploration noise on, of all of a pilot's trials, beside "
+            "the analysis's best swing-up and hanging still over the same episode: "
+            + "; ".join(parts) + ".")
+    if not any(halfway):
+        text += (" None came halfway from hanging still to the swing-up: in all that training, "
+                 "exploration produced no episode near the swing-up's return, so the critic "
+                 "was never trained on anything like it.")
+    return text
+
+
 def pilot_choice(rows: list[PilotRow]) -> tuple[PilotRow | None, str]:
     """The task setting the evaluation should use, and why, by the stated rule: the first
     candidate (PILOTS, in order) on which Table 4.1 learns; failing all, the first

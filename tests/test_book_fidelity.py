@@ -264,3 +264,23 @@ def test_the_critic_finding_compares_its_estimate_with_hanging_still():
     rows[0].result.metrics["metric_q_mean"][:] = -20.0
     assert "On none do they agree" in fid.pilot_critic_finding(rows, analysis_result)
     assert fid.pilot_critic_finding(rows, None) == ""
+
+
+def test_the_exploration_finding_sets_the_best_training_episode_against_the_analysis():
+    first, spin, _ = fid.PILOTS
+    returns = np.zeros((2, 4, 2, 2))
+    returns[1, 0, 1] = [8.0, -100.0]  # 0.05 s, the thesis's reward, undiscounted
+    analysis_result = _result(returns)
+    analysis_result["hanging_still"][1, 0, 1] = -100.0
+    rows = _pilot_rows({first: 0, spin: 0})
+    train = np.full((4, 5000), -150.0)
+    train[2, 17] = -60.0
+    rows[0].result.metrics["train_returns"] = train
+    rows[1].result.metrics["train_returns"] = np.zeros((4, 1000))  # not in this analysis
+    text = fid.pilot_exploration_finding(rows, analysis_result)
+    assert (f"{first} -60 over 4 x 5,000 episodes (swing-up 8, hanging still -100)." in text
+            and spin not in text)
+    assert "None came halfway from hanging still to the swing-up" in text
+    train[2, 17] = -46.0  # halfway is -46
+    assert "None came halfway" not in fid.pilot_exploration_finding(rows, analysis_result)
+    assert fid.pilot_exploration_finding(rows, None) == ""
