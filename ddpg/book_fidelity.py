@@ -452,9 +452,8 @@ def pilot_rows(profile: str = "pilot", registry: Registry | None = None) -> list
 def hanging_return(analysis: dict, task) -> float | None:
     """What hanging still scores over the task's episode, undiscounted, from the
     reward_objective analysis (None when the analysis has no such setting)."""
-    return next((v.hanging for v in verdicts(analysis)
-                 if (v.reward, v.params, v.control_timestep, v.discount)
-                 == (task.reward, dict(task.reward_params), task.control_timestep, 1.0)), None)
+    verdict = _verdict_for(analysis, task, 1.0)
+    return None if verdict is None else verdict.hanging
 
 
 def _differs_from_table_4_1(experiment: Experiment) -> str:
@@ -542,9 +541,16 @@ def replay_value_of_constant_reward(reward: float, episode_length: int, discount
 
 
 def _verdict_for(analysis: dict, task, discount: float) -> Verdict | None:
+    """The analysis's verdict for the task's reward and control step at `discount` (None
+    if it has none). Parameters are compared with their defaults filled in: a task that
+    spells out a default is the same reward as one that leaves it out."""
+    def full(reward, params):
+        return {**reward_parameters(reward), **dict(params)}
+
+    wanted = (task.reward, full(task.reward, task.reward_params), task.control_timestep, discount)
     return next((v for v in verdicts(analysis)
-                 if (v.reward, v.params, v.control_timestep, v.discount)
-                 == (task.reward, dict(task.reward_params), task.control_timestep, discount)), None)
+                 if (v.reward, full(v.reward, v.params), v.control_timestep, v.discount) == wanted),
+                None)
 
 
 def pilot_critic_finding(rows: list[PilotRow], analysis: dict | None) -> str:

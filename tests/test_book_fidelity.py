@@ -284,3 +284,18 @@ def test_the_exploration_finding_sets_the_best_training_episode_against_the_anal
     train[2, 17] = -46.0  # halfway is -46
     assert "None came halfway" not in fid.pilot_exploration_finding(rows, analysis_result)
     assert fid.pilot_exploration_finding(rows, None) == ""
+
+
+def test_a_task_that_spells_out_a_default_parameter_finds_its_analysis_setting():
+    from tasks.config import TaskConfig
+
+    result = _result(np.zeros((2, 4, 2, 2)))
+    result["hanging_still"][1, 0, 1] = -100.0  # 0.05 s, the thesis's reward, undiscounted
+    result["hanging_still"][0, 3, 1] = 0.0     # 0.01 s, sparse with k = 4
+    spelled = TaskConfig(reward="handcrafted", reward_params={"spin_cost": 0.2},
+                         control_timestep=0.05, episode_length=200)
+    assert fid.hanging_return(result, spelled) == -100.0
+    sparse = TaskConfig(reward="sparse", reward_params={"magnitude": 4.0, "threshold": 0.01})
+    assert fid.hanging_return(result, sparse) == 0.0
+    other = TaskConfig(reward="sparse", reward_params={"magnitude": 4.0, "threshold": 0.1})
+    assert fid.hanging_return(result, other) is None
