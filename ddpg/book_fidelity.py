@@ -561,7 +561,7 @@ def pilot_critic_finding(rows: list[PilotRow], analysis: dict | None) -> str:
     agent is in that optimum, local where the analysis finds a better swing-up."""
     if analysis is None:
         return ""
-    pairs, agreeing, below = [], [], []
+    pairs, agreeing, worth_more = [], [], []
     for row in rows:
         if row.result is None or "metric_q_mean" not in row.result.metrics:
             continue
@@ -577,7 +577,7 @@ def pilot_critic_finding(rows: list[PilotRow], analysis: dict | None) -> str:
             agreeing.append(row.experiment.name)
             verdict = _verdict_for(analysis, task, agent.discount)
             if verdict is not None and verdict.asks_for_swing_up:
-                below.append(row.experiment.name)
+                worth_more.append(row.experiment.name)
     if not pairs:
         return ""
     text = ("At the end of the pilots, the critic's median mean estimate on its minibatches, "
@@ -588,8 +588,8 @@ def pilot_critic_finding(rows: list[PilotRow], analysis: dict | None) -> str:
                  "there the critic has learned the value of staying down, and the policy it "
                  "values is the one the agent follows. What fails is not the critic's estimate "
                  "but the search for a better policy")
-        text += (f", since the analysis finds a swing-up worth more on {', '.join(below)}."
-                 if below else ".")
+        text += (f", since the analysis finds a swing-up worth more on {', '.join(worth_more)}."
+                 if worth_more else ".")
     else:
         text += " On none do they agree: no pilot's critic is valuing hanging still."
     return text
@@ -598,11 +598,11 @@ def pilot_critic_finding(rows: list[PilotRow], analysis: dict | None) -> str:
 def pilot_exploration_finding(rows: list[PilotRow], analysis: dict | None) -> str:
     """Per pilot that has run: the best return of any training episode (exploration noise
     on) beside what the analysis finds over the same episode, undiscounted, for the best
-    swing-up and for hanging still, and whether any pilot's best episode came halfway from
-    hanging still to that swing-up."""
+    swing-up and for hanging still, naming the pilots whose best episode did not come
+    halfway from hanging still to that swing-up."""
     if analysis is None:
         return ""
-    parts, halfway = [], []
+    parts, short = [], []
     for row in rows:
         result = row.result
         if result is None or "train_returns" not in result.metrics:
@@ -615,16 +615,17 @@ def pilot_exploration_finding(rows: list[PilotRow], analysis: dict | None) -> st
         parts.append(f"{row.experiment.name} {best:.0f} over {episodes.shape[0]} x "
                      f"{episodes.shape[1]:,} episodes (swing-up {verdict.swing_up:.0f}, hanging "
                      f"still {verdict.hanging:.0f})")
-        halfway.append(best >= (verdict.swing_up + verdict.hanging) / 2)
+        if best < (verdict.swing_up + verdict.hanging) / 2:
+            short.append(row.experiment.name)
     if not parts:
         return ""
     text = ("The best training episode, exploration noise on, of all of a pilot's trials, beside "
             "the analysis's best swing-up and hanging still over the same episode: "
             + "; ".join(parts) + ".")
-    if not any(halfway):
-        text += (" None came halfway from hanging still to the swing-up: in all that training, "
-                 "exploration produced no episode near the swing-up's return, so the critic "
-                 "was never trained on anything like it.")
+    if short:
+        text += (f" On {', '.join(short)}, no episode came halfway from hanging still to the "
+                 "swing-up: in all that training, exploration produced no episode near the "
+                 "swing-up's return, so the critic was never trained on anything like it.")
     return text
 
 

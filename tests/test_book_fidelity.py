@@ -280,9 +280,9 @@ def test_the_exploration_finding_sets_the_best_training_episode_against_the_anal
     text = fid.pilot_exploration_finding(rows, analysis_result)
     assert (f"{first} -60 over 4 x 5,000 episodes (swing-up 8, hanging still -100)." in text
             and spin not in text)
-    assert "None came halfway from hanging still to the swing-up" in text
+    assert f"On {first}, no episode came halfway from hanging still to the swing-up" in text
     train[2, 17] = -46.0  # halfway is -46
-    assert "None came halfway" not in fid.pilot_exploration_finding(rows, analysis_result)
+    assert "no episode came halfway" not in fid.pilot_exploration_finding(rows, analysis_result)
     assert fid.pilot_exploration_finding(rows, None) == ""
 
 
