@@ -7,6 +7,11 @@
 # profile). A profile changes only seeds, steps and the evaluation cadence, and, with
 # keep_networks (default true; not part of any config hash), whether the final networks
 # are stored.
+#
+# An optional top-level `setting` (pilot, reason, experiments) records the task setting of
+# the thesis's experiments once the pilot rule (ddpg.book_fidelity.pilot_choice) has chosen
+# it: the pilot's task and agent overrides become the base of every listed experiment,
+# whose own fields win (ddpg.registry.Registry._apply_setting).
 
 profiles:
   smoke:          # CI and quick checks: the whole pipeline, no learning to speak of

@@ -9,7 +9,7 @@ from __future__ import annotations
 import dataclasses
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import yaml
 
@@ -90,6 +90,14 @@ PAIR_JOIN = " & "
 _SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 
+class Setting(NamedTuple):
+    """The task setting of the thesis's experiments, as experiments.yaml declares it: the
+    pilot experiment it comes from, why, and the experiments built on it."""
+    pilot: str
+    reason: str
+    experiments: tuple[str, ...]
+
+
 class Registry:
     """The experiments and profiles of one YAML file, validated on load."""
 
@@ -102,11 +110,14 @@ class Registry:
         except yaml.YAMLError as error:
             raise ValueError(f"{self.path}: not valid YAML ({error})") from None
         if (not isinstance(raw, dict) or not {"profiles", "experiments"} <= set(raw)
-                or set(raw) - {"profiles", "experiments", "bridges", "analyses"}):
+                or set(raw) - {"profiles", "experiments", "bridges", "analyses", "setting"}):
             raise ValueError(f"{self.path}: needs the top-level keys profiles and experiments "
-                             "(and optionally bridges and analyses), nothing else")
+                             "(and optionally bridges, analyses and setting), nothing else")
         self.profiles: dict[str, dict] = raw["profiles"] or {}
         self.experiments: dict[str, dict] = dict(raw["experiments"] or {})
+        self.setting: Setting | None = None
+        if raw.get("setting") is not None:
+            self.setting = self._apply_setting(raw["setting"])
         self.analyses: dict[str, dict] = raw.get("analyses") or {}
         self.bridges: dict[str, list[BridgePoint]] = {}
         for name, spec in (raw.get("bridges") or {}).items():
@@ -146,6 +157,52 @@ class Registry:
     @property
     def names(self) -> list[str]:
         return list(self.experiments)
+
+    def _apply_setting(self, spec) -> "Setting":
+        """The task setting of the thesis's experiments: a pilot experiment whose task and
+        agent overrides become the base of each listed experiment (whose own fields win;
+        reward parameters merge where both name the same reward; an experiment of another
+        algorithm takes the task alone)."""
+        where = "setting"
+        if not isinstance(spec, dict) or set(spec) != {"pilot", "reason", "experiments"}:
+            raise self._error(where, "needs exactly pilot, reason and experiments")
+        pilot = spec["pilot"]
+        if pilot not in self.experiments:
+            raise self._error(f"{where}: pilot", f"unknown experiment {pilot!r}; allowed: "
+                                                 f"{', '.join(self.experiments)}")
+        if not isinstance(spec["reason"], str) or not spec["reason"].strip():
+            raise self._error(f"{where}: reason", "must be a non-empty string")
+        names = spec["experiments"]
+        if not isinstance(names, list) or not names:
+            raise self._error(f"{where}: experiments", "must be a non-empty list of experiments")
+        base = self.experiments[pilot]
+        if not isinstance(base, dict):
+            raise self._error(f"experiment {pilot!r}", "must be a mapping")
+        base_task, base_over = dict(base.get("task") or {}), dict(base.get("overrides") or {})
+        default_reward = TaskConfig().reward
+        for name in names:
+            if name not in self.experiments or name == pilot:
+                raise self._error(f"{where}: experiments", f"{name!r} is not a declared "
+                                  f"experiment other than the pilot; allowed: "
+                                  f"{', '.join(n for n in self.experiments if n != pilot)}")
+            own = self.experiments[name]
+            if not isinstance(own, dict):
+                raise self._error(f"experiment {name!r}", "must be a mapping")
+            task_own = dict(own.get("task") or {})
+            task = {**base_task, **task_own}
+            if task_own.get("reward", default_reward) == base_task.get("reward", default_reward):
+                params = {**(base_task.get("reward_params") or {}),
+                          **(task_own.get("reward_params") or {})}
+            else:  # another reward: the pilot's parameters are not its own
+                params = task_own.get("reward_params") or {}
+            task.pop("reward_params", None)
+            if params:
+                task["reward_params"] = params
+            # The pilot's agent fields are its algorithm's: another algorithm takes the task.
+            same = own.get("algorithm") == base.get("algorithm")
+            overrides = {**(base_over if same else {}), **(own.get("overrides") or {})}
+            self.experiments[name] = {**own, "task": task, "overrides": overrides}
+        return Setting(pilot, spec["reason"].strip(), tuple(names))
 
     def _expand_bridge(self, name: str, spec) -> list["BridgePoint"]:
         """A bridge declares a stock experiment (one that learns), the changes that lead

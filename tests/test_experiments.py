@@ -136,6 +136,85 @@ def test_bad_experiments_file_names_file_experiment_and_field(tmp_path, edit, me
     assert str(path) in str(info.value)
 
 
+SETTING_YAML = """
+profiles:
+  smoke: {seeds: 2, steps: 1000, eval_every: 1000, eval_episodes: 1}
+experiments:
+  pilot:
+    figure: "pilot"
+    algorithm: ddpg
+    overrides: {critic_weight_decay: 0.0}
+    task: {reward: handcrafted, reward_params: {spin_cost: 0.03}, control_timestep: 0.05,
+           episode_length: 200}
+    budget: 1000
+  plain: {figure: "5.1", algorithm: ddpg, task: {reward: handcrafted}, budget: 1000}
+  shifted:
+    figure: "5.1"
+    algorithm: ddpg
+    overrides: {critic_weight_decay: 0.01, batch_size: 16}
+    task: {reward: handcrafted, reward_params: {shift: 0.5}}
+    budget: 1000
+  sparse: {figure: "5.6", algorithm: ddpg, task: {reward: sparse}, budget: 1000}
+  discrete: {figure: "DQN", algorithm: dqn, budget: 1000}
+  alone: {figure: "5.1", algorithm: ddpg, budget: 1000}
+setting:
+  pilot: pilot
+  reason: the first candidate on which Table 4.1 learns
+  experiments: [plain, shifted, sparse, discrete]
+"""
+
+
+def test_the_setting_is_the_base_of_the_experiments_it_lists(tmp_path):
+    path = tmp_path / "experiments.yaml"
+    path.write_text(SETTING_YAML)
+    registry = Registry(path)
+    assert registry.setting == ("pilot", "the first candidate on which Table 4.1 learns",
+                                ("plain", "shifted", "sparse", "discrete"))
+    pilot = registry.resolve("pilot", "smoke")
+    plain = registry.resolve("plain", "smoke")
+    assert plain.task == pilot.task and plain.agent == pilot.agent
+    # The experiment's own fields win; reward parameters of the same reward merge.
+    shifted = registry.resolve("shifted", "smoke")
+    assert shifted.task.reward_params == {"spin_cost": 0.03, "shift": 0.5}
+    assert shifted.agent.critic_weight_decay == 0.01 and shifted.agent.batch_size == 16
+    # Another reward keeps its own parameters and takes the step and the agent fields.
+    sparse = registry.resolve("sparse", "smoke")
+    assert sparse.task.reward == "sparse" and sparse.task.reward_params == {}
+    assert sparse.task.control_timestep == 0.05 and sparse.task.episode_length == 200
+    assert sparse.agent.critic_weight_decay == 0.0
+    # Another algorithm takes the task alone; an unlisted experiment is untouched.
+    discrete = registry.resolve("discrete", "smoke")
+    assert discrete.task == pilot.task and discrete.algorithm == "dqn"
+    alone = registry.resolve("alone", "smoke")
+    assert alone.task.control_timestep == 0.01 and alone.agent.critic_weight_decay == 0.01
+    # It is part of what each listed experiment is: its config hash moves with it.
+    without = tmp_path / "without.yaml"
+    without.write_text(SETTING_YAML.split("setting:")[0])
+    assert Registry(without).resolve("plain", "smoke").config_hash != plain.config_hash
+    assert Registry(without).resolve("alone", "smoke").config_hash == alone.config_hash
+    assert Registry(without).setting is None
+
+
+@pytest.mark.parametrize("edit,message", [
+    (lambda y: y.replace("  pilot: pilot\n", "  pilot: nope\n"),
+     "setting: pilot: unknown experiment 'nope'; allowed: pilot, plain"),
+    (lambda y: y.replace("  reason: the first candidate on which Table 4.1 learns\n", "  reason: ''\n"),
+     "setting: reason: must be a non-empty string"),
+    (lambda y: y.replace("[plain, shifted, sparse, discrete]", "[plain, pilot]"),
+     "setting: experiments: 'pilot' is not a declared experiment other than the pilot; "
+     "allowed: plain, shifted"),
+    (lambda y: y.replace("[plain, shifted, sparse, discrete]", "[]"),
+     "setting: experiments: must be a non-empty list"),
+    (lambda y: y.replace("  reason: the first candidate on which Table 4.1 learns\n", ""),
+     "setting: needs exactly pilot, reason and experiments"),
+])
+def test_a_bad_setting_names_its_field(tmp_path, edit, message):
+    path = tmp_path / "experiments.yaml"
+    path.write_text(edit(SETTING_YAML))
+    with pytest.raises(ValueError, match=message):
+        Registry(path)
+
+
 def test_unknown_experiment_or_profile(tiny):
     with pytest.raises(ValueError, match="unknown experiment 'tinny'; allowed: tiny, tiny_dqn"):
         tiny.resolve("tinny", "smoke")
