@@ -135,7 +135,7 @@ experiments:
 
   pilot_spin_feasible:
     figure: "pilot"
-    title: "Handcrafted reward with spin weight 0.03, at 0.01 s per step"
+    title: "The handcrafted reward with spin weight 0.03, at 0.01 s per step"
     algorithm: ddpg
     # 0.03: the largest spin weight of the sweep at which the reward_objective analysis
     # finds the swing-up the optimum at 0.01 s and gamma 0.99 (the book checks it).

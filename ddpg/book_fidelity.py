@@ -671,3 +671,24 @@ def pilot_choice(rows: list[PilotRow]) -> tuple[PilotRow | None, str]:
     return None, (f"{none}, nor on any deviation: "
                   + ", ".join(f"{name(r)} (not learned)"
                               for r in rows if r.deviation) + ".")
+
+
+def setting_check(registry: Registry, rows: list[PilotRow]) -> str:
+    """Whether experiments.yaml's `setting` is the pilot rule's choice, as a sentence."""
+    chosen = pilot_choice(rows)[0]
+    chosen_name = None if chosen is None else chosen.experiment.name
+    declared = registry.setting
+    if declared is None:
+        if chosen_name is None:
+            return ("experiments.yaml records no setting yet, so the thesis's experiments run "
+                    "on the tasks they declare.")
+        return (f"The rule has chosen {chosen_name}, but experiments.yaml does not record it "
+                "yet: the thesis's experiments still run on the tasks they declare.")
+    if declared.pilot != chosen_name:
+        return (f"experiments.yaml records {declared.pilot} as the setting, which is not the "
+                f"rule's choice ({chosen_name or 'none yet'}): its "
+                f"{len(declared.experiments)} experiments run on a setting the pilots do not "
+                "support.")
+    return (f"experiments.yaml records it as the setting of {len(declared.experiments)} "
+            f"experiments ({', '.join(declared.experiments)}), giving as the reason: "
+            f"{declared.reason}")

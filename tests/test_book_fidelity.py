@@ -299,3 +299,29 @@ def test_a_task_that_spells_out_a_default_parameter_finds_its_analysis_setting()
     assert fid.hanging_return(result, sparse) == 0.0
     other = TaskConfig(reward="sparse", reward_params={"magnitude": 4.0, "threshold": 0.1})
     assert fid.hanging_return(result, other) is None
+
+
+def test_the_setting_check_compares_experiments_yaml_with_the_rule():
+    from ddpg.registry import Setting
+
+    first, spin, sparse = fid.PILOTS
+    registry = load_registry()
+    undecided = _pilot_rows({first: 0, spin: 0}, {spin: 2})
+    decided = _pilot_rows({first: 0, spin: 3})
+    registry.setting = None
+    assert fid.setting_check(registry, undecided).startswith("experiments.yaml records no setting")
+    assert fid.setting_check(registry, decided).startswith(f"The rule has chosen {spin}, but")
+    registry.setting = Setting(spin, "the rule's first learning candidate.", ("baseline", "dqn"))
+    assert fid.setting_check(registry, decided) == (
+        "experiments.yaml records it as the setting of 2 experiments (baseline, dqn), giving as "
+        "the reason: the rule's first learning candidate.")
+    assert "which is not the rule's choice (none yet)" in fid.setting_check(registry, undecided)
+
+
+def test_experiments_yaml_records_the_setting_the_committed_pilots_choose():
+    """The committed pilot results and experiments.yaml agree: a result that settles the
+    choice must land with the setting it implies (and none is recorded before)."""
+    chosen = fid.pilot_choice(fid.pilot_rows())[0]
+    declared = load_registry().setting
+    assert (None if declared is None else declared.pilot) == (
+        None if chosen is None else chosen.experiment.name)
