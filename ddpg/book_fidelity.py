@@ -692,3 +692,20 @@ def setting_check(registry: Registry, rows: list[PilotRow]) -> str:
     return (f"experiments.yaml records it as the setting of {len(declared.experiments)} "
             f"experiments ({', '.join(declared.experiments)}), giving as the reason: "
             f"{declared.reason}")
+
+
+def evaluation_setting_sentence(registry: Registry) -> str:
+    """What task the evaluation's experiments run on: experiments.yaml's setting, or the
+    thesis's settings literally while none is recorded."""
+    from tasks.config import TaskConfig
+
+    declared = registry.setting
+    if declared is None:
+        return ("These experiments run the thesis's settings literally: its rewards on "
+                f"dm_control's pole at the pole's own {TaskConfig().control_timestep:g} s step, "
+                "since no task setting has been chosen yet.")
+    pilot = registry.resolve(declared.pilot, next(iter(registry.profiles)))
+    title = pilot.title[0].lower() + pilot.title[1:]
+    return (f"These experiments run on the task setting the pilot curves chose, {title} "
+            f"({declared.pilot}), wherever they do not set a field of their own; "
+            f"experiments.yaml gives the reason: {declared.reason}")

@@ -325,3 +325,18 @@ def test_experiments_yaml_records_the_setting_the_committed_pilots_choose():
     declared = load_registry().setting
     assert (None if declared is None else declared.pilot) == (
         None if chosen is None else chosen.experiment.name)
+
+
+def test_the_evaluation_says_which_setting_its_experiments_run_on():
+    from ddpg.registry import Setting
+
+    registry = load_registry()
+    registry.setting = None
+    assert fid.evaluation_setting_sentence(registry).startswith(
+        "These experiments run the thesis's settings literally")
+    registry.setting = Setting(fid.PILOTS[1], "the first candidate that learns.", ("baseline",))
+    assert fid.evaluation_setting_sentence(registry) == (
+        "These experiments run on the task setting the pilot curves chose, the handcrafted "
+        f"reward with spin weight 0.03, at 0.01 s per step ({fid.PILOTS[1]}), wherever they do "
+        "not set a field of their own; experiments.yaml gives the reason: the first candidate "
+        "that learns.")
