@@ -46,6 +46,33 @@ def returns_figure(shown: Shown, title: str):
     return fig
 
 
+def _plot_trajectory(ax, trajectory: np.ndarray, control_timestep: float):
+    time = np.arange(len(trajectory)) * control_timestep
+    for k, field in enumerate(TRAJECTORY_FIELDS):
+        values = trajectory[:, k].astype(float)
+        if field == "pole_angle_over_pi":  # wraps at +-1 (hanging): break the line there
+            values[1:][np.abs(np.diff(values)) > 1.0] = np.nan
+        colour, label = TRAJECTORY_STYLE[field]
+        ax.plot(time, values, color=colour, lw=1, label=label)
+    ax.set_xlabel("time (s)")
+    ax.set_ylim(-1.05, 1.05)
+
+
+def final_episodes_figure(result):
+    """The last test episode of every stored trial, side by side: how each trial ends
+    (holding the pole, spinning it, or leaving it down)."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(result.trials), figsize=(2.4 * len(result.trials), 2.5),
+                             sharey=True, squeeze=False)
+    for ax, trial, trajectory in zip(axes[0], result.trials, result.test_trajectories[:, -1]):
+        _plot_trajectory(ax, trajectory, result.experiment.task.control_timestep)
+        ax.set_title(f"trial {trial}", fontsize=9)
+    axes[0, 0].legend(fontsize=6, loc="lower left")
+    fig.tight_layout()
+    return fig
+
+
 def trajectories_figure(shown: Shown, trial: int | None = None, points: int = 4):
     """Test trajectories of one stored trial (its number; the first stored by default) at `points`
     evaluations spread over training, among those whose trajectories are kept: the action,
@@ -60,16 +87,8 @@ def trajectories_figure(shown: Shown, trial: int | None = None, points: int = 4)
     axes = np.atleast_1d(axes)
     for ax, index in zip(axes, chosen):
         trajectory = result.test_trajectories[result.trials.index(trial), index]
-        time = np.arange(len(trajectory)) * result.experiment.task.control_timestep
-        for k, field in enumerate(TRAJECTORY_FIELDS):
-            values = trajectory[:, k].astype(float)
-            if field == "pole_angle_over_pi":  # wraps at +-1 (hanging): break the line there
-                values[1:][np.abs(np.diff(values)) > 1.0] = np.nan
-            colour, label = TRAJECTORY_STYLE[field]
-            ax.plot(time, values, color=colour, lw=1, label=label)
+        _plot_trajectory(ax, trajectory, result.experiment.task.control_timestep)
         ax.set_title(f"after {int(steps[index]):,} steps", fontsize=9)
-        ax.set_xlabel("time (s)")
-        ax.set_ylim(-1.05, 1.05)
     axes[0].legend(fontsize=7, loc="lower left")
     fig.tight_layout()
     return fig
