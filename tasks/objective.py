@@ -96,8 +96,8 @@ def lqr_gain(env: CartPoleMJX, state_cost=(1.0, 10.0, 0.1, 0.1), action_cost=0.1
         return jnp.concatenate([next_state.data.qpos, next_state.data.qvel])
 
     x0, u0 = jnp.zeros(4, jnp.float32), jnp.zeros(1, jnp.float32)
-    a = np.asarray(jax.jacfwd(step, 0)(x0, u0), np.float64)
-    b = np.asarray(jax.jacfwd(step, 1)(x0, u0), np.float64)
+    # Compiled: run eagerly, the MJX step's many small operations took about 2 minutes here.
+    a, b = (np.asarray(m, np.float64) for m in jax.jit(jax.jacfwd(step, (0, 1)))(x0, u0))
     q, r = np.diag(state_cost), np.array([[action_cost]])
     p = q.copy()
     for _ in range(5000):  # Riccati iteration to its fixed point
