@@ -91,6 +91,18 @@ def _warmup_helps(s):
     return m[1] > m[0], f"median {_n(m[1])} (50k) vs {_n(m[0])} (10k)"
 
 
+def _bias_helps(s):
+    # Which of the two is the thesis's "zero start" is read off the data, not the name: the
+    # one whose initial policy scores nearer zero. Under a setting whose reward is already
+    # about zero while the pole hangs, the declared shift is the negative one instead.
+    zero, biased = sorted((s["baseline"], s["reward_shift"]), key=lambda x: abs(_initial_median(x)))
+    fz, fb = _fraction(zero, "balances"), _fraction(biased, "balances")
+    return fb > fz, (f"{fb:.0%} of trials balance with the negative start "
+                     f"({biased.result.experiment.name}, initial median {_n(_initial_median(biased))}) "
+                     f"vs {fz:.0%} with the zero start ({zero.result.experiment.name}, "
+                     f"{_n(_initial_median(zero))})")
+
+
 _WORSE = "median final return below the reference's lower quartile"
 
 CLAIMS = (
@@ -116,6 +128,11 @@ CLAIMS = (
     Claim("With k = 4 and a 100k warm-up the policy is near optimal", ("sparse_k4_warmup100k",),
           f"at least {CONSISTENT:.0%} of trials balance at the last evaluation",
           _consistent("sparse_k4_warmup100k")),
+    Claim("A reward that is negative while the pole hangs learns more consistently than the "
+          "same reward shifted so that the initial policy scores about zero (section 5.1)",
+          ("baseline", "reward_shift"),
+          "a larger share of trials balances at the last evaluation with the reward whose "
+          "initial policy scores further below zero", _bias_helps),
 )
 
 

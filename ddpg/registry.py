@@ -190,7 +190,8 @@ class Registry:
                 raise self._error(f"experiment {name!r}", "must be a mapping")
             task_own = dict(own.get("task") or {})
             task = {**base_task, **task_own}
-            if task_own.get("reward", default_reward) == base_task.get("reward", default_reward):
+            base_reward = base_task.get("reward", default_reward)
+            if task_own.get("reward", base_reward) == base_reward:  # no reward of its own: the pilot's
                 params = {**(base_task.get("reward_params") or {}),
                           **(task_own.get("reward_params") or {})}
             else:  # another reward: the pilot's parameters are not its own

@@ -41,8 +41,9 @@ def _shown(name, profile, balanced, final_return, initial_return=-500.0, trials=
 def _all(profile, **balanced):
     names = ["baseline", "batch_norm_canonical", "batch_norm_ddpg_paper", "no_target_network",
              "no_replay", "sparse_k1_warmup10k", "sparse_k4_warmup10k", "sparse_k4_warmup50k",
-             "sparse_k4_warmup100k"]
-    return {n: _shown(n, profile, balanced.get(n, 10), 400.0 if balanced.get(n, 10) >= 8 else 0.0)
+             "sparse_k4_warmup100k", "reward_shift"]
+    return {n: _shown(n, profile, balanced.get(n, 10), 400.0 if balanced.get(n, 10) >= 8 else 0.0,
+                      initial_return=0.0 if n == "reward_shift" else -500.0)
             for n in names}
 
 
@@ -59,6 +60,25 @@ def test_verdicts_follow_the_stated_rules_on_full_results_only():
     assert book.reproduction_rows(shown)[2]["verdict"] == "reproduced"  # now clearly worse
     smoke = book.reproduction_rows(_all("smoke"))
     assert all(r["verdict"].startswith("not tested (smoke profile") for r in smoke)
+
+
+def test_the_reward_bias_claim_reads_which_reward_starts_at_zero_off_the_data():
+    """Section 5.1: the reward that is negative at the start learned more consistently than
+    the one shifted to a zero start. Which experiment is which comes from the initial
+    returns, so the rule holds whichever of the two the chosen setting shifts."""
+    (row,) = [r for r in book.reproduction_rows(_all("full")) if "(section 5.1)" in r["claim of the thesis"]]
+    assert row["verdict"] == "not reproduced"  # both balance in every trial: no difference
+    shown = _all("full", reward_shift=3, baseline=9)
+    (row,) = [r for r in book.reproduction_rows(shown) if "(section 5.1)" in r["claim of the thesis"]]
+    assert row["verdict"] == "reproduced"
+    assert row["measured"].startswith("90% of trials balance with the negative start (baseline")
+    assert "vs 30% with the zero start (reward_shift, 0)" in row["measured"]
+    # The roles swap when the shift is the one that starts below zero.
+    shown["reward_shift"] = _shown("reward_shift", "full", 3, 0.0, initial_return=-500.0)
+    shown["baseline"] = _shown("baseline", "full", 9, 400.0, initial_return=-1.0)
+    (row,) = [r for r in book.reproduction_rows(shown) if "(section 5.1)" in r["claim of the thesis"]]
+    assert row["verdict"] == "not reproduced"
+    assert row["measured"].startswith("30% of trials balance with the negative start (reward_shift")
 
 
 def test_book_profile_names_the_setting(monkeypatch):

@@ -195,6 +195,20 @@ def test_the_setting_is_the_base_of_the_experiments_it_lists(tmp_path):
     assert Registry(without).setting is None
 
 
+def test_an_experiment_that_names_no_reward_takes_the_pilots_with_its_parameters(tmp_path):
+    """The pilot's reward is the one an experiment without a reward of its own runs on, so
+    the pilot's parameters of it merge with the experiment's (not only when the pilot's
+    reward happens to be the default)."""
+    path = tmp_path / "experiments.yaml"
+    path.write_text(SETTING_YAML.replace(
+        "task: {reward: handcrafted, reward_params: {spin_cost: 0.03}, control_timestep: 0.05,",
+        "task: {reward: sparse, reward_params: {magnitude: 4.0}, control_timestep: 0.05,").replace(
+        "task: {reward: handcrafted, reward_params: {shift: 0.5}}", "task: {reward_params: {shift: -0.5}}"))
+    shifted = Registry(path).resolve("shifted", "smoke")
+    assert shifted.task.reward == "sparse"
+    assert shifted.task.reward_params == {"magnitude": 4.0, "shift": -0.5}
+
+
 @pytest.mark.parametrize("edit,message", [
     (lambda y: y.replace("  pilot: pilot\n", "  pilot: nope\n"),
      "setting: pilot: unknown experiment 'nope'; allowed: pilot, plain"),
