@@ -4,14 +4,15 @@
 # Per experiment: figure (the thesis figure it reproduces), title, algorithm (ddpg|dqn),
 # overrides (fields of DDPGConfig / DQNConfig; all others keep Table 4.1's defaults),
 # task (fields of tasks.TaskConfig) and budget (environment steps per trial in the full
-# profile). A profile changes only seeds, steps and the evaluation cadence, and, with
+# profile). A profile changes only seeds, steps and the evaluation cadence; with
 # keep_networks (default true; not part of any config hash), whether the final networks
-# are stored.
+# are stored; and with literal (default false), whether it ignores the `setting` below.
 #
 # An optional top-level `setting` (pilot, reason, experiments) records the task setting of
 # the thesis's experiments once the pilot rule (ddpg.book_fidelity.pilot_choice) has chosen
 # it: the pilot's task and agent overrides become the base of every listed experiment,
-# whose own fields win (ddpg.registry.Registry._apply_setting).
+# whose own fields win (ddpg.registry.Registry._apply_setting), in every profile but a
+# literal one.
 
 profiles:
   smoke:          # CI and quick checks: the whole pipeline, no learning to speak of
@@ -32,6 +33,9 @@ profiles:
     # The book reads a pilot's curves and outcomes, never its policies; keeping every
     # point's actors would take about 2 MB each of the repository's 100 MB.
     keep_networks: false
+    # The pilots measure Table 4.1 on candidate task settings: they stay as declared once
+    # a setting is chosen (one candidate is Figure 5.9's own experiment).
+    literal: true
 
 experiments:
   baseline:

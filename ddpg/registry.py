@@ -29,6 +29,10 @@ EXPERIMENT_FIELDS = ("figure", "title", "algorithm", "overrides", "task", "budge
 PROFILE_FIELDS = ("seeds", "steps", "eval_every", "eval_episodes")
 # Optional, and not part of any config hash: they change what is stored, not what is run.
 PROFILE_STORAGE_FIELDS = ("keep_networks",)
+# Optional: `literal: true` resolves the experiments as declared, without the `setting`.
+# The pilot curves measure Table 4.1 on candidate task settings, so what they measured
+# must not move once a choice is recorded (a candidate may also be a figure's experiment).
+PROFILE_SETTING_FIELDS = ("literal",)
 TASK_FIELDS = tuple(f.name for f in dataclasses.fields(TaskConfig))
 
 
@@ -115,6 +119,8 @@ class Registry:
                              "(and optionally bridges, analyses and setting), nothing else")
         self.profiles: dict[str, dict] = raw["profiles"] or {}
         self.experiments: dict[str, dict] = dict(raw["experiments"] or {})
+        # As declared: what a literal profile resolves (`_apply_setting` rewrites the others).
+        self.declared: dict[str, dict] = dict(self.experiments)
         self.setting: Setting | None = None
         if raw.get("setting") is not None:
             self.setting = self._apply_setting(raw["setting"])
@@ -122,6 +128,8 @@ class Registry:
         self.bridges: dict[str, list[BridgePoint]] = {}
         for name, spec in (raw.get("bridges") or {}).items():
             self.bridges[name] = self._expand_bridge(name, spec)
+        for name, spec in self.experiments.items():  # a bridge's points are measured as declared
+            self.declared.setdefault(name, spec)
         for name, spec in self.profiles.items():
             self._check_profile(name, spec)
         for name in self.experiments:
@@ -138,18 +146,18 @@ class Registry:
         if not isinstance(spec, dict):
             raise self._error(where, "must be a mapping")
         for key in spec:
-            if key not in PROFILE_FIELDS + PROFILE_STORAGE_FIELDS:
-                raise self._error(where, f"unknown field {key!r}; allowed: "
-                                         f"{', '.join(PROFILE_FIELDS + PROFILE_STORAGE_FIELDS)}")
+            allowed = PROFILE_FIELDS + PROFILE_STORAGE_FIELDS + PROFILE_SETTING_FIELDS
+            if key not in allowed:
+                raise self._error(where, f"unknown field {key!r}; allowed: {', '.join(allowed)}")
         for key in PROFILE_FIELDS:
             if key not in spec:
                 raise self._error(where, f"missing field {key!r}")
         for key in ("seeds", "eval_every", "eval_episodes"):
             if not _is_int(spec[key]) or spec[key] < 1:
                 raise self._error(f"{where}: {key}", f"must be an integer >= 1, got {spec[key]!r}")
-        if not isinstance(spec.get("keep_networks", True), bool):
-            raise self._error(f"{where}: keep_networks",
-                              f"must be true or false, got {spec['keep_networks']!r}")
+        for key in PROFILE_STORAGE_FIELDS + PROFILE_SETTING_FIELDS:
+            if not isinstance(spec.get(key, False), bool):
+                raise self._error(f"{where}: {key}", f"must be true or false, got {spec[key]!r}")
         if spec["steps"] != "budget" and (not _is_int(spec["steps"]) or spec["steps"] < 1):
             raise self._error(f"{where}: steps",
                               f"must be an integer >= 1 or 'budget', got {spec['steps']!r}")
@@ -218,7 +226,7 @@ class Registry:
         if stock_name not in self.experiments:
             raise self._error(f"{where}: stock", f"unknown experiment {stock_name!r}; allowed: "
                                                  f"{', '.join(self.experiments)}")
-        stock = self.experiments[stock_name]
+        stock = self.declared[stock_name]
         changes = spec.get("changes") or {}
         if not isinstance(changes, dict) or not changes:
             raise self._error(f"{where}: changes", "must map each change's name to its "
@@ -291,7 +299,8 @@ class Registry:
         if profile not in self.profiles:
             raise ValueError(f"{self.path}: unknown profile {profile!r}; allowed: "
                              f"{', '.join(self.profiles)}")
-        spec = self.experiments[name]
+        literal = self.profiles[profile].get("literal", False)
+        spec = (self.declared if literal else self.experiments)[name]
         where = f"experiment {name!r}"
         if not isinstance(spec, dict):
             raise self._error(where, "must be a mapping")

@@ -139,6 +139,7 @@ def test_bad_experiments_file_names_file_experiment_and_field(tmp_path, edit, me
 SETTING_YAML = """
 profiles:
   smoke: {seeds: 2, steps: 1000, eval_every: 1000, eval_episodes: 1}
+  measured: {seeds: 2, steps: 1000, eval_every: 1000, eval_episodes: 1, literal: true}
 experiments:
   pilot:
     figure: "pilot"
@@ -193,6 +194,12 @@ def test_the_setting_is_the_base_of_the_experiments_it_lists(tmp_path):
     assert Registry(without).resolve("plain", "smoke").config_hash != plain.config_hash
     assert Registry(without).resolve("alone", "smoke").config_hash == alone.config_hash
     assert Registry(without).setting is None
+    # A literal profile (the pilot curves') resolves every experiment as declared, so what
+    # a pilot measured before the choice does not move with it.
+    for name in ("plain", "shifted", "sparse", "discrete", "alone"):
+        assert (registry.resolve(name, "measured").config_hash
+                == Registry(without).resolve(name, "measured").config_hash), name
+    assert registry.resolve("plain", "measured").task.control_timestep == 0.01
 
 
 def test_an_experiment_that_names_no_reward_takes_the_pilots_with_its_parameters(tmp_path):
@@ -217,6 +224,8 @@ def test_an_experiment_that_names_no_reward_takes_the_pilots_with_its_parameters
     (lambda y: y.replace("[plain, shifted, sparse, discrete]", "[plain, pilot]"),
      "setting: experiments: 'pilot' is not a declared experiment other than the pilot; "
      "allowed: plain, shifted"),
+    (lambda y: y.replace("literal: true", "literal: 1"),
+     "profile 'measured': literal: must be true or false, got 1"),
     (lambda y: y.replace("[plain, shifted, sparse, discrete]", "[]"),
      "setting: experiments: must be a non-empty list"),
     (lambda y: y.replace("  reason: the first candidate on which Table 4.1 learns\n", ""),
