@@ -378,23 +378,29 @@ def test_jobs_of_two_groups_run_side_by_side_and_a_job_of_their_trials_is_refuse
         assert status["state"] == "cancelled" and not jobs._pid_alive(status["pid"])
 
 
-def test_reward_shift_brings_the_initial_policys_return_to_about_zero():
-    """The declared shift is the one the thesis's section 5.1 describes: the initial
-    policy (which barely pushes, so the pole hangs) then scores about 0, not about -500."""
+def test_reward_shift_and_the_reference_are_the_two_offsets_of_section_5_1():
+    """The thesis's section 5.1 compares its reward, about -0.5 per step while the pole
+    hangs (0.5 cos s1), with the same reward shifted so that the initial policy (which
+    barely pushes, so the pole hangs) scores about 0. The reference and `reward_shift` are
+    those two, whichever of them the chosen setting's reward starts as."""
     import jax
 
     from ddpg.host_loop import evaluate_dm
     from ddpg.train import make_agent
 
-    shifted = load_registry().resolve("reward_shift", "full")
-    plain = load_registry().resolve("baseline", "full")
+    registry = load_registry()
+    shifted, plain = registry.resolve("reward_shift", "full"), registry.resolve("baseline", "full")
     assert shifted.agent == plain.agent
+    assert shifted.task.reward == plain.task.reward
+    unshifted = {k: v for k, v in shifted.task.reward_params.items() if k != "shift"}
+    assert dataclasses.replace(shifted.task, reward_params=unshifted) == plain.task
     agent = make_agent(shifted.agent, shifted.task)
     state = agent.init(jax.random.PRNGKey(0))
-    with_shift = float(evaluate_dm(agent, state, shifted.task, 1, seed=0)[0][0])
-    without = float(evaluate_dm(agent, state, plain.task, 1, seed=0)[0][0])
-    assert without < -450
-    assert abs(with_shift) < 0.02 * abs(without), (with_shift, without)
+    returns = [float(evaluate_dm(agent, state, e.task, 1, seed=0)[0][0]) for e in (shifted, plain)]
+    zero, negative = sorted(returns, key=abs)
+    steps = plain.task.episode_length
+    assert negative < -0.45 * steps, returns
+    assert abs(zero) < 0.02 * abs(negative), returns
 
 
 def test_bridge_ends_are_the_stock_experiment_and_table_4_1():
