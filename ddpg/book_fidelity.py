@@ -673,6 +673,32 @@ def pilot_choice(rows: list[PilotRow]) -> tuple[PilotRow | None, str]:
                               for r in rows if r.deviation) + ".")
 
 
+def setting_budgets(registry: Registry, rows: list[PilotRow]) -> dict[str, int]:
+    """The budget the rule of `ddpg.budgets` gives each experiment of the recorded setting
+    that runs on the setting pilot's own reward: where that pilot's median curve has
+    stopped moving (`budgets.MAX_BUDGET` while it still moves; at least the experiment's
+    own warm-up plus `budgets.ROUND_TO`, as the rule says). An experiment with a reward of its own (the sparse
+    ones) has no pilot curve of its reward in the setting, so it is not in the answer.
+    Empty while no setting is recorded or the pilot has no result."""
+    from ddpg import budgets
+
+    if registry.setting is None:
+        return {}
+    (row,) = [r for r in rows if r.experiment.name == registry.setting.pilot] or [None]
+    if row is None or row.result is None:
+        return {}
+    reward = row.experiment.task.reward
+    out = {}
+    for name in registry.setting.experiments:
+        e = registry.resolve(name, "full")
+        if e.task.reward != reward:
+            continue
+        curve = budgets.settling(row.result.eval_steps, trial_returns(row.result),
+                                 getattr(e.agent, "warmup_steps", 0))
+        out[name] = budgets.MAX_BUDGET if curve.still_moving else curve.budget
+    return out
+
+
 def setting_check(registry: Registry, rows: list[PilotRow]) -> str:
     """Whether experiments.yaml's `setting` is the pilot rule's choice, as a sentence."""
     chosen = pilot_choice(rows)[0]

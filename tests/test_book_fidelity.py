@@ -4,6 +4,7 @@ import pytest
 
 from ddpg import analysis, book_fidelity as fid
 from ddpg.experiments import ExperimentResult, load_registry
+from ddpg.measures import trial_returns
 
 SPEC = {"kind": "reward_objective", "control_timesteps": [0.01, 0.05], "episode_seconds": 1,
         "discounts": [0.99, 1.0],
@@ -149,6 +150,38 @@ def _pilot_rows(held: dict, trials: dict | None = None):
         rows.append(fid.PilotRow(load_registry().resolve(name, "pilot"), result, None,
                                  name in fid.DEVIATION_PILOTS))
     return rows
+
+
+def test_the_settings_budgets_come_from_its_pilots_curve_by_the_rule():
+    from ddpg import budgets
+    from ddpg.registry import Setting
+
+    registry = load_registry()
+    pilot = fid.PILOTS[0]
+    registry.setting = Setting(pilot, "a reason.", ("baseline", "sparse_k1_warmup10k"))
+    rows = _pilot_rows({pilot: 2})
+    # A curve that climbs for 200k steps and then stays: settled at 200k, budget 250k.
+    result = rows[0].result
+    result.metrics["eval_steps"] = np.arange(12) * 50_000
+    climb = np.minimum(np.asarray(result.eval_steps, float), 200_000) / 1000.0
+    result.metrics["test_returns"] = np.repeat(climb[None, :, None], 4, 0).repeat(2, 2)
+    curve = budgets.settling(result.eval_steps, trial_returns(result), 50_000)
+    assert curve.settled_step == 200_000
+    # Only the experiments on the pilot's own reward take its budget; the sparse one has none.
+    assert fid.setting_budgets(registry, rows) == {"baseline": 250_000}
+    # Still rising at the end: the most the rule allows.
+    result.metrics["test_returns"] = np.repeat(
+        np.asarray(result.eval_steps, float)[None, :, None] / 1000.0, 4, 0).repeat(2, 2)
+    assert fid.setting_budgets(registry, rows) == {"baseline": budgets.MAX_BUDGET}
+    registry.setting = None
+    assert fid.setting_budgets(registry, rows) == {}
+
+
+def test_experiments_yaml_gives_the_setting_the_budgets_of_its_rule():
+    """Once a setting is recorded, the budgets in experiments.yaml are the rule's."""
+    registry = load_registry()
+    wanted = fid.setting_budgets(registry, fid.pilot_rows(registry=registry))
+    assert {name: registry.resolve(name, "full").run.total_steps for name in wanted} == wanted
 
 
 def test_the_pilot_choice_follows_its_rule():
