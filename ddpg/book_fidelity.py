@@ -699,6 +699,21 @@ def setting_budgets(registry: Registry, rows: list[PilotRow]) -> dict[str, int]:
     return out
 
 
+def setting_budget_sentence(registry: Registry, rows: list[PilotRow]) -> str:
+    """What the budget rule gives the recorded setting's experiments, as a sentence."""
+    wanted = setting_budgets(registry, rows)
+    if not wanted:
+        return ""
+    by_budget: dict[int, list[str]] = {}
+    for name, budget in wanted.items():
+        by_budget.setdefault(budget, []).append(name)
+    parts = [f"{budget:,} steps for {', '.join(names)}" for budget, names in sorted(by_budget.items())]
+    rest = [n for n in registry.setting.experiments if n not in wanted]
+    return ("Read off the chosen pilot's curve, the budget rule gives " + "; ".join(parts)
+            + (f"; {', '.join(rest)} run on a reward of their own and keep their declared budgets"
+               if rest else "") + ".")
+
+
 def setting_check(registry: Registry, rows: list[PilotRow]) -> str:
     """Whether experiments.yaml's `setting` is the pilot rule's choice, as a sentence."""
     chosen = pilot_choice(rows)[0]

@@ -169,12 +169,15 @@ def test_the_settings_budgets_come_from_its_pilots_curve_by_the_rule():
     assert curve.settled_step == 200_000
     # Only the experiments on the pilot's own reward take its budget; the sparse one has none.
     assert fid.setting_budgets(registry, rows) == {"baseline": 250_000}
+    assert fid.setting_budget_sentence(registry, rows) == (
+        "Read off the chosen pilot's curve, the budget rule gives 250,000 steps for baseline; "
+        "sparse_k1_warmup10k run on a reward of their own and keep their declared budgets.")
     # Still rising at the end: the most the rule allows.
     result.metrics["test_returns"] = np.repeat(
         np.asarray(result.eval_steps, float)[None, :, None] / 1000.0, 4, 0).repeat(2, 2)
     assert fid.setting_budgets(registry, rows) == {"baseline": budgets.MAX_BUDGET}
     registry.setting = None
-    assert fid.setting_budgets(registry, rows) == {}
+    assert fid.setting_budgets(registry, rows) == {} and fid.setting_budget_sentence(registry, rows) == ""
 
 
 def test_experiments_yaml_gives_the_setting_the_budgets_of_its_rule():
