@@ -745,8 +745,8 @@ def evaluation_setting_sentence(registry: Registry) -> str:
         return ("These experiments run the thesis's settings literally: its rewards on "
                 f"dm_control's pole at the pole's own {TaskConfig().control_timestep:g} s step, "
                 "since no task setting has been chosen yet.")
-    pilot = registry.resolve(declared.pilot, next(iter(registry.profiles)))
-    title = pilot.title[0].lower() + pilot.title[1:]
+    declared_title = registry.declared[declared.pilot].get("title") or declared.pilot
+    title = declared_title[0].lower() + declared_title[1:]
     return (f"These experiments run on the task setting the pilot curves chose, {title} "
             f"({declared.pilot}), wherever they do not set a field of their own; "
             f"experiments.yaml gives the reason: {declared.reason}")
