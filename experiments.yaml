@@ -37,11 +37,34 @@ profiles:
     # a setting is chosen (one candidate is Figure 5.9's own experiment).
     literal: true
 
+# The task setting of the thesis's experiments, chosen by the pilot rule
+# (ddpg.book_fidelity.pilot_choice; the fidelity chapter shows the curves).
+setting:
+  pilot: pilot_swingup_no_critic_l2
+  reason: >-
+    Table 4.1 learns on none of the candidate task settings (the thesis's reward at 0.05 s,
+    the handcrafted reward at the largest feasible spin weight at 0.01 s, the sparse reward
+    with k = 4 and a 100k warm-up), nor on the thesis's reward at 0.05 s without the
+    critic's L2. Without the critic's L2, the one change the bridge names as what stops
+    learning, it learns dm_control's own swing-up reward at the pole's 0.01 s step. That
+    deviation is the setting; every other field is Table 4.1 and the author's code.
+  experiments: [baseline, batch_norm_canonical, batch_norm_ddpg_paper, no_target_network,
+                no_replay, sparse_k1_warmup10k, sparse_k4_warmup10k, sparse_k4_warmup50k,
+                sparse_k4_warmup100k, reward_shift, noise_sb3_reading, dqn]
+
 experiments:
   baseline:
     figure: "5.1, 5.2"
-    title: Handcrafted reward, no batch normalization
+    title: The reference, on the chosen task setting, no batch normalization
     algorithm: ddpg
+    budget: 1000000
+
+  baseline_literal:
+    figure: "5.1, 5.2 (literal)"
+    title: "The thesis's reward and Table 4.1 taken literally, at dm_control's 0.01 s step"
+    algorithm: ddpg
+    # Not in the setting: what the thesis's text specifies, on this pole, with nothing
+    # changed; the fidelity chapter shows why it is not the reference here.
     task: {reward: handcrafted}
     budget: 1000000
 
@@ -50,7 +73,6 @@ experiments:
     title: Batch normalization before every hidden non-linearity
     algorithm: ddpg
     overrides: {batch_norm: canonical}
-    task: {reward: handcrafted}
     budget: 1000000
 
   batch_norm_ddpg_paper:
@@ -58,7 +80,6 @@ experiments:
     title: Batch normalization as in the DDPG paper
     algorithm: ddpg
     overrides: {batch_norm: ddpg_paper}
-    task: {reward: handcrafted}
     budget: 1000000
 
   no_target_network:
@@ -66,7 +87,6 @@ experiments:
     title: No target networks (tau = 1)
     algorithm: ddpg
     overrides: {target_update_rate: 1.0}
-    task: {reward: handcrafted}
     budget: 1000000
 
   no_replay:
@@ -74,7 +94,6 @@ experiments:
     title: No experience replay (the last 32 transitions)
     algorithm: ddpg
     overrides: {use_replay: false}
-    task: {reward: handcrafted}
     budget: 1000000
 
   sparse_k1_warmup10k:
@@ -111,12 +130,15 @@ experiments:
 
   reward_shift:
     figure: "5.1 (shift)"
-    title: Handcrafted reward shifted by +0.5, so that hanging still scores about 0
+    title: "dm_control's swing-up reward shifted by -0.5, so that hanging scores what the thesis's reward gives it"
     algorithm: ddpg
     # With the time limit terminal (the author's replay memory), a constant added to every
-    # reward changes the targets of the last steps, and so what is learned. +0.5 is the
-    # shift that brings the initial policy's return to about zero (checked by a test).
-    task: {reward: handcrafted, reward_params: {shift: 0.5}}
+    # reward changes the targets of the last steps, and so what is learned. The thesis
+    # compared its reward (about -0.5 per step while the pole hangs) with the same reward
+    # shifted to a zero start. The setting's reward already starts at about zero, so the
+    # other of the two is the negative start: -0.5, the thesis's 0.5 cos(s1) at hanging
+    # (a test checks that one of the two starts at about zero and the other near -0.5 per step).
+    task: {reward: swingup, reward_params: {shift: -0.5}}
     budget: 1000000
 
   noise_sb3_reading:
@@ -126,7 +148,6 @@ experiments:
     # The same variance as the author's noise (0.133 vs 0.144) but ~670 steps of memory
     # instead of ~6: slow strokes rather than jitter.
     overrides: {noise_dt: 0.01}
-    task: {reward: handcrafted}
     budget: 1000000
 
   # Pilot curves (run in the pilot profile): which task setting makes Table 4.1 learn?
@@ -170,10 +191,9 @@ experiments:
 
   dqn:
     figure: "DQN beside DDPG"
-    title: DQN on five discrete forces, handcrafted reward
+    title: DQN on five discrete forces, on the chosen task setting
     algorithm: dqn
     overrides: {num_actions: 5}
-    task: {reward: handcrafted}
     budget: 1000000
 
   sb3_defaults:

@@ -157,8 +157,12 @@ def test_the_settings_budgets_come_from_its_pilots_curve_by_the_rule():
     from ddpg.registry import Setting
 
     registry = load_registry()
-    pilot = fid.PILOTS[0]
-    registry.setting = Setting(pilot, "a reason.", ("baseline", "sparse_k1_warmup10k"))
+    pilot = fid.PILOTS[0]  # the handcrafted reward
+    # An experiment on that reward with Table 4.1's warm-up: the reference, or its literal
+    # twin once the recorded setting has moved the reference to another reward.
+    same = next(n for n in ("baseline", "baseline_literal") if n in registry.names
+                and registry.resolve(n, "full").task.reward == "handcrafted")
+    registry.setting = Setting(pilot, "a reason.", (same, "sparse_k1_warmup10k"))
     rows = _pilot_rows({pilot: 2})
     # A curve that climbs for 200k steps and then stays: settled at 200k, budget 250k.
     result = rows[0].result
@@ -168,14 +172,14 @@ def test_the_settings_budgets_come_from_its_pilots_curve_by_the_rule():
     curve = budgets.settling(result.eval_steps, trial_returns(result), 50_000)
     assert curve.settled_step == 200_000
     # Only the experiments on the pilot's own reward take its budget; the sparse one has none.
-    assert fid.setting_budgets(registry, rows) == {"baseline": 250_000}
+    assert fid.setting_budgets(registry, rows) == {same: 250_000}
     assert fid.setting_budget_sentence(registry, rows) == (
-        "Read off the chosen pilot's curve, the budget rule gives 250,000 steps for baseline; "
+        f"Read off the chosen pilot's curve, the budget rule gives 250,000 steps for {same}; "
         "sparse_k1_warmup10k run on a reward of their own and keep their declared budgets.")
     # Still rising at the end: the most the rule allows.
     result.metrics["test_returns"] = np.repeat(
         np.asarray(result.eval_steps, float)[None, :, None] / 1000.0, 4, 0).repeat(2, 2)
-    assert fid.setting_budgets(registry, rows) == {"baseline": budgets.MAX_BUDGET}
+    assert fid.setting_budgets(registry, rows) == {same: budgets.MAX_BUDGET}
     registry.setting = None
     assert fid.setting_budgets(registry, rows) == {} and fid.setting_budget_sentence(registry, rows) == ""
 
