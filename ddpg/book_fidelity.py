@@ -701,6 +701,8 @@ def setting_budgets(registry: Registry, rows: list[PilotRow]) -> dict[str, int]:
 
 def setting_budget_sentence(registry: Registry, rows: list[PilotRow]) -> str:
     """What the budget rule gives the recorded setting's experiments, as a sentence."""
+    from ddpg import budgets
+
     wanted = setting_budgets(registry, rows)
     if not wanted:
         return ""
@@ -709,7 +711,13 @@ def setting_budget_sentence(registry: Registry, rows: list[PilotRow]) -> str:
         by_budget.setdefault(budget, []).append(name)
     parts = [f"{budget:,} steps for {', '.join(names)}" for budget, names in sorted(by_budget.items())]
     rest = [n for n in registry.setting.experiments if n not in wanted]
-    return ("Read off the chosen pilot's curve, the budget rule gives " + "; ".join(parts)
+    (row,) = [r for r in rows if r.experiment.name == registry.setting.pilot]
+    curve = budgets.settling(row.result.eval_steps, trial_returns(row.result),
+                             row.experiment.agent.warmup_steps)
+    moving = (f"The chosen pilot's curve is {curve.sentence()}, so the rule caps the setting "
+              f"at its most, {budgets.MAX_BUDGET:,} steps per trial, and a longer budget would "
+              "have to be shown to pay. " if curve.still_moving else "")
+    return (moving + "Read off the chosen pilot's curve, the budget rule gives " + "; ".join(parts)
             + (f"; {', '.join(rest)} run on a reward of their own and keep their declared budgets"
                if rest else "") + ".")
 

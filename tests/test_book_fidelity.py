@@ -180,6 +180,8 @@ def test_the_settings_budgets_come_from_its_pilots_curve_by_the_rule():
     result.metrics["test_returns"] = np.repeat(
         np.asarray(result.eval_steps, float)[None, :, None] / 1000.0, 4, 0).repeat(2, 2)
     assert fid.setting_budgets(registry, rows) == {same: budgets.MAX_BUDGET}
+    assert fid.setting_budget_sentence(registry, rows).startswith(
+        "The chosen pilot's curve is still moving at the end")
     registry.setting = None
     assert fid.setting_budgets(registry, rows) == {} and fid.setting_budget_sentence(registry, rows) == ""
 
