@@ -673,25 +673,30 @@ def pilot_choice(rows: list[PilotRow]) -> tuple[PilotRow | None, str]:
                               for r in rows if r.deviation) + ".")
 
 
+def _setting_pilot(registry: Registry, rows: list[PilotRow]) -> PilotRow | None:
+    """The row of the recorded setting's pilot, when a setting is recorded and it has run."""
+    if registry.setting is None:
+        return None
+    row = next((r for r in rows if r.experiment.name == registry.setting.pilot), None)
+    return None if row is None or row.result is None else row
+
+
 def setting_budgets(registry: Registry, rows: list[PilotRow]) -> dict[str, int]:
     """The budget the rule of `ddpg.budgets` gives each experiment of the recorded setting
     that runs on the setting pilot's own reward: where that pilot's median curve has
     stopped moving (`budgets.MAX_BUDGET` while it still moves; at least the experiment's
-    own warm-up plus `budgets.ROUND_TO`, as the rule says). An experiment with a reward of its own (the sparse
-    ones) has no pilot curve of its reward in the setting, so it is not in the answer.
-    Empty while no setting is recorded or the pilot has no result."""
+    own warm-up plus `budgets.ROUND_TO`, as the rule says). An experiment with a reward of
+    its own (the sparse ones) has no pilot curve of its reward, so it is not in the
+    answer. Empty while no setting is recorded or its pilot has no result."""
     from ddpg import budgets
 
-    if registry.setting is None:
+    row = _setting_pilot(registry, rows)
+    if row is None:
         return {}
-    (row,) = [r for r in rows if r.experiment.name == registry.setting.pilot] or [None]
-    if row is None or row.result is None:
-        return {}
-    reward = row.experiment.task.reward
     out = {}
     for name in registry.setting.experiments:
         e = registry.resolve(name, "full")
-        if e.task.reward != reward:
+        if e.task.reward != row.experiment.task.reward:
             continue
         curve = budgets.settling(row.result.eval_steps, trial_returns(row.result),
                                  getattr(e.agent, "warmup_steps", 0))
@@ -706,12 +711,12 @@ def setting_budget_sentence(registry: Registry, rows: list[PilotRow]) -> str:
     wanted = setting_budgets(registry, rows)
     if not wanted:
         return ""
+    row = _setting_pilot(registry, rows)
     by_budget: dict[int, list[str]] = {}
     for name, budget in wanted.items():
         by_budget.setdefault(budget, []).append(name)
     parts = [f"{budget:,} steps for {', '.join(names)}" for budget, names in sorted(by_budget.items())]
     rest = [n for n in registry.setting.experiments if n not in wanted]
-    (row,) = [r for r in rows if r.experiment.name == registry.setting.pilot]
     curve = budgets.settling(row.result.eval_steps, trial_returns(row.result),
                              row.experiment.agent.warmup_steps)
     moving = (f"The chosen pilot's curve is {curve.sentence()}, so the rule caps the setting "
