@@ -158,10 +158,10 @@ def test_the_settings_budgets_come_from_its_pilots_curve_by_the_rule():
 
     registry = load_registry()
     pilot = fid.PILOTS[0]  # the handcrafted reward
-    # An experiment on that reward with Table 4.1's warm-up: the reference, or its literal
-    # twin once the recorded setting has moved the reference to another reward.
-    same = next(n for n in ("baseline", "baseline_literal") if n in registry.names
-                and registry.resolve(n, "full").task.reward == "handcrafted")
+    # An experiment on that reward with Table 4.1's warm-up: the reference's literal twin,
+    # which keeps the thesis's reward whatever setting is recorded.
+    same = "baseline_literal"
+    assert registry.resolve(same, "full").task.reward == "handcrafted"
     registry.setting = Setting(pilot, "a reason.", (same, "sparse_k1_warmup10k"))
     rows = _pilot_rows({pilot: 2})
     # A curve that climbs for 200k steps and then stays: settled at 200k, budget 250k.
