@@ -156,9 +156,15 @@ def status_command(args) -> int:
     from ddpg import jobs
     from ddpg.registry import load_registry
 
+    from ddpg import progress
+
     registry = load_registry(args.experiments)
     profiles, names = _selection(args, registry)
     print(jobs.format_table(jobs.status_table(profiles, registry, names)))
+    # What the rows shown add up to, per profile: select a suite with names to plan it.
+    for profile in profiles or list(registry.profiles):
+        print(progress.summary_line(progress.suite_progress(names or registry.names, profile,
+                                                            registry), profile))
     return 0
 
 

@@ -462,10 +462,13 @@ def test_status_lists_the_experiments_its_patterns_match(tiny, capsys):
     from ddpg.cli import main
 
     assert main(["status", "tiny_d*", "--profile", "smoke"]) == 0
-    rows = [line.split()[1] for line in capsys.readouterr().out.splitlines()[2:]]
-    assert rows == ["tiny_dqn"]
+    lines = capsys.readouterr().out.splitlines()[2:]
+    assert [line.split()[1] for line in lines[:-1]] == ["tiny_dqn"]
+    # The rows shown, added up per profile.
+    assert lines[-1] == ("smoke: 0 of 1 experiments complete, 0 of 2 trials stored, 4,000 "
+                         "seed-steps to train")
     assert main(["status", "tiny", "tiny_dqn"]) == 0
-    assert len(capsys.readouterr().out.splitlines()) == 2 + 2 * len(tiny.profiles)
+    assert len(capsys.readouterr().out.splitlines()) == 2 + 3 * len(tiny.profiles)
     assert main(["status", "bridge_*"]) == 2
     assert "no declared experiment matches bridge_*; declared: tiny, tiny_dqn" in capsys.readouterr().err
 

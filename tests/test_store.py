@@ -146,6 +146,8 @@ def test_a_damaged_result_is_named_never_read_and_status_still_prints(tiny, stor
     assert "damaged" in table and command in table
     proc = subprocess.run([sys.executable, "-m", "ddpg", "status"], capture_output=True, text=True)
     assert proc.returncode == 0 and "damaged" in proc.stdout, proc.stderr[-2000:]
+    # Its trials count as none still to come.
+    assert "smoke: 0 of 1 experiments complete, 0 of 3 trials stored" in proc.stdout
 
 
 def test_the_book_shows_a_damaged_results_fallback_and_the_damage(tiny, stored, monkeypatch):

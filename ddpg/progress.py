@@ -1,0 +1,102 @@
+"""How far a profile's experiments have come: trials stored, environment steps still to
+train, and the speed the stored trial groups actually ran at.
+
+What a reader (or whoever plans the next runs) needs to know about a suite that is
+produced in groups of trials over many sittings: for each experiment, how many of its
+declared trials are stored under the current config and code version (a stale or damaged
+result counts as none), and how many seed-steps remain. The rate is measured, not
+assumed: the seed-steps of the stored groups over their wall time, read from their
+manifests, per kind of device.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+from ddpg import store
+from ddpg.registry import Registry, load_registry
+
+
+@dataclasses.dataclass(frozen=True)
+class Progress:
+    """One experiment of a profile: what is stored and what remains."""
+
+    name: str
+    figure: str
+    state: str            # done, partial, stale, damaged or not run (`store.inspect`)
+    trials_stored: int
+    trials_declared: int
+    steps: int            # environment steps per trial
+    groups: tuple[dict, ...] = ()  # the stored groups' records (manifest "groups")
+
+    @property
+    def remaining_seed_steps(self) -> int:
+        return (self.trials_declared - self.trials_stored) * self.steps
+
+    @property
+    def complete(self) -> bool:
+        return self.trials_stored >= self.trials_declared
+
+
+def suite_progress(names, profile: str, registry: Registry | None = None) -> list[Progress]:
+    """`Progress` of each named experiment in `profile`, in the order given."""
+    registry = registry or load_registry()
+    rows = []
+    for name in names:
+        experiment = registry.resolve(name, profile)
+        found = store.inspect(experiment)
+        stored = found.result
+        rows.append(Progress(
+            name, experiment.figure, found.state,
+            0 if stored is None else len(stored.trials), len(experiment.run.seeds),
+            experiment.run.total_steps, () if stored is None else tuple(stored.groups)))
+    return rows
+
+
+@dataclasses.dataclass(frozen=True)
+class Rate:
+    """Seed-steps per second of wall time that stored groups ran at on one kind of device."""
+
+    seed_steps_per_s: float
+    groups: int
+    device_kind: str
+
+    def hours_for(self, seed_steps: int) -> float:
+        return seed_steps / self.seed_steps_per_s / 3600
+
+
+def measured_rate(rows: list[Progress], device_kind: str = "cpu") -> Rate | None:
+    """The rate of every stored group of `rows` that ran on `device_kind`: their seed-steps
+    (a resumed group counts only the steps it trained after its resume) over their wall
+    time, both summed. Training, evaluation and checkpoints are all in it, and whatever
+    shared the machine with the run: it is the speed results were actually made at. None
+    when no such group is stored."""
+    seed_steps, wall, groups = 0, 0.0, 0
+    for row in rows:
+        for group in row.groups:
+            device = group.get("device") or {}
+            kind = device.get("platform") or device.get("device_kind")
+            if kind != device_kind or not group.get("wall_time_s"):
+                continue
+            trained = row.steps - int(group.get("resumed_from_step") or 0)
+            seed_steps += trained * len(group.get("trials") or ())
+            wall += float(group["wall_time_s"])
+            groups += 1
+    if not groups or wall <= 0 or seed_steps <= 0:
+        return None
+    return Rate(seed_steps / wall, groups, device_kind)
+
+
+def summary_line(rows: list[Progress], profile: str) -> str:
+    """One line: trials stored of those declared, and the seed-steps that remain, with the
+    hours they take at the CPU rate measured over these rows (where one is stored)."""
+    stored = sum(r.trials_stored for r in rows)
+    declared = sum(r.trials_declared for r in rows)
+    remaining = sum(r.remaining_seed_steps for r in rows)
+    done = sum(r.complete for r in rows)
+    line = (f"{profile}: {done} of {len(rows)} experiments complete, {stored} of {declared} "
+            f"trials stored, {remaining:,} seed-steps to train")
+    rate = measured_rate(rows)
+    if rate is not None and remaining:
+        line += (f" (about {rate.hours_for(remaining):.1f} h at the {rate.seed_steps_per_s:,.0f} "
+                 f"seed-steps/s that {rate.groups} stored group(s) ran at on the CPU)")
+    return line

@@ -1,0 +1,88 @@
+"""How far a profile's experiments have come (`ddpg.progress`)."""
+import pytest
+
+from ddpg import progress, runner
+from ddpg.progress import Progress
+
+TINY_YAML = """
+profiles:
+  smoke: {seeds: 2, steps: 600, eval_every: 200, eval_episodes: 1}
+experiments:
+  tiny:
+    figure: "test"
+    algorithm: ddpg
+    overrides: {actor_hidden: [8, 8], critic_hidden: [8, 8], batch_size: 4,
+                replay_capacity: 100, warmup_steps: 20}
+    task: {episode_length: 20}
+    budget: 600
+"""
+
+CPU = {"platform": "cpu", "device_kind": "cpu", "cpu": "x", "cpu_count": "2"}
+GPU = {"platform": "gpu", "device_kind": "NVIDIA H100"}
+
+
+def test_a_partial_result_counts_its_trials_and_a_stale_one_none(tiny_registry, monkeypatch):
+    from ddpg import registry as registry_module
+
+    tiny = tiny_registry(TINY_YAML)
+    assert progress.suite_progress(["tiny"], "smoke", tiny) == [
+        Progress("tiny", "test", "not run", 0, 2, 600)]
+    runner.run_experiment(tiny.resolve("tiny", "smoke"), trials=(1,), show_progress=False)
+    (row,) = progress.suite_progress(["tiny"], "smoke", tiny)
+    assert (row.state, row.trials_stored, row.remaining_seed_steps, row.complete) == (
+        "partial", 1, 600, False)
+    (group,) = row.groups
+    assert group["trials"] == [1] and group["device"]["platform"] == "cpu"
+    rate = progress.measured_rate([row])
+    assert rate.groups == 1 and rate.seed_steps_per_s == pytest.approx(600 / group["wall_time_s"])
+    # Trained by older code: nothing of it counts.
+    monkeypatch.setattr(registry_module, "CODE_VERSION", registry_module.CODE_VERSION + 1)
+    (row,) = progress.suite_progress(["tiny"], "smoke", tiny_registry(TINY_YAML))
+    assert (row.state, row.trials_stored, row.remaining_seed_steps) == ("stale", 0, 1200)
+
+
+def _row(name, stored, groups, declared=10, steps=1000):
+    return Progress(name, "x", "partial", stored, declared, steps, tuple(groups))
+
+
+def test_the_rate_counts_only_the_steps_each_group_trained_on_that_device():
+    rows = [_row("a", 2, [{"trials": [0, 1], "device": CPU, "wall_time_s": 10.0,
+                           "resumed_from_step": 0}]),
+            # Resumed at 600 of 1000 steps: 400 steps per trial in its wall time.
+            _row("b", 1, [{"trials": [0], "device": CPU, "wall_time_s": 5.0,
+                           "resumed_from_step": 600},
+                          {"trials": [1], "device": GPU, "wall_time_s": 1.0}])]
+    rate = progress.measured_rate(rows)
+    assert (rate.groups, rate.device_kind) == (2, "cpu")
+    assert rate.seed_steps_per_s == pytest.approx((2 * 1000 + 400) / 15.0)
+    assert rate.hours_for(int(rate.seed_steps_per_s) * 7200) == pytest.approx(2.0, rel=1e-3)
+    assert progress.measured_rate(rows, "gpu").seed_steps_per_s == pytest.approx(1000.0)
+    assert progress.measured_rate([_row("c", 0, [])]) is None
+
+
+def test_the_summary_line_adds_up_the_rows_it_is_given():
+    group = {"trials": [0, 1], "device": CPU, "wall_time_s": 2000.0}
+    rows = [_row("a", 10, [group] * 5), _row("b", 2, [group]), _row("c", 0, [])]
+    # 8 + 10 trials of 1000 steps to go, at (5 + 1) * 2000 seed-steps per 12,000 s.
+    assert progress.summary_line(rows, "full") == (
+        "full: 1 of 3 experiments complete, 12 of 30 trials stored, 18,000 seed-steps to "
+        "train (about 5.0 h at the 1 seed-steps/s that 6 stored group(s) ran at on the CPU)")
+    assert progress.summary_line(rows[:1], "full") == (
+        "full: 1 of 1 experiments complete, 10 of 10 trials stored, 0 seed-steps to train")
+
+
+def test_the_evaluation_chapter_shows_every_experiment_of_the_full_profile():
+    """Every declared experiment that is neither a pilot nor a bridge point is in the
+    evaluation chapter's list, and so in the summary's progress table; so is every
+    experiment a claim rests on."""
+    from ddpg import book
+    from ddpg import book_fidelity as fid
+    from ddpg.experiments import load_registry
+
+    registry = load_registry()
+    bridge = {p.experiment for points in registry.bridges.values() for p in points}
+    others = set(registry.names) - bridge - set(fid.PILOTS + fid.DEVIATION_PILOTS)
+    # sparse_k4_warmup100k is both Figure 5.9 and a pilot.
+    assert set(book.EVALUATION_EXPERIMENTS) == others | {"sparse_k4_warmup100k"}
+    assert set(book.claim_experiments()) <= set(book.EVALUATION_EXPERIMENTS)
+    assert len(set(book.EVALUATION_EXPERIMENTS)) == len(book.EVALUATION_EXPERIMENTS)
