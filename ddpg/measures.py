@@ -36,3 +36,15 @@ def final_outcomes(result: ExperimentResult) -> dict:
     return {"return": trial_returns(result)[:, -1],
             "swings_up": np.array([swings_up(t) for t in final]),
             "balances": np.array([balances(t) for t in final])}
+
+
+def late_balance_share(result: ExperimentResult, since: float = 0.5) -> np.ndarray:
+    """Per trial, the share of its stored test episodes from `since` of training on (the
+    evaluations `trajectory_steps` keeps, the last included) that balance. One last
+    evaluation is a single episode; a policy that keeps changing late in training can
+    balance in it and fall in the next, which this share shows."""
+    steps = np.asarray(result.trajectory_steps)
+    late = steps >= since * result.experiment.run.total_steps
+    trajectories = result.test_trajectories[:, late]
+    return np.array([np.mean([balances(t) for t in trial]) for trial in trajectories])
+

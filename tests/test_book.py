@@ -23,6 +23,21 @@ def test_balances_and_swings_up_read_the_normalised_angle():
     assert book.swings_up(passes_through) and not book.balances(passes_through)
 
 
+def test_the_late_balance_share_counts_the_kept_episodes_of_the_later_half():
+    experiment = load_registry().resolve("baseline", "smoke")  # 4,000 steps
+    up, down = _trajectory(np.zeros(STEPS)), _trajectory(np.full(STEPS, 0.99))
+    # Kept at 0, 1k, ..., 4k: the later half is 2k, 3k and 4k.
+    trajectories = np.stack([np.stack([up, up, down, up, up]),     # 2 of 3
+                             np.stack([up, up, down, down, up]),   # 1 of 3: only the last
+                             np.stack([down] * 5)])
+    metrics = {"eval_steps": np.arange(5) * 1000, "test_returns": np.zeros((3, 5, 1)),
+               "test_trajectories": trajectories}
+    result = ExperimentResult(experiment, metrics, {}, None)
+    np.testing.assert_allclose(book.late_balance_share(result), [2 / 3, 1 / 3, 0])
+    np.testing.assert_allclose(book.late_balance_share(result, since=1.0), [1, 1, 0])
+    assert book.final_outcomes(result)["balances"].tolist() == [True, True, False]
+
+
 def _shown(name, profile, balanced, final_return, initial_return=-500.0, trials=10):
     experiment = load_registry().resolve(name, profile)
     evaluations = 3
