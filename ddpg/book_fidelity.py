@@ -14,7 +14,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ddpg.config import DDPGConfig
-from ddpg.measures import final_outcomes, trial_returns
+from ddpg.measures import final_outcomes, late_balance_share, trial_returns
 from ddpg.experiments import (DamagedResult, ExperimentResult, Registry, load_registry,
                               load_stored)
 from ddpg.registry import PAIR_JOIN, Experiment
@@ -481,7 +481,7 @@ def pilot_table(rows: list[PilotRow]):
         if row.result is None:
             entry.update({"trials": f"damaged ({row.problem})" if row.problem else "not run yet",
                           "median final return": "", "swing up / hold at the end": "",
-                          "the curve": ""})
+                          "held in the later half": "", "the curve": ""})
         else:
             o, stored = row.outcomes, row.result
             n = len(o["return"])
@@ -491,10 +491,15 @@ def pilot_table(rows: list[PilotRow]):
                           "median final return": f"{np.median(o['return']):.0f}",
                           "swing up / hold at the end": f"{int(o['swings_up'].sum())} / "
                                                         f"{int(o['balances'].sum())} of {n}",
+                          # The final episode is one per trial: how often each trial held
+                          # the pole in its stored episodes of the later half of training.
+                          "held in the later half": ", ".join(
+                              f"{share:.0%}" for share in late_balance_share(stored)),
                           "the curve": curve.sentence()})
         table.append(entry)
     columns = ["experiment", "reward", "control step (s)", "episode (steps)", "Table 4.1 but",
-               "trials", "median final return", "swing up / hold at the end", "the curve",
+               "trials", "median final return", "swing up / hold at the end",
+               "held in the later half", "the curve",
                "command"]
     return pd.DataFrame(table)[columns].set_index("experiment")
 

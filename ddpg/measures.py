@@ -45,6 +45,7 @@ def late_balance_share(result: ExperimentResult, since: float = 0.5) -> np.ndarr
     balance in it and fall in the next, which this share shows."""
     steps = np.asarray(result.trajectory_steps)
     late = steps >= since * result.experiment.run.total_steps
+    late[-1] = True  # the last evaluation always counts (a result shorter than its budget)
     trajectories = result.test_trajectories[:, late]
     return np.array([np.mean([balances(t) for t in trial]) for trial in trajectories])
 
