@@ -26,6 +26,9 @@ class Claim:
     experiments: tuple[str, ...]
     rule: str
     check: Callable[[dict[str, Shown]], tuple[bool, str]]  # -> (holds, what was measured)
+    # What may explain a verdict of "not reproduced" on this book's setting: hypotheses
+    # pointing at what the fidelity chapter computes, never numbers of a run.
+    if_not: str = ""
 
 
 def _n(x: float) -> str:
@@ -109,30 +112,70 @@ CLAIMS = (
     Claim("The reference (handcrafted reward, no batch normalization) learns to swing up "
           "and balance, consistently", ("baseline",),
           f"at least {CONSISTENT:.0%} of trials balance at the last evaluation",
-          _consistent("baseline")),
+          _consistent("baseline"),
+          if_not=("Beyond the setting (the fidelity chapter's reward analysis and pilots): a rule "
+                  "that reads one last episode per trial counts against the claim a policy that "
+                  "holds the pole at most evaluations and drops it at some; the evaluation "
+                  "chapter's later-half share of held episodes shows how often that happens. "
+                  "Table 4.1's minibatch of 32 and slow target updates were chosen for the "
+                  "thesis's pole, whose model (its cartpole.xml) is not given and may differ from "
+                  "dm_control's.")),
     Claim("Batch normalization (either placement) swings up but fails to balance",
           ("batch_norm_canonical", "batch_norm_ddpg_paper"),
           f"each placement: at least {SWINGS:.0%} of trials swing up, at most {FAILS:.0%} "
-          "balance", _batch_norm),
+          "balance", _batch_norm,
+          if_not=("Batch normalization here uses the minibatch's statistics in updates and the "
+                  "running averages when acting; the thesis does not say which it acted with, and "
+                  "its agents' failure to balance may have come from that, or from its reward. On "
+                  "this setting either placement may learn, or fail before it swings up.")),
     Claim("Without target networks the agent does worse", ("no_target_network", "baseline"),
-          _WORSE, _worse("no_target_network")),
+          _WORSE, _worse("no_target_network"),
+          if_not=("Table 4.1's tau of 1e-3 makes value spread slowly (the bridge's tau_1e-3 "
+                  "points show what the slow target updates cost on this pole): without target "
+                  "networks the targets move at once, which within one budget can help as much as "
+                  "their instability hurts.")),
     Claim("Without experience replay the agent does worse", ("no_replay", "baseline"),
-          _WORSE, _worse("no_replay")),
+          _WORSE, _worse("no_replay"),
+          if_not=("Training on the last minibatch of transitions makes the updates correlated and "
+                  "nearly on-policy, which the claim expects to hurt. If it does not here, the "
+                  "reference may be too variable (its later-half share in the evaluation chapter) "
+                  "for its lower quartile to separate the two.")),
     Claim("A sparse reward with k = 1 and a 10k warm-up learns nothing", ("sparse_k1_warmup10k",),
           f"median gain over the initial policy under {SPARSE_GAIN_STEPS} upright steps' "
-          f"reward, at most {FAILS:.0%} balance", _sparse_nothing),
+          f"reward, at most {FAILS:.0%} balance", _sparse_nothing,
+          if_not=("The sparse reward is the thesis's, but the agent is the setting's, without the "
+                  "critic's L2, which the bridge names as what stops Table 4.1 learning here: the "
+                  "thesis's agent, with the L2, may have learned nothing for that reason as much "
+                  "as for the reward's.")),
     Claim("Raising the sparse reward to k = 4 helps", ("sparse_k1_warmup10k", "sparse_k4_warmup10k"),
-          "median final return divided by k larger with k = 4", _k4_helps),
+          "median final return divided by k larger with k = 4", _k4_helps,
+          if_not=("Adam's steps hardly depend on the loss's scale, so a larger k changes learning "
+                  "mainly against what does not scale with it: with Table 4.1's critic L2, a "
+                  "larger k weakens the L2's pull relative to the TD error, which may be how k = "
+                  "4 helped the thesis. The setting has no L2, and k then matters little beyond "
+                  "the exploration noise reaching the upright reward at all.")),
     Claim("A longer warm-up (50k rather than 10k) helps", ("sparse_k4_warmup10k", "sparse_k4_warmup50k"),
-          "median final return larger with the 50k warm-up", _warmup_helps),
+          "median final return larger with the 50k warm-up", _warmup_helps,
+          if_not=("A longer warm-up fills the memory with the initial policy's transitions; it "
+                  "helps only where those reach the reward region, which the author's noise, "
+                  "correlated over a few steps only, rarely does from the hanging start.")),
     Claim("With k = 4 and a 100k warm-up the policy is near optimal", ("sparse_k4_warmup100k",),
           f"at least {CONSISTENT:.0%} of trials balance at the last evaluation",
-          _consistent("sparse_k4_warmup100k")),
+          _consistent("sparse_k4_warmup100k"),
+          if_not=("The pilot of this very experiment (with Table 4.1's L2) learned nothing by its "
+                  "end; the setting removes the L2, but the sparse reward's upright region may "
+                  "still lie beyond the exploration's reach from the hanging start on this pole.")),
     Claim("A reward that is negative while the pole hangs learns more consistently than the "
           "same reward shifted so that the initial policy scores about zero (section 5.1)",
           ("baseline", "reward_shift"),
           "a larger share of trials balances at the last evaluation with the reward whose "
-          "initial policy scores further below zero", _bias_helps),
+          "initial policy scores further below zero", _bias_helps,
+          if_not=("A constant shift changes no policy's ranking; it changes learning because an "
+                  "episode's last step is stored as terminal (the author's replay memory), so the "
+                  "shifted values depend on the steps left, which the state does not show, and "
+                  "because it moves the targets away from the critic's initial outputs near zero. "
+                  "On a reward already about zero while the pole hangs, the declared shift is the "
+                  "negative start, and both offsets may learn as often as each other.")),
 )
 
 
@@ -165,3 +208,21 @@ def reproduction_rows(shown: dict[str, Shown]) -> list[dict]:
         rows.append({"claim of the thesis": claim.text, "rule": claim.rule, "measured": measured,
                      "profile": ", ".join(profiles), "verdict": verdict})
     return rows
+
+
+def differing_verdicts(rows: list[dict]) -> str:
+    """Markdown: each claim whose verdict is "not reproduced" (provisional or not), with
+    what the rule measured and what may explain it (`Claim.if_not`); then the claims not
+    tested yet, by name."""
+    if len(rows) != len(CLAIMS):
+        raise ValueError(f"rows: expected one per claim ({len(CLAIMS)}), got {len(rows)}")
+    differ = [f"- **{claim.text}**: {row['verdict']} ({row['measured']}). {claim.if_not}"
+              for claim, row in zip(CLAIMS, rows) if row["verdict"].startswith("not reproduced")]
+    untested = [claim.text for claim, row in zip(CLAIMS, rows)
+                if row["verdict"].startswith("not tested")]
+    parts = ["\n".join(differ) if differ else
+             "No claim tested on full-profile results so far differs from the thesis."]
+    if untested:
+        parts.append(f"Not tested yet ({len(untested)} of {len(rows)}): "
+                     + "; ".join(untested) + ".")
+    return "\n\n".join(parts)

@@ -129,3 +129,29 @@ def test_a_verdict_on_partial_results_is_provisional_and_says_how_many_trials():
     assert "5 of 10 trials" in part.note and "provisional" in part.note
     assert not any("provisional" in r["verdict"] for r in rows if "baseline" not in r["rule"]
                    and r["claim of the thesis"].startswith(("Raising", "A longer")))
+
+
+def test_every_claim_that_differs_is_discussed_and_the_untested_are_named():
+    shown = _all("full", baseline=9, batch_norm_canonical=0, batch_norm_ddpg_paper=1)
+    rows = book.reproduction_rows(shown)
+    text = book.differing_verdicts(rows)
+    differ = [(claim, row) for claim, row in zip(book.CLAIMS, rows)
+              if row["verdict"].startswith("not reproduced")]
+    assert differ  # batch norm, no target networks, ... (see the verdict test above)
+    for claim, row in differ:
+        assert claim.if_not and f"- **{claim.text}**: {row['verdict']} ({row['measured']}). " \
+            f"{claim.if_not}" in text
+    reproduced = [c for c, r in zip(book.CLAIMS, rows) if r["verdict"] == "reproduced"]
+    assert reproduced and not any(f"**{c.text}**" in text for c in reproduced)
+    assert "Not tested yet" not in text
+    # On smoke results nothing is discussed and every claim is named as not tested.
+    smoke = book.differing_verdicts(book.reproduction_rows(_all("smoke")))
+    assert smoke.startswith("No claim tested on full-profile results so far differs")
+    assert f"Not tested yet ({len(book.CLAIMS)} of {len(book.CLAIMS)}): " in smoke
+    with pytest.raises(ValueError, match="rows: expected one per claim"):
+        book.differing_verdicts(rows[:1])
+
+
+def test_every_claim_says_what_may_explain_a_verdict_against_it():
+    for claim in book.CLAIMS:
+        assert len(claim.if_not) > 80, claim.text
