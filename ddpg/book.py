@@ -7,7 +7,8 @@ from __future__ import annotations
 
 from ddpg.book_results import (DEFAULT_PROFILE, EVALUATION_EXPERIMENTS, FALLBACK_PROFILE,
                                PROFILE_ENV, Shown, book_profile, profile_notice, results)
-from ddpg.claims import CLAIMS, Claim, claim_experiments, differing_verdicts, reproduction_rows
+from ddpg.claims import (CLAIMS, Claim, claim_experiments, differing_verdicts, outcome_sentence,
+                         reproduction_rows)
 from ddpg.listings import algorithm_html, source_of
 from ddpg.measures import (UPRIGHT, balances, final_outcomes, late_balance_share, swings_up,
                            trial_returns)
@@ -17,5 +18,6 @@ __all__ = [
     "CLAIMS", "Claim", "DEFAULT_PROFILE", "EVALUATION_EXPERIMENTS", "FALLBACK_PROFILE",
     "PROFILE_ENV", "Shown", "UPRIGHT", "algorithm_html", "balances", "book_profile",
     "claim_experiments", "differing_verdicts", "final_episodes_figure", "final_outcomes",
-    "late_balance_share", "plot_returns", "profile_notice", "reproduction_rows", "results",
-    "returns_figure", "source_of", "swings_up", "trajectories_figure", "trial_returns"]
+    "late_balance_share", "outcome_sentence", "plot_returns", "profile_notice",
+    "reproduction_rows", "results", "returns_figure", "source_of", "swings_up",
+    "trajectories_figure", "trial_returns"]

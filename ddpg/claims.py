@@ -9,7 +9,7 @@ from typing import Callable
 import numpy as np
 
 from ddpg.book_results import DEFAULT_PROFILE, Shown
-from ddpg.measures import final_outcomes, trial_returns
+from ddpg.measures import final_outcomes, late_balance_share, trial_returns
 
 # The thresholds of the rules.
 CONSISTENT = 0.8      # "learns consistently": this share of trials balances at the end
@@ -226,3 +226,19 @@ def differing_verdicts(rows: list[dict]) -> str:
         parts.append(f"Not tested yet ({len(untested)} of {len(rows)}): "
                      + "; ".join(untested) + ".")
     return "\n\n".join(parts)
+
+
+def outcome_sentence(shown: Shown) -> str:
+    """What an experiment's stored trials do at the end and over the later half of
+    training, as a sentence (the measures of `ddpg.measures`; the caption note says which
+    profile and how many trials)."""
+    result = shown.result
+    outcomes = final_outcomes(result)
+    n = len(outcomes["return"])
+    late = late_balance_share(result)
+    title = result.experiment.title[0].lower() + result.experiment.title[1:]
+    return (f"With {title}, {int(outcomes['balances'].sum())} of {n} trials held the pole "
+            f"through the last quarter of their last test episode (median final return "
+            f"{_n(float(np.median(outcomes['return'])))}); over the later half of training "
+            f"they held it in a median {np.median(late):.0%} of their stored test episodes "
+            f"({late.min():.0%} to {late.max():.0%}). {shown.note}")

@@ -155,3 +155,12 @@ def test_every_claim_that_differs_is_discussed_and_the_untested_are_named():
 def test_every_claim_says_what_may_explain_a_verdict_against_it():
     for claim in book.CLAIMS:
         assert len(claim.if_not) > 80, claim.text
+
+
+def test_the_outcome_sentence_reads_the_last_episode_and_the_later_half():
+    shown = _shown("baseline", "full", 3, 250.0)  # 3 evaluations of a 1M budget: one is late
+    text = book.outcome_sentence(shown)
+    assert text.startswith("With the reference, ")
+    assert ", 3 of 10 trials held the pole through the last quarter of their last test " \
+           "episode (median final return 250); over the later half of training they held " \
+           "it in a median 0% of their stored test episodes (0% to 100%). Profile 'full': " in text
