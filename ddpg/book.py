@@ -10,14 +10,14 @@ from ddpg.book_results import (DEFAULT_PROFILE, EVALUATION_EXPERIMENTS, FALLBACK
 from ddpg.claims import (CLAIMS, Claim, claim_experiments, differing_verdicts, outcome_sentence,
                          reproduction_rows)
 from ddpg.listings import algorithm_html, source_of
-from ddpg.measures import (UPRIGHT, balances, final_outcomes, late_balance_share, swings_up,
-                           trial_returns)
+from ddpg.measures import (UPRIGHT, action_change, balances, final_outcomes, late_balance_share,
+                           swings_up, trial_returns)
 from ddpg.plots import final_episodes_figure, plot_returns, returns_figure, trajectories_figure
 
 __all__ = [
     "CLAIMS", "Claim", "DEFAULT_PROFILE", "EVALUATION_EXPERIMENTS", "FALLBACK_PROFILE",
-    "PROFILE_ENV", "Shown", "UPRIGHT", "algorithm_html", "balances", "book_profile",
-    "claim_experiments", "differing_verdicts", "final_episodes_figure", "final_outcomes",
-    "late_balance_share", "outcome_sentence", "plot_returns", "profile_notice",
-    "reproduction_rows", "results", "returns_figure", "source_of", "swings_up",
-    "trajectories_figure", "trial_returns"]
+    "PROFILE_ENV", "Shown", "UPRIGHT", "action_change", "algorithm_html", "balances",
+    "book_profile", "claim_experiments", "differing_verdicts", "final_episodes_figure",
+    "final_outcomes", "late_balance_share", "outcome_sentence", "plot_returns",
+    "profile_notice", "reproduction_rows", "results", "returns_figure", "source_of",
+    "swings_up", "trajectories_figure", "trial_returns"]

@@ -8,6 +8,7 @@ from ddpg.result import TRAJECTORY_FIELDS
 from ddpg.store import ExperimentResult
 
 ANGLE = TRAJECTORY_FIELDS.index("pole_angle_over_pi")
+ACTION = TRAJECTORY_FIELDS.index("action")
 
 
 def trial_returns(result: ExperimentResult) -> np.ndarray:
@@ -49,3 +50,11 @@ def late_balance_share(result: ExperimentResult, since: float = 0.5) -> np.ndarr
     trajectories = result.test_trajectories[:, late]
     return np.array([np.mean([balances(t) for t in trial]) for trial in trajectories])
 
+
+
+def action_change(result: ExperimentResult, evaluation: int = -1) -> np.ndarray:
+    """Per trial, the mean |a_t - a_(t-1)| over the first test episode at one of the kept
+    evaluations (the last by default). Actions lie in [-1, 1]: near 0 is smooth control,
+    near 2 a force switched from rail to rail at every step."""
+    actions = result.test_trajectories[:, evaluation, :, ACTION]
+    return np.abs(np.diff(actions, axis=-1)).mean(axis=-1)

@@ -164,3 +164,12 @@ def test_the_outcome_sentence_reads_the_last_episode_and_the_later_half():
     assert ", 3 of 10 trials held the pole through the last quarter of their last test " \
            "episode (median final return 250); over the later half of training they held " \
            "it in a median 0% of their stored test episodes (0% to 100%). Profile 'full': " in text
+
+
+def test_the_action_change_is_the_mean_step_to_step_change_of_the_first_episode():
+    shown = _shown("baseline", "full", 0, 0.0, trials=2)
+    trajectories = shown.result.test_trajectories
+    trajectories[0, -1, :, 0] = np.where(np.arange(STEPS) % 2, 1.0, -1.0)  # rail to rail
+    trajectories[1, -1, :, 0] = np.linspace(0, 0.99, STEPS)                 # a slow ramp
+    np.testing.assert_allclose(book.action_change(shown.result), [2.0, 0.01], atol=1e-6)
+    np.testing.assert_allclose(book.action_change(shown.result, 0), [0.0, 0.0])
