@@ -119,7 +119,8 @@ def run_command(args) -> int:
         print(f"submitted {record['experiment']} [{record['profile']}]: "
               f"{record['executor']} job {record['job_id']}")
     if args.executor == "inline":
-        print(jobs.format_table(jobs.status_table([args.profile], registry)))
+        # The experiments just run, not every declared one.
+        print(jobs.format_table(jobs.status_table([args.profile], registry, list(names))))
     return 0
 
 

@@ -473,6 +473,15 @@ def test_status_lists_the_experiments_its_patterns_match(tiny, capsys):
     assert "no declared experiment matches bridge_*; declared: tiny, tiny_dqn" in capsys.readouterr().err
 
 
+def test_run_ends_with_the_status_of_the_experiments_it_ran(tiny, capsys, monkeypatch):
+    from ddpg.cli import main
+
+    monkeypatch.setattr(jobs, "submit", lambda *args, **kwargs: [])  # nothing trained here
+    assert main(["run", "tiny_dqn", "--profile", "smoke"]) == 0
+    rows = capsys.readouterr().out.splitlines()[2:]
+    assert [line.split()[1] for line in rows] == ["tiny_dqn"]
+
+
 def test_status_progress_adds_every_unfinished_group_once(tiny):
     experiment = tiny.resolve("tiny", "smoke")  # 2 trials of 2000 steps
     half = experiment.run.total_steps // 2
