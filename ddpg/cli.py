@@ -154,10 +154,8 @@ def analyse_command(args) -> int:
 
 
 def status_command(args) -> int:
-    from ddpg import jobs
+    from ddpg import jobs, progress
     from ddpg.registry import load_registry
-
-    from ddpg import progress
 
     registry = load_registry(args.experiments)
     profiles, names = _selection(args, registry)

@@ -51,7 +51,6 @@ def late_balance_share(result: ExperimentResult, since: float = 0.5) -> np.ndarr
     return np.array([np.mean([balances(t) for t in trial]) for trial in trajectories])
 
 
-
 def action_change(result: ExperimentResult, evaluation: int = -1) -> np.ndarray:
     """Per trial, the mean |a_t - a_(t-1)| over the first test episode at one of the kept
     evaluations (the last by default). Actions lie in [-1, 1]: near 0 is smooth control,
