@@ -90,6 +90,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("names", nargs="*", help="only experiments matching these names or shell "
                    "patterns, e.g. 'bridge_*' (default: all)")
     s.add_argument("--profile", default=None, help="only this profile")
+    s.add_argument("--book", action="store_true",
+                   help="what the book reads: the evaluation's experiments in the full profile, "
+                        "the pilots and the bridge in the pilot profile (no names or --profile)")
     s.add_argument("--experiments", type=Path, default=None)
     k = sub.add_parser("compact", help="write stored results again in the current storage "
                                        "format (trajectories thinned, networks dropped where "
@@ -158,12 +161,20 @@ def status_command(args) -> int:
     from ddpg.registry import load_registry
 
     registry = load_registry(args.experiments)
-    profiles, names = _selection(args, registry)
-    print(jobs.format_table(jobs.status_table(profiles, registry, names)))
-    # What the rows shown add up to, per profile: select a suite with names to plan it.
-    for profile in profiles or list(registry.profiles):
-        print(progress.summary_line(progress.suite_progress(names or registry.names, profile,
-                                                            registry), profile))
+    if args.book:
+        if args.names or args.profile:
+            raise ValueError("status: --book chooses the experiments and profiles itself; "
+                             "give it no names and no --profile")
+        suites = progress.book_suites(registry)
+    else:
+        profiles, names = _selection(args, registry)
+        suites = {p: names or registry.names for p in profiles or list(registry.profiles)}
+    rows = [row for profile, chosen in suites.items()
+            for row in jobs.status_table([profile], registry, list(chosen))]
+    print(jobs.format_table(rows))
+    # What the rows shown add up to, per profile: select a suite to plan it.
+    for profile, chosen in suites.items():
+        print(progress.summary_line(progress.suite_progress(chosen, profile, registry), profile))
     return 0
 
 

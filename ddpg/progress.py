@@ -37,6 +37,17 @@ class Progress:
         return self.trials_stored >= self.trials_declared
 
 
+def book_suites(registry: Registry | None = None) -> dict[str, tuple[str, ...]]:
+    """What the book reads, by profile: the evaluation chapter's experiments in the full
+    profile, and the fidelity chapter's pilots and bridge points in the pilot profile."""
+    from ddpg.book_fidelity import DEVIATION_PILOTS, PILOTS
+    from ddpg.book_results import EVALUATION_EXPERIMENTS
+
+    registry = registry or load_registry()
+    bridge = tuple(p.experiment for points in registry.bridges.values() for p in points)
+    return {"full": tuple(EVALUATION_EXPERIMENTS), "pilot": PILOTS + DEVIATION_PILOTS + bridge}
+
+
 def suite_progress(names, profile: str, registry: Registry | None = None) -> list[Progress]:
     """`Progress` of each named experiment in `profile`, in the order given."""
     registry = registry or load_registry()

@@ -86,3 +86,23 @@ def test_the_evaluation_chapter_shows_every_experiment_of_the_full_profile():
     assert set(book.EVALUATION_EXPERIMENTS) == others | {"sparse_k4_warmup100k"}
     assert set(book.claim_experiments()) <= set(book.EVALUATION_EXPERIMENTS)
     assert len(set(book.EVALUATION_EXPERIMENTS)) == len(book.EVALUATION_EXPERIMENTS)
+
+
+def test_status_book_lists_what_the_book_reads_and_adds_it_up(tmp_path, monkeypatch, capsys):
+    from ddpg import book
+    from ddpg.cli import main
+
+    monkeypatch.setenv("DDPG_RESULTS", str(tmp_path / "results"))  # nothing stored
+    suites = progress.book_suites()
+    assert suites["full"] == tuple(book.EVALUATION_EXPERIMENTS)
+    assert "pilot_swingup_no_critic_l2" in suites["pilot"] and "bridge_stock" in suites["pilot"]
+    assert main(["status", "--book"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    rows = [line.split()[:2] for line in lines[2:-2]]
+    assert rows == [[p, n] for p, names in suites.items() for n in names]
+    n_full, n_pilot = len(suites["full"]), len(suites["pilot"])
+    assert lines[-2].startswith(f"full: 0 of {n_full} experiments complete, 0 of {10 * n_full} "
+                                "trials stored")
+    assert lines[-1].startswith(f"pilot: 0 of {n_pilot} experiments complete")
+    assert main(["status", "--book", "--profile", "full"]) == 2
+    assert "--book chooses the experiments and profiles itself" in capsys.readouterr().err
