@@ -148,13 +148,17 @@ def run_status(profile: str, name: str, registry: Registry) -> dict:
     declared = len(experiment.run.seeds)
     row = {"experiment": name, "profile": profile, "figure": experiment.figure,
            "steps": experiment.run.total_steps, "trials": declared, "trials_stored": 0,
-           "progress": 0.0, "wall_time_s": None, "device": None, "job": None, "problem": None}
+           "progress": 0.0, "wall_time_s": None, "device": None, "job": None, "problem": None,
+           "bytes": None}
     found = store.inspect(experiment)
     if found.state == "damaged":
         row.update(state="damaged", problem=found.problem)
         return row
     stored = found.result
     if stored is not None:
+        # What the result takes in the repository: its files as the manifest lists them.
+        row["bytes"] = sum(int(f.get("bytes") or 0)
+                           for f in (stored.manifest.get("files") or {}).values())
         row.update(trials_stored=len(stored.trials), wall_time_s=stored.wall_time_s,
                    device=describe_device(stored.groups[-1].get("device") or {}),
                    finished=max(g.get("finished") or "" for g in stored.groups))
@@ -275,15 +279,16 @@ def cancel(name: str, profile: str, registry: Registry | None = None) -> str:
 def format_table(rows: list[dict]) -> str:
     width = max([34] + [len(r["experiment"]) for r in rows])  # the longest name sets it
     header = f"{'profile':<7} {'experiment':<{width}} {'figure':<16} {'state':<12} {'progress':>8} " \
-             f"{'wall time':>10}  device"
+             f"{'wall time':>10} {'size':>8}  device"
     lines = [header, "-" * len(header)]
     for r in rows:
         wall = "" if r["wall_time_s"] is None else f"{r['wall_time_s']:.0f} s"
         state = r["state"]
         if r.get("trials_stored") and state != "done":  # partial, or adding trials now
             state += f" {r['trials_stored']}/{r['trials']}"
+        size = f"{r['bytes'] / 1e6:.2f} MB" if r.get("bytes") else ""
         lines.append(f"{r['profile']:<7} {r['experiment']:<{width}} {r['figure']:<16} {state:<12} "
-                     f"{100 * r['progress']:>7.0f}% {wall:>10}  {r['device'] or ''}")
+                     f"{100 * r['progress']:>7.0f}% {wall:>10} {size:>8}  {r['device'] or ''}")
         if r.get("problem"):
             lines.append(f"{'':<8}{r['problem']}; {registry_command(r)} regenerates it")
     return "\n".join(lines)

@@ -295,7 +295,13 @@ def test_killed_run_is_never_done_and_resumes_bit_identical(tiny, tmp_path, monk
     # (more than the interpreter with JAX and MuJoCo loaded, less than the machine).
     assert group["wall_time_s"] > 0 and resumed.wall_time_s == group["wall_time_s"]
     assert 0.2 < group["peak_memory_gib"] < 64
-    assert jobs.run_status("smoke", "tiny", tiny)["state"] == "done"
+    row = jobs.run_status("smoke", "tiny", tiny)
+    assert row["state"] == "done"
+    # Its size is that of the files it stores, as status prints it.
+    folder = store.result_folder("smoke", "tiny")
+    assert row["bytes"] == sum(p.stat().st_size for p in folder.iterdir()
+                               if p.name != "manifest.json")
+    assert f"{row['bytes'] / 1e6:.2f} MB" in jobs.format_table([row])
 
     monkeypatch.setenv("DDPG_RESULTS", str(tmp_path / "reference"))
     reference = run_or_load("tiny", "smoke", registry=tiny, show_progress=False)
