@@ -709,6 +709,34 @@ def setting_budgets(registry: Registry, rows: list[PilotRow]) -> dict[str, int]:
     return out
 
 
+def reference_budget_sentence(registry: Registry, name: str = "baseline") -> str:
+    """The budget rule read off the reference's own full-profile trials, as a check on the
+    budget it was given from the pilot's (fewer) trials: empty while none is stored or the
+    stored one is damaged. It changes no budget: a result of another budget would be
+    another config."""
+    from ddpg import budgets
+
+    try:
+        stored = load_stored(name, "full", registry)
+    except DamagedResult:
+        return ""
+    if stored is None:
+        return ""
+    e = stored.experiment
+    curve = budgets.settling(stored.eval_steps, trial_returns(stored), e.agent.warmup_steps)
+    trials = (f"{len(stored.trials)} trials" if stored.complete
+              else f"the {len(stored.trials)} of {stored.trials_declared} trials stored")
+    where = f"Read off {name}'s own full-profile curve ({trials}), the budget rule finds it"
+    if curve.still_moving:
+        return (f"{where} still moving at its end (final level {curve.final_level:.0f} +- "
+                f"{curve.tolerance:.0f}): its {e.run.total_steps:,} steps may be too few.")
+    than = ("the same as" if curve.budget == e.run.total_steps
+            else "more than" if curve.budget > e.run.total_steps else "fewer than")
+    return (f"{where} settled by {curve.settled_step:,} steps (within {curve.tolerance:.0f} of "
+            f"{curve.final_level:.0f}), which gives {curve.budget:,} steps: {than} the "
+            f"{e.run.total_steps:,} it ran.")
+
+
 def setting_budget_sentence(registry: Registry, rows: list[PilotRow]) -> str:
     """What the budget rule gives the recorded setting's experiments, as a sentence."""
     from ddpg import budgets

@@ -384,3 +384,28 @@ def test_the_evaluation_says_which_setting_its_experiments_run_on():
         f"reward with spin weight 0.03, at 0.01 s per step ({fid.PILOTS[1]}), wherever they do "
         "not set a field of their own; experiments.yaml gives the reason: the first candidate "
         "that learns.")
+
+
+def test_the_reference_budget_check_reads_the_rule_off_the_references_own_curve(monkeypatch):
+    registry = load_registry()
+    experiment = registry.resolve("baseline", "full")  # 1M steps
+    steps = np.arange(101) * 10_000
+
+    def stored(curve, trials=10):
+        returns = np.repeat(np.repeat(curve[None, :, None], trials, 0), 2, 2)
+        return ExperimentResult(experiment, {"eval_steps": steps, "test_returns": returns},
+                                {"trials": list(range(trials))}, None)
+
+    found = {}
+    monkeypatch.setattr(fid, "load_stored", lambda name, profile, registry: found.get(name))
+    assert fid.reference_budget_sentence(registry) == ""
+    # Up by 200k steps, then flat: inside the band from 180k, 250k by the rule, fewer than 1M.
+    found["baseline"] = stored(np.minimum(steps, 200_000) / 1000.0, trials=4)
+    assert fid.reference_budget_sentence(registry) == (
+        "Read off baseline's own full-profile curve (the 4 of 10 trials stored), the budget "
+        "rule finds it settled by 180,000 steps (within 20 of 200), which gives 250,000 "
+        "steps: fewer than the 1,000,000 it ran.")
+    found["baseline"] = stored(np.where(steps >= 990_000, 1000.0, 0.0))  # a jump at the end
+    assert fid.reference_budget_sentence(registry).endswith(
+        "(10 trials), the budget rule finds it still moving at its end (final level 667 +- "
+        "100): its 1,000,000 steps may be too few.")
