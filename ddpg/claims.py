@@ -117,9 +117,8 @@ CLAIMS = (
                   "that reads one last episode per trial counts against the claim a policy that "
                   "holds the pole at most evaluations and drops it at some; the evaluation "
                   "chapter's later-half share of held episodes shows how often that happens. "
-                  "Table 4.1's minibatch of 32 and slow target updates were chosen for the "
-                  "thesis's pole, whose model (its cartpole.xml) is not given and may differ from "
-                  "dm_control's.")),
+                  "And Table 4.1's values were the thesis's for its own pole, whose model (its "
+                  "cartpole.xml) is not given and may differ from dm_control's.")),
     Claim("Batch normalization (either placement) swings up but fails to balance",
           ("batch_norm_canonical", "batch_norm_ddpg_paper"),
           f"each placement: at least {SWINGS:.0%} of trials swing up, at most {FAILS:.0%} "
