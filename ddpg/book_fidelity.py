@@ -728,12 +728,13 @@ def reference_budget_sentence(registry: Registry, name: str = "baseline") -> str
               else f"the {len(stored.trials)} of {stored.trials_declared} trials stored")
     where = f"Read off {name}'s own full-profile curve ({trials}), the budget rule finds it"
     if curve.still_moving:
-        return (f"{where} still moving at its end (final level {curve.final_level:.0f} +- "
-                f"{curve.tolerance:.0f}): its {e.run.total_steps:,} steps may be too few.")
+        capped = (", the most the rule gives,"
+                  if e.run.total_steps >= budgets.MAX_BUDGET else "")
+        return (f"{where} {curve.state()}: its {e.run.total_steps:,} steps{capped} may be "
+                "too few, and its final returns may understate what the setting reaches.")
     than = ("the same as" if curve.budget == e.run.total_steps
             else "more than" if curve.budget > e.run.total_steps else "fewer than")
-    return (f"{where} settled by {curve.settled_step:,} steps (within {curve.tolerance:.0f} of "
-            f"{curve.final_level:.0f}), which gives {curve.budget:,} steps: {than} the "
+    return (f"{where} {curve.state()}, which gives {curve.budget:,} steps: {than} the "
             f"{e.run.total_steps:,} it ran.")
 
 

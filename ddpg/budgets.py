@@ -8,9 +8,12 @@ The rule, applied to the median over trials of the test return at each evaluatio
 3. the curve has settled at the first evaluation from which every later median stays
    within the tolerance of the final level;
 4. a curve is still moving if it settles only within its last `FINAL_EVALUATIONS`
-   evaluations, or if their mean differs from that of the `FINAL_EVALUATIONS` before them
-   by more than half the tolerance (it is still rising or falling): it then says that the
-   budget must be longer than the pilot, not what it is;
+   evaluations, or if the mean of its last `DRIFT_SHARE` of evaluations (at least
+   `FINAL_EVALUATIONS`) differs from that of as many before them by more than half the
+   tolerance (it is still rising or falling): it then says that the budget must be longer
+   than the pilot, not what it is. The windows grow with the curve so that a slow steady
+   rise is caught: with windows of three evaluations out of a hundred, a straight line
+   from start to end would pass for settled at 89% of its length;
 5. otherwise the budget is the settling step times `MARGIN`, rounded up to a multiple of
    `ROUND_TO`, at least the warm-up plus `ROUND_TO`, and at most `MAX_BUDGET` unless the
    curve itself shows that more is needed.
@@ -25,6 +28,7 @@ import numpy as np
 FINAL_EVALUATIONS = 3
 TOLERANCE = 0.1
 MIN_TOLERANCE = 1.0
+DRIFT_SHARE = 0.1
 MARGIN = 1.25
 ROUND_TO = 50_000
 MAX_BUDGET = 1_000_000
@@ -32,23 +36,37 @@ MAX_BUDGET = 1_000_000
 
 @dataclasses.dataclass(frozen=True)
 class Settling:
-    """Where a curve stopped moving, and the budget the rule gives (None: still moving)."""
+    """Where a curve stopped moving, and the budget the rule gives (None: still moving).
+
+    `drift` is the mean of the last `window` evaluations' medians minus that of the
+    `window` before them: what rule 4 compares with half the tolerance."""
 
     settled_step: int | None
     budget: int | None
     final_level: float
     tolerance: float
+    drift: float = 0.0
+    window: int = FINAL_EVALUATIONS
 
     @property
     def still_moving(self) -> bool:
         return self.budget is None
 
+    def state(self) -> str:
+        """Where the curve stands, as a phrase: "still moving at the end (...)" or
+        "settled by N steps (...)"."""
+        if not self.still_moving:
+            return (f"settled by {self.settled_step:,} steps (within {self.tolerance:.0f} of "
+                    f"{self.final_level:.0f})")
+        way = "above" if self.drift >= 0 else "below"
+        return (f"still moving at the end (final level {self.final_level:.0f} +- "
+                f"{self.tolerance:.0f}; its last {self.window} evaluations average "
+                f"{abs(self.drift):.0f} {way} the {self.window} before them)")
+
     def sentence(self) -> str:
         if self.still_moving:
-            return (f"still moving at the end (final level {self.final_level:.0f} +- "
-                    f"{self.tolerance:.0f}): the budget must exceed the pilot's")
-        return (f"settled by {self.settled_step:,} steps (within {self.tolerance:.0f} of "
-                f"{self.final_level:.0f}); budget {self.budget:,}")
+            return f"{self.state()}: the budget must exceed the pilot's"
+        return f"{self.state()}; budget {self.budget:,}"
 
 
 def settling(eval_steps, returns, warmup_steps: int = 0) -> Settling:
@@ -64,11 +82,12 @@ def settling(eval_steps, returns, warmup_steps: int = 0) -> Settling:
     # The first index from which every later evaluation is inside the band.
     outside = np.flatnonzero(~inside)
     first = 0 if outside.size == 0 else int(outside[-1]) + 1
-    before = median[-2 * FINAL_EVALUATIONS:-FINAL_EVALUATIONS]
-    drifting = before.size and abs(final - float(before.mean())) > tolerance / 2
-    if drifting or (outside.size and first >= len(median) - FINAL_EVALUATIONS + 1):
-        return Settling(None, None, final, tolerance)
+    window = max(FINAL_EVALUATIONS, math.ceil(DRIFT_SHARE * len(median)))
+    last, before = median[-window:], median[-2 * window:-window]
+    drift = float(last.mean() - before.mean()) if before.size else 0.0
+    if abs(drift) > tolerance / 2 or (outside.size and first >= len(median) - FINAL_EVALUATIONS + 1):
+        return Settling(None, None, final, tolerance, drift, window)
     settled = int(steps[first])
     budget = ROUND_TO * math.ceil(settled * MARGIN / ROUND_TO)
     budget = max(budget, ROUND_TO * math.ceil((warmup_steps + ROUND_TO) / ROUND_TO))
-    return Settling(settled, min(budget, MAX_BUDGET), final, tolerance)
+    return Settling(settled, min(budget, MAX_BUDGET), final, tolerance, drift, window)

@@ -406,6 +406,9 @@ def test_the_reference_budget_check_reads_the_rule_off_the_references_own_curve(
         "rule finds it settled by 180,000 steps (within 20 of 200), which gives 250,000 "
         "steps: fewer than the 1,000,000 it ran.")
     found["baseline"] = stored(np.where(steps >= 990_000, 1000.0, 0.0))  # a jump at the end
+    # The last 11 evaluations (a tenth of 101) average 1000 * 2 / 11 = 182 above the 11 before.
     assert fid.reference_budget_sentence(registry).endswith(
-        "(10 trials), the budget rule finds it still moving at its end (final level 667 +- "
-        "100): its 1,000,000 steps may be too few.")
+        "(10 trials), the budget rule finds it still moving at the end (final level 667 +- "
+        "100; its last 11 evaluations average 182 above the 11 before them): its 1,000,000 "
+        "steps, the most the rule gives, may be too few, and its "
+        "final returns may understate what the setting reaches.")

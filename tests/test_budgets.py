@@ -27,6 +27,18 @@ def test_a_curve_still_rising_at_the_end_says_so():
     assert s.still_moving and s.budget is None and "still moving" in s.sentence()
 
 
+def test_a_slow_steady_rise_over_many_evaluations_is_still_moving():
+    # A straight line over a hundred evaluations: each three-evaluation window differs
+    # from the one before by only 3% of the range, but a tenth of the curve by 10%.
+    steps = np.arange(0, 1_000_001, 10_000)
+    s = budgets.settling(steps, _curves(np.linspace(0, 700, len(steps))))
+    assert s.still_moving
+    # The same line that stops at 600k and stays is settled, with its margin.
+    level = np.interp(steps, [0, 600_000], [0, 700])
+    s = budgets.settling(steps, _curves(level))
+    assert s.settled_step == 540_000 and s.budget == 700_000
+
+
 def test_a_flat_curve_gets_the_shortest_budget_after_the_warm_up():
     s = budgets.settling(STEPS, _curves(np.full(len(STEPS), -80.0)), warmup_steps=100_000)
     assert s.settled_step == 0 and s.tolerance == budgets.MIN_TOLERANCE
