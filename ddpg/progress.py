@@ -97,12 +97,17 @@ def measured_rate(rows: list[Progress], device_kind: str = "cpu") -> Rate | None
     return Rate(seed_steps / wall, groups, device_kind)
 
 
+def remaining_seed_steps(rows: list[Progress]) -> int:
+    """The seed-steps that `rows` still have to train, all together."""
+    return sum(r.remaining_seed_steps for r in rows)
+
+
 def summary_line(rows: list[Progress], profile: str) -> str:
     """One line: trials stored of those declared, and the seed-steps that remain, with the
     hours they take at the CPU rate measured over these rows (where one is stored)."""
     stored = sum(r.trials_stored for r in rows)
     declared = sum(r.trials_declared for r in rows)
-    remaining = sum(r.remaining_seed_steps for r in rows)
+    remaining = remaining_seed_steps(rows)
     done = sum(r.complete for r in rows)
     line = (f"{profile}: {done} of {len(rows)} experiments complete, {stored} of {declared} "
             f"trials stored, {remaining:,} seed-steps to train")

@@ -64,6 +64,7 @@ def test_the_summary_line_adds_up_the_rows_it_is_given():
     group = {"trials": [0, 1], "device": CPU, "wall_time_s": 2000.0}
     rows = [_row("a", 10, [group] * 5), _row("b", 2, [group]), _row("c", 0, [])]
     # 8 + 10 trials of 1000 steps to go, at (5 + 1) * 2000 seed-steps per 12,000 s.
+    assert progress.remaining_seed_steps(rows) == 18_000
     assert progress.summary_line(rows, "full") == (
         "full: 1 of 3 experiments complete, 12 of 30 trials stored, 18,000 seed-steps to "
         "train (about 5.0 h at the 1 seed-steps/s that 6 stored group(s) ran at on the CPU)")
