@@ -9,7 +9,7 @@ from typing import Callable
 import numpy as np
 
 from ddpg.book_results import DEFAULT_PROFILE, Shown
-from ddpg.measures import final_outcomes, late_balance_share, trial_returns
+from ddpg.measures import as_of, final_outcomes, late_balance_share, late_evaluations, trial_returns
 
 # The thresholds of the rules.
 CONSISTENT = 0.8      # "learns consistently": this share of trials balances at the end
@@ -183,6 +183,23 @@ def claim_experiments() -> list[str]:
     return list(dict.fromkeys(name for claim in CLAIMS for name in claim.experiments))
 
 
+def later_half_holds(claim: Claim, shown: dict[str, Shown]) -> tuple[int, int]:
+    """At how many of the later half's kept evaluations the claim's rule holds, as a check
+    on a verdict that reads one last episode per trial: the rule applied to its
+    experiments as they stood at each kept evaluation from half their budget on (the
+    last included), the experiments paired from their ends. Returns (holds, evaluations).
+    It decides nothing: the verdict stays the rule's at the last evaluation."""
+    late = {n: late_evaluations(shown[n].result) for n in claim.experiments}
+    count = min(len(v) for v in late.values())
+    holds = 0
+    for i in range(count):
+        then = dict(shown)
+        for n, kept in late.items():
+            then[n] = shown[n]._replace(result=as_of(shown[n].result, int(kept[len(kept) - count + i])))
+        holds += bool(claim.check(then)[0])
+    return holds, count
+
+
 def reproduction_rows(shown: dict[str, Shown]) -> list[dict]:
     """One row per claim of the thesis: the rule, what was measured, and the verdict.
 
@@ -190,10 +207,12 @@ def reproduction_rows(shown: dict[str, Shown]) -> list[dict]:
     claim rests on comes from the full profile; otherwise ``not tested`` (a smoke run is
     shorter than the warm-up, so it can neither confirm nor refute a claim), with what
     the rule gives on the data shown. A verdict on results that hold only some of their
-    trials says so: provisional, and how many."""
+    trials says so: provisional, and how many. Beside it, at how many of the later half's
+    kept evaluations the rule holds (`later_half_holds`)."""
     rows = []
     for claim in CLAIMS:
         holds, measured = claim.check(shown)
+        late, evaluations = later_half_holds(claim, shown)
         names = claim.experiments
         profiles = sorted({shown[n].profile for n in names})
         full = profiles == [DEFAULT_PROFILE]
@@ -205,7 +224,8 @@ def reproduction_rows(shown: dict[str, Shown]) -> list[dict]:
                                f"{shown[n].result.trials_declared} trials" for n in partial)
             verdict += f" (provisional: {counts})"
         rows.append({"claim of the thesis": claim.text, "rule": claim.rule, "measured": measured,
-                     "profile": ", ".join(profiles), "verdict": verdict})
+                     "profile": ", ".join(profiles), "verdict": verdict,
+                     "rule holds in the later half": f"at {late} of {evaluations} evaluations"})
     return rows
 
 

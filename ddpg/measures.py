@@ -2,6 +2,8 @@
 swings the pole up and balances it (read from the named fields of its trajectory)."""
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from ddpg.result import TRAJECTORY_FIELDS
@@ -39,16 +41,38 @@ def final_outcomes(result: ExperimentResult) -> dict:
             "balances": np.array([balances(t) for t in final])}
 
 
-def late_balance_share(result: ExperimentResult, since: float = 0.5) -> np.ndarray:
-    """Per trial, the share of its stored test episodes from `since` of training on (the
-    evaluations `trajectory_steps` keeps, the last included) that balance. One last
-    evaluation is a single episode; a policy that keeps changing late in training can
-    balance in it and fall in the next, which this share shows."""
+def late_evaluations(result: ExperimentResult, since: float = 0.5) -> np.ndarray:
+    """The indices into `trajectory_steps` of the kept evaluations from `since` of the
+    budget on; the last evaluation always counts (a result shorter than its budget)."""
     steps = np.asarray(result.trajectory_steps)
     late = steps >= since * result.experiment.run.total_steps
-    late[-1] = True  # the last evaluation always counts (a result shorter than its budget)
-    trajectories = result.test_trajectories[:, late]
+    late[-1] = True
+    return np.flatnonzero(late)
+
+
+def late_balance_share(result: ExperimentResult, since: float = 0.5) -> np.ndarray:
+    """Per trial, the share of its stored test episodes from `since` of training on (the
+    evaluations `late_evaluations` gives) that balance. One last evaluation is a single
+    episode; a policy that keeps changing late in training can balance in it and fall in
+    the next, which this share shows."""
+    trajectories = result.test_trajectories[:, late_evaluations(result, since)]
     return np.array([np.mean([balances(t) for t in trial]) for trial in trajectories])
+
+
+def as_of(result: ExperimentResult, kept: int) -> ExperimentResult:
+    """The result as it stood at one of its kept evaluations (an index into
+    `trajectory_steps`): the evaluations after it cut off, so that every measure that
+    reads "the last evaluation" reads that one. The stored arrays are not copied."""
+    kept = range(len(result.trajectory_steps))[kept]  # a negative index counts from the end
+    step = result.trajectory_steps[kept]
+    evaluations = int(np.searchsorted(result.eval_steps, step, side="right"))
+    metrics = dict(result.metrics,
+                   eval_steps=result.eval_steps[:evaluations],
+                   test_returns=result.test_returns[:, :evaluations],
+                   test_trajectories=result.test_trajectories[:, :kept + 1])
+    if "trajectory_steps" in result.metrics:
+        metrics["trajectory_steps"] = result.metrics["trajectory_steps"][:kept + 1]
+    return dataclasses.replace(result, metrics=metrics)
 
 
 def action_change(result: ExperimentResult, evaluation: int = -1) -> np.ndarray:

@@ -96,6 +96,53 @@ def test_the_reward_bias_claim_reads_which_reward_starts_at_zero_off_the_data():
     assert row["measured"].startswith("30% of trials balance with the negative start (reward_shift")
 
 
+def _over_budget(name, balanced_per_evaluation, final_return=400.0, trials=10):
+    """A full-profile result kept at 0, 1/4, 1/2, 3/4 and all of its budget, with the given
+    number of trials balancing at each kept evaluation (the first three hang)."""
+    experiment = load_registry().resolve(name, "full")
+    steps = np.linspace(0, experiment.run.total_steps, 5).astype(int)
+    up, down = _trajectory(np.zeros(STEPS)), _trajectory(np.full(STEPS, 0.99))
+    counts = [0, 0] + list(balanced_per_evaluation)
+    trajectories = np.stack([np.stack([up if trial < n else down for n in counts])
+                             for trial in range(trials)])
+    returns = np.full((trials, 5, 2), final_return, np.float32)
+    returns[:, 0] = -500.0
+    metrics = {"eval_steps": steps, "test_returns": returns, "test_trajectories": trajectories,
+               "trajectory_steps": steps}
+    return book.Shown(ExperimentResult(experiment, metrics, {}, None), "full", "full")
+
+
+def test_as_of_cuts_a_result_at_a_kept_evaluation():
+    from ddpg.measures import as_of, late_evaluations
+
+    result = _over_budget("baseline", [9, 5, 8]).result
+    assert late_evaluations(result).tolist() == [2, 3, 4]  # from half the budget on
+    then = as_of(result, 3)
+    assert then.eval_steps.tolist() == result.eval_steps[:4].tolist()
+    assert then.test_returns.shape == (10, 4, 2) and then.test_trajectories.shape[1] == 4
+    assert book.final_outcomes(then)["balances"].sum() == 5
+    assert book.final_outcomes(as_of(result, -1))["balances"].sum() == 8
+
+
+def test_the_later_half_check_applies_the_rule_at_each_late_evaluation():
+    from ddpg import claims
+
+    # 9, 5 and 8 of 10 trials balance at half, three quarters and all of the budget: the
+    # reference's claim (at least 80%) holds at the end and at half, not at three quarters.
+    shown = {"baseline": _over_budget("baseline", [9, 5, 8])}
+    assert claims.later_half_holds(claims.CLAIMS[0], shown) == (2, 3)
+    (row,) = [r for r in book.reproduction_rows({**_all("full"), **shown})
+              if r["claim of the thesis"].startswith("The reference")]
+    assert row["verdict"] == "reproduced" and row["rule holds in the later half"] == (
+        "at 2 of 3 evaluations")
+    # A claim on two experiments pairs their evaluations from the ends: the variant is
+    # worse than the reference's lower quartile only where its return is below it.
+    variant = _over_budget("no_target_network", [0, 0, 0])
+    variant.result.metrics["test_returns"][:, 3] = -300.0
+    claim = next(c for c in claims.CLAIMS if c.experiments == ("no_target_network", "baseline"))
+    assert claims.later_half_holds(claim, {**shown, "no_target_network": variant}) == (1, 3)
+
+
 def test_book_profile_names_the_setting(monkeypatch):
     monkeypatch.setenv(book.PROFILE_ENV, "fulll")
     with pytest.raises(ValueError, match=book.PROFILE_ENV):
