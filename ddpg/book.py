@@ -7,17 +7,18 @@ from __future__ import annotations
 
 from ddpg.book_results import (DEFAULT_PROFILE, EVALUATION_EXPERIMENTS, FALLBACK_PROFILE,
                                PROFILE_ENV, Shown, book_profile, profile_notice, results)
-from ddpg.claims import (CLAIMS, Claim, claim_experiments, differing_verdicts, outcome_sentence,
-                         reproduction_rows)
+from ddpg.claims import (CLAIMS, Claim, claim_experiments, differing_verdicts, later_half_holds,
+                         outcome_sentence, reproduction_rows)
 from ddpg.listings import algorithm_html, source_of
 from ddpg.measures import (UPRIGHT, action_change, balances, final_outcomes, late_balance_share,
-                           swings_up, trial_returns)
+                           late_balanced_counts, swings_up, trial_returns)
 from ddpg.plots import final_episodes_figure, plot_returns, returns_figure, trajectories_figure
 
 __all__ = [
     "CLAIMS", "Claim", "DEFAULT_PROFILE", "EVALUATION_EXPERIMENTS", "FALLBACK_PROFILE",
     "PROFILE_ENV", "Shown", "UPRIGHT", "action_change", "algorithm_html", "balances",
     "book_profile", "claim_experiments", "differing_verdicts", "final_episodes_figure",
-    "final_outcomes", "late_balance_share", "outcome_sentence", "plot_returns",
+    "final_outcomes", "late_balance_share", "late_balanced_counts", "later_half_holds",
+    "outcome_sentence", "plot_returns",
     "profile_notice", "reproduction_rows", "results", "returns_figure", "source_of",
     "swings_up", "trajectories_figure", "trial_returns"]

@@ -59,6 +59,13 @@ def late_balance_share(result: ExperimentResult, since: float = 0.5) -> np.ndarr
     return np.array([np.mean([balances(t) for t in trial]) for trial in trajectories])
 
 
+def late_balanced_counts(result: ExperimentResult, since: float = 0.5) -> list[tuple[int, int]]:
+    """(step, trials that balance) at each kept evaluation from `since` of the budget on."""
+    steps = np.asarray(result.trajectory_steps)
+    return [(int(steps[k]), int(sum(balances(t) for t in result.test_trajectories[:, k])))
+            for k in late_evaluations(result, since)]
+
+
 def as_of(result: ExperimentResult, kept: int) -> ExperimentResult:
     """The result as it stood at one of its kept evaluations (an index into
     `trajectory_steps`): the evaluations after it cut off, so that every measure that

@@ -117,6 +117,8 @@ def test_as_of_cuts_a_result_at_a_kept_evaluation():
 
     result = _over_budget("baseline", [9, 5, 8]).result
     assert late_evaluations(result).tolist() == [2, 3, 4]  # from half the budget on
+    total = result.experiment.run.total_steps
+    assert book.late_balanced_counts(result) == [(total // 2, 9), (3 * total // 4, 5), (total, 8)]
     then = as_of(result, 3)
     assert then.eval_steps.tolist() == result.eval_steps[:4].tolist()
     assert then.test_returns.shape == (10, 4, 2) and then.test_trajectories.shape[1] == 4
