@@ -272,13 +272,18 @@ def test_killed_run_is_never_done_and_resumes_bit_identical(tiny, tmp_path, monk
     env = {"DDPG_CHECKPOINT_SECONDS": "0"}  # (its compilation cache is its own: see `tiny`)
     proc = _run_subprocess(["run", "tiny", "--profile", "smoke"], env)
     checkpoint = store.work_folder("smoke", "tiny") / "checkpoint.npz"
-    deadline = time.time() + 240
+    # The child compiles its programs cold, which on a loaded machine can take minutes: the
+    # wait is long, and running out of it is reported as such, not as a lost checkpoint.
+    limit = 600
+    deadline = time.time() + limit
     while _checkpoint_chunks(checkpoint) < 3 and proc.poll() is None and time.time() < deadline:
         time.sleep(0.02)
-    assert proc.poll() is None, proc.stderr.read().decode()[-2000:]
+    running = proc.poll() is None
     proc.send_signal(signal.SIGKILL)
     proc.wait()
+    assert running, proc.stderr.read().decode()[-2000:]
     done_chunks = _checkpoint_chunks(checkpoint)
+    assert done_chunks, f"the run checkpointed no chunk within {limit} s"
     assert 3 <= done_chunks < 20
     # Killed: nothing that looks complete, for the store, run_or_load and status alike.
     assert not store.result_folder("smoke", "tiny").exists()
