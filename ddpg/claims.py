@@ -10,6 +10,7 @@ import numpy as np
 
 from ddpg.book_results import DEFAULT_PROFILE, Shown
 from ddpg.measures import as_of, final_outcomes, late_balance_share, late_evaluations, trial_returns
+from ddpg.significance import rank_sum_p
 
 # The thresholds of the rules.
 CONSISTENT = 0.8      # "learns consistently": this share of trials balances at the end
@@ -70,9 +71,14 @@ def _batch_norm(s):
 
 def _worse(name):
     def check(s):
-        q25 = float(np.percentile(final_outcomes(s["baseline"].result)["return"], 25))
-        m = _median(s[name])
-        return m < q25, f"median {_n(m)} vs reference lower quartile {_n(q25)}"
+        reference = final_outcomes(s["baseline"].result)["return"]
+        variant = final_outcomes(s[name].result)["return"]
+        q25, m = float(np.percentile(reference, 25)), float(np.median(variant))
+        # The rank-sum p-value says how surely the two groups of trials differ at all; it
+        # is reported beside the rule, which it does not change.
+        p = rank_sum_p(variant, reference)
+        return m < q25, (f"median {_n(m)} vs reference lower quartile {_n(q25)} (rank-sum "
+                         f"p = {p:.2g}, {len(variant)} vs {len(reference)} trials)")
     return check
 
 

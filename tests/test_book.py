@@ -72,7 +72,12 @@ def test_verdicts_follow_the_stated_rules_on_full_results_only():
     assert verdicts[1] == "not reproduced"
     assert verdicts[2] == "not reproduced"        # no target networks: as good as the reference
     shown["no_target_network"] = _shown("no_target_network", "full", 0, -300.0)
-    assert book.reproduction_rows(shown)[2]["verdict"] == "reproduced"  # now clearly worse
+    row = book.reproduction_rows(shown)[2]
+    assert row["verdict"] == "reproduced"  # now clearly worse
+    # Every one of 10 trials below every one of the reference's 10: the smallest p-value
+    # of the exact rank-sum test, 2 / C(20, 10).
+    assert row["measured"] == ("median -300 vs reference lower quartile 400 (rank-sum "
+                               f"p = {2 / 184_756:.2g}, 10 vs 10 trials)")
     smoke = book.reproduction_rows(_all("smoke"))
     assert all(r["verdict"].startswith("not tested (smoke profile") for r in smoke)
 
