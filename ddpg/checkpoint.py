@@ -28,6 +28,10 @@ class Checkpointer:
         self.interval_s = interval_s
         self.on_save = on_save
         self._last = time.monotonic()
+        # The chunks a run resumed from, as the checkpoint itself says (0: it started
+        # fresh). status.json is written after each checkpoint, so a kill between the two
+        # leaves it a chunk behind: the checkpoint is what the run actually continued.
+        self.resumed_chunks = 0
 
     def load(self, template_carry):
         """(chunks done, carry, history) from the checkpoint of this config, or None.
@@ -50,6 +54,7 @@ class Checkpointer:
                 [{k: data[f"metric_{k}_{i}"] for k in meta["metric_names"]} for i in range(n_chunks)])
         carry = jax.tree_util.tree_unflatten(
             treedef, [jax.numpy.asarray(x, dtype=t.dtype) for x, t in zip(restored, leaves)])
+        self.resumed_chunks = n_chunks
         return n_chunks, carry, history
 
     def due(self, chunks_done: int) -> bool:

@@ -87,6 +87,7 @@ def _run_group(experiment, trials, show_progress, checkpoint_interval_s) -> Expe
             result = train_mjx(agent, CartPoleMJX(experiment.task), run,
                                progress=bar.update, checkpointer=checkpointer)
         wall = time.time() - wall_start
+        status["resumed_from"] = checkpointer.resumed_chunks * run.eval_every
         command = experiment.command + ("" if whole else f" --trials {format_trials(trials)}")
         group = store.group_info(experiment, trials, started, wall, status["resumed_from"], command)
         stored = store.write_trials(experiment, trials, result.arrays(),

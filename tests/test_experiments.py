@@ -293,9 +293,15 @@ def test_killed_run_is_never_done_and_resumes_bit_identical(tiny, tmp_path, monk
     row = jobs.run_status("smoke", "tiny", tiny)
     assert row["state"] == "interrupted" and 0 < row["progress"] < 1
 
+    # status.json is written just after each checkpoint, so a kill can leave it a chunk
+    # behind; put it further behind, and the manifest must still say where the run resumed.
+    status_path = store.run_folder(tiny.resolve("tiny", "smoke"), (0, 1)) / "status.json"
+    store.write_json_atomic(status_path, {**store.read_json(status_path), "steps_done": 0})
     resumed = runner.run_experiment(tiny.resolve("tiny", "smoke"), show_progress=False)
     [group] = resumed.manifest["groups"]
-    assert group["resumed_from_step"] >= 300 and group["trials"] == [0, 1]
+    # It resumed where the checkpoint stood, however far status.json had got.
+    every = tiny.resolve("tiny", "smoke").run.eval_every
+    assert group["resumed_from_step"] == done_chunks * every and group["trials"] == [0, 1]
     # The manifest says what the run took: time, and this process's peak memory
     # (more than the interpreter with JAX and MuJoCo loaded, less than the machine).
     assert group["wall_time_s"] > 0 and resumed.wall_time_s == group["wall_time_s"]
