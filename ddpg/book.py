@@ -8,7 +8,7 @@ from __future__ import annotations
 from ddpg.book_results import (DEFAULT_PROFILE, EVALUATION_EXPERIMENTS, FALLBACK_PROFILE,
                                PROFILE_ENV, Shown, book_profile, profile_notice, results)
 from ddpg.claims import (CLAIMS, Claim, claim_experiments, differing_verdicts, later_half_holds,
-                         outcome_sentence, reproduction_rows)
+                         outcome_sentence, reproduction_rows, verdict_tally)
 from ddpg.listings import algorithm_html, source_of
 from ddpg.measures import (UPRIGHT, action_change, balances, final_outcomes, late_balance_share,
                            late_balanced_counts, swings_up, trial_returns)
@@ -21,4 +21,4 @@ __all__ = [
     "final_outcomes", "late_balance_share", "late_balanced_counts", "later_half_holds",
     "outcome_sentence", "plot_returns",
     "profile_notice", "reproduction_rows", "results", "returns_figure", "source_of",
-    "swings_up", "trajectories_figure", "trial_returns"]
+    "swings_up", "trajectories_figure", "trial_returns", "verdict_tally"]

@@ -45,8 +45,8 @@ class Settling:
     budget: int | None
     final_level: float
     tolerance: float
-    drift: float = 0.0
-    window: int = FINAL_EVALUATIONS
+    drift: float
+    window: int
 
     @property
     def still_moving(self) -> bool:

@@ -235,6 +235,25 @@ def reproduction_rows(shown: dict[str, Shown]) -> list[dict]:
     return rows
 
 
+def verdict_tally(rows: list[dict]) -> str:
+    """The verdicts of `reproduction_rows` counted, as a sentence. A provisional verdict (a
+    result that holds only some of its trials) counts with its side, and apart too."""
+    verdicts = [row["verdict"] for row in rows]
+    counts = {side: sum(v.startswith(side) for v in verdicts)
+              for side in ("not reproduced", "not tested", "reproduced")}
+    provisional = sum("(provisional" in v for v in verdicts)
+    sentence = (f"Of the {len(rows)} claims, the results this build had reproduce "
+                f"{counts['reproduced']}, do not reproduce {counts['not reproduced']}, and "
+                f"leave {counts['not tested']} not tested.")
+    if provisional == 0:
+        return sentence + " None of these verdicts is provisional."
+    if provisional == 1:
+        return sentence + (" 1 of these verdicts is provisional: its result holds only "
+                           "some of its trials.")
+    return sentence + (f" {provisional} of these verdicts are provisional: their results "
+                       "hold only some of their trials.")
+
+
 def differing_verdicts(rows: list[dict]) -> str:
     """Markdown: each claim whose verdict is "not reproduced" (provisional or not), with
     what the rule measured and what may explain it (`Claim.if_not`); then the claims not

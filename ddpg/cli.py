@@ -86,13 +86,18 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("name", help="the analysis's name")
     a.add_argument("--experiments", type=Path, default=None, help="another experiments file")
     a.add_argument("--no-progress", action="store_true")
-    s = sub.add_parser("status", help="list every declared run: state, progress, wall time")
+    s = sub.add_parser("status", help="list declared runs: state, progress, wall time (by "
+                                      "default what the book reads and whatever else is stored)")
     s.add_argument("names", nargs="*", help="only experiments matching these names or shell "
-                   "patterns, e.g. 'bridge_*' (default: all)")
+                   "patterns, e.g. 'bridge_*', in every profile (or --profile's)")
     s.add_argument("--profile", default=None, help="only this profile")
-    s.add_argument("--book", action="store_true",
-                   help="what the book reads: the evaluation's experiments in the full profile, "
-                        "the pilots and the bridge in the pilot profile (no names or --profile)")
+    shown = s.add_mutually_exclusive_group()
+    shown.add_argument("--book", action="store_true",
+                       help="only what the book reads: the evaluation's experiments in the full "
+                            "profile, the pilots and the bridge in the pilot profile (no names "
+                            "or --profile)")
+    shown.add_argument("--all", action="store_true",
+                       help="every declared experiment in every profile, stored or not")
     s.add_argument("--experiments", type=Path, default=None)
     k = sub.add_parser("compact", help="write stored results again in the current storage "
                                        "format (trajectories thinned, networks dropped where "
@@ -161,16 +166,24 @@ def status_command(args) -> int:
     from ddpg.registry import load_registry
 
     registry = load_registry(args.experiments)
+    chosen_by_hand = bool(args.names or args.profile)
+    if args.book and chosen_by_hand:
+        raise ValueError("status: --book chooses the experiments and profiles itself; "
+                         "give it no names and no --profile")
     if args.book:
-        if args.names or args.profile:
-            raise ValueError("status: --book chooses the experiments and profiles itself; "
-                             "give it no names and no --profile")
         suites = progress.book_suites(registry)
     else:
         profiles, names = _selection(args, registry)
-        suites = {p: names or registry.names for p in profiles or list(registry.profiles)}
+        suites = {p: tuple(names or registry.names) for p in profiles or list(registry.profiles)}
     rows = [row for profile, chosen in suites.items()
             for row in jobs.status_table([profile], registry, list(chosen))]
+    if not (args.book or args.all or chosen_by_hand):
+        # The default: what the book reads, and any other run that has something stored
+        # or in progress; every declared run in every profile (117 rows) hides both.
+        book = {(p, n) for p, names in progress.book_suites(registry).items() for n in names}
+        rows = [r for r in rows if (r["profile"], r["experiment"]) in book or r["state"] != "not run"]
+        suites = {p: tuple(r["experiment"] for r in rows if r["profile"] == p) for p in suites}
+        suites = {p: names for p, names in suites.items() if names}
     print(jobs.format_table(rows))
     # What the rows shown add up to, per profile: select a suite to plan it.
     for profile, chosen in suites.items():

@@ -55,15 +55,20 @@ def late_balance_share(result: ExperimentResult, since: float = 0.5) -> np.ndarr
     evaluations `late_evaluations` gives) that balance. One last evaluation is a single
     episode; a policy that keeps changing late in training can balance in it and fall in
     the next, which this share shows."""
-    trajectories = result.test_trajectories[:, late_evaluations(result, since)]
-    return np.array([np.mean([balances(t) for t in trial]) for trial in trajectories])
+    return _late_balances(result, since).mean(axis=1)
 
 
 def late_balanced_counts(result: ExperimentResult, since: float = 0.5) -> list[tuple[int, int]]:
     """(step, trials that balance) at each kept evaluation from `since` of the budget on."""
-    steps = np.asarray(result.trajectory_steps)
-    return [(int(steps[k]), int(sum(balances(t) for t in result.test_trajectories[:, k])))
-            for k in late_evaluations(result, since)]
+    steps = np.asarray(result.trajectory_steps)[late_evaluations(result, since)]
+    counts = _late_balances(result, since).sum(axis=0)
+    return [(int(step), int(n)) for step, n in zip(steps, counts)]
+
+
+def _late_balances(result: ExperimentResult, since: float) -> np.ndarray:
+    """(trials, late evaluations): whether each trial's stored test episode balances."""
+    trajectories = result.test_trajectories[:, late_evaluations(result, since)]
+    return np.array([[balances(t) for t in trial] for trial in trajectories], dtype=bool)
 
 
 def as_of(result: ExperimentResult, kept: int) -> ExperimentResult:

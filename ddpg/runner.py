@@ -55,21 +55,21 @@ def _run_group(experiment, trials, show_progress, checkpoint_interval_s) -> Expe
     # A checkpoint serves only the same config and the same group of trials.
     key = experiment.config_hash if whole else f"{experiment.config_hash}:{format_trials(trials)}"
     status_path = work / "status.json"
-    previous = store.read_json(status_path) or {}
     started = manifest_lib.now()
     run = dataclasses.replace(experiment.run, seeds=trials)
     total = run.total_steps
     status = {"state": "running", "experiment": experiment.name, "profile": experiment.profile,
               "config_hash": experiment.config_hash, "trials": list(trials), "pid": os.getpid(),
               "host": socket.gethostname(), "started": started, "steps_done": 0,
-              "total_steps": total,
-              "resumed_from": previous.get("steps_done", 0)
-              if previous.get("config_hash") == experiment.config_hash else 0}
+              "total_steps": total, "resumed_from": 0}
     store.write_json_atomic(status_path, status)
     chunks = total // run.eval_every
     wall_start = time.time()
 
     def on_save(chunks_done):
+        # Only the checkpoint says where this run resumed (see Checkpointer.resumed_chunks);
+        # it has been loaded by the first save.
+        status["resumed_from"] = checkpointer.resumed_chunks * run.eval_every
         status["steps_done"] = chunks_done * run.eval_every
         status["wall_time_s"] = round(time.time() - wall_start, 1)
         store.write_json_atomic(status_path, status)
@@ -87,9 +87,9 @@ def _run_group(experiment, trials, show_progress, checkpoint_interval_s) -> Expe
             result = train_mjx(agent, CartPoleMJX(experiment.task), run,
                                progress=bar.update, checkpointer=checkpointer)
         wall = time.time() - wall_start
-        status["resumed_from"] = checkpointer.resumed_chunks * run.eval_every
+        resumed_from = checkpointer.resumed_chunks * run.eval_every
         command = experiment.command + ("" if whole else f" --trials {format_trials(trials)}")
-        group = store.group_info(experiment, trials, started, wall, status["resumed_from"], command)
+        group = store.group_info(experiment, trials, started, wall, resumed_from, command)
         stored = store.write_trials(experiment, trials, result.arrays(),
                                     outputs.flatten_params(result.final_state), group)
     except BaseException as error:

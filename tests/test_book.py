@@ -185,6 +185,23 @@ def test_a_verdict_on_partial_results_is_provisional_and_says_how_many_trials():
                    and r["claim of the thesis"].startswith(("Raising", "A longer")))
 
 
+def test_the_verdict_tally_counts_a_provisional_verdict_with_its_side_and_apart():
+    rows = [{"verdict": v} for v in ("reproduced", "reproduced (provisional: 8 of 10 trials)",
+                                     "not reproduced", "not tested (smoke profile; the rule holds)",
+                                     "not tested (smoke profile; the rule fails)")]
+    assert book.verdict_tally(rows) == (
+        "Of the 5 claims, the results this build had reproduce 2, do not reproduce 1, and "
+        "leave 2 not tested. 1 of these verdicts is provisional: its result holds only some "
+        "of its trials.")
+    rows[2]["verdict"] = "not reproduced (provisional: 3 of 10 trials)"
+    assert book.verdict_tally(rows).endswith(
+        "do not reproduce 1, and leave 2 not tested. 2 of these verdicts are provisional: "
+        "their results hold only some of their trials.")
+    assert book.verdict_tally(rows[3:]) == (
+        "Of the 2 claims, the results this build had reproduce 0, do not reproduce 0, and "
+        "leave 2 not tested. None of these verdicts is provisional.")
+
+
 def test_every_claim_that_differs_is_discussed_and_the_untested_are_named():
     shown = _all("full", baseline=9, batch_norm_canonical=0, batch_norm_ddpg_paper=1)
     rows = book.reproduction_rows(shown)
@@ -207,8 +224,17 @@ def test_every_claim_that_differs_is_discussed_and_the_untested_are_named():
 
 
 def test_every_claim_says_what_may_explain_a_verdict_against_it():
+    """Each claim has its hypothesis, and whatever it names by identifier (an experiment,
+    a bridge point's change) is declared: a renamed point must not leave a dangling one."""
+    import re
+
+    registry = load_registry()
+    known = set(registry.names) | {"dm_control"} | {
+        p.change for points in registry.bridges.values() for p in points if p.change}
     for claim in book.CLAIMS:
         assert len(claim.if_not) > 80, claim.text
+        named = set(re.findall(r"[A-Za-z0-9.\-]*_[A-Za-z0-9_.\-]*[A-Za-z0-9]", claim.if_not))
+        assert named <= known, (claim.text, named - known)
 
 
 def test_the_outcome_sentence_reads_the_last_episode_and_the_later_half():

@@ -107,3 +107,36 @@ def test_status_book_lists_what_the_book_reads_and_adds_it_up(tmp_path, monkeypa
     assert lines[-1].startswith(f"pilot: 0 of {n_pilot} experiments complete")
     assert main(["status", "--book", "--profile", "full"]) == 2
     assert "--book chooses the experiments and profiles itself" in capsys.readouterr().err
+
+
+def test_status_shows_the_book_and_whatever_else_is_stored_and_all_with_all(
+        tmp_path, monkeypatch, capsys):
+    from ddpg import store
+    from ddpg.cli import main
+    from ddpg.registry import load_registry
+
+    monkeypatch.setenv("DDPG_RESULTS", str(tmp_path / "results"))
+    registry = load_registry()
+    suites = progress.book_suites(registry)
+    book = {(p, n) for p, names in suites.items() for n in names}
+
+    def listed(*args):
+        assert main(["status", *args]) == 0
+        lines = capsys.readouterr().out.splitlines()
+        return [tuple(line.split()[:2]) for line in lines[2:] if not line.endswith("to train")
+                and ":" not in line.split()[0]]
+
+    assert set(listed()) == book
+    # A run the book does not read, which failed: nothing stored, but it has a state.
+    smoke_baseline = registry.resolve("baseline", "smoke")
+    store.write_json_atomic(store.work_folder("smoke", "baseline") / "status.json",
+                            {"state": "failed", "config_hash": smoke_baseline.config_hash,
+                             "trials": [0, 1], "started": "2026-01-01T00:00:00+00:00"})
+    shown = listed()
+    assert set(shown) == book | {("smoke", "baseline")} and shown[0] == ("smoke", "baseline")
+    assert len(listed("--all")) == len(registry.profiles) * len(registry.names)
+    assert set(listed("--profile", "pilot")) == {("pilot", n) for n in registry.names}
+    with pytest.raises(SystemExit):  # argparse: --book and --all exclude each other
+        main(["status", "--all", "--book"])
+    assert "not allowed with argument" in capsys.readouterr().err
+
