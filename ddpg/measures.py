@@ -55,20 +55,21 @@ def late_balance_share(result: ExperimentResult, since: float = 0.5) -> np.ndarr
     evaluations `late_evaluations` gives) that balance. One last evaluation is a single
     episode; a policy that keeps changing late in training can balance in it and fall in
     the next, which this share shows."""
-    return _late_balances(result, since).mean(axis=1)
+    return _balances_at(result, late_evaluations(result, since)).mean(axis=1)
 
 
 def late_balanced_counts(result: ExperimentResult, since: float = 0.5) -> list[tuple[int, int]]:
     """(step, trials that balance) at each kept evaluation from `since` of the budget on."""
-    steps = np.asarray(result.trajectory_steps)[late_evaluations(result, since)]
-    counts = _late_balances(result, since).sum(axis=0)
-    return [(int(step), int(n)) for step, n in zip(steps, counts)]
+    late = late_evaluations(result, since)
+    counts = _balances_at(result, late).sum(axis=0)
+    return [(int(step), int(n)) for step, n in zip(np.asarray(result.trajectory_steps)[late], counts)]
 
 
-def _late_balances(result: ExperimentResult, since: float) -> np.ndarray:
-    """(trials, late evaluations): whether each trial's stored test episode balances."""
-    trajectories = result.test_trajectories[:, late_evaluations(result, since)]
-    return np.array([[balances(t) for t in trial] for trial in trajectories], dtype=bool)
+def _balances_at(result: ExperimentResult, kept: np.ndarray) -> np.ndarray:
+    """(trials, len(kept)): whether each trial's stored test episode at each of the kept
+    evaluations `kept` (indices into `trajectory_steps`) balances."""
+    return np.array([[balances(t) for t in trial] for trial in result.test_trajectories[:, kept]],
+                    dtype=bool)
 
 
 def as_of(result: ExperimentResult, kept: int) -> ExperimentResult:

@@ -121,12 +121,16 @@ def test_status_shows_the_book_and_whatever_else_is_stored_and_all_with_all(
     book = {(p, n) for p, names in suites.items() for n in names}
 
     def listed(*args):
+        """The (profile, experiment) rows shown; the summary lines ("full: ...") kept apart."""
         assert main(["status", *args]) == 0
-        lines = capsys.readouterr().out.splitlines()
-        return [tuple(line.split()[:2]) for line in lines[2:] if not line.endswith("to train")
-                and ":" not in line.split()[0]]
+        lines = capsys.readouterr().out.splitlines()[2:]
+        listed.summaries = [line for line in lines if line.split()[0].endswith(":")]
+        return [tuple(line.split()[:2]) for line in lines if line not in listed.summaries]
 
     assert set(listed()) == book
+    # The summary lines add up the rows shown, not every declared experiment.
+    assert listed.summaries[0].startswith(f"full: 0 of {len(suites['full'])} experiments")
+    assert listed.summaries[1].startswith(f"pilot: 0 of {len(suites['pilot'])} experiments")
     # A run the book does not read, which failed: nothing stored, but it has a state.
     smoke_baseline = registry.resolve("baseline", "smoke")
     store.write_json_atomic(store.work_folder("smoke", "baseline") / "status.json",
@@ -134,6 +138,7 @@ def test_status_shows_the_book_and_whatever_else_is_stored_and_all_with_all(
                              "trials": [0, 1], "started": "2026-01-01T00:00:00+00:00"})
     shown = listed()
     assert set(shown) == book | {("smoke", "baseline")} and shown[0] == ("smoke", "baseline")
+    assert listed.summaries[0].startswith("smoke: 0 of 1 experiments")
     assert len(listed("--all")) == len(registry.profiles) * len(registry.names)
     assert set(listed("--profile", "pilot")) == {("pilot", n) for n in registry.names}
     with pytest.raises(SystemExit):  # argparse: --book and --all exclude each other
