@@ -182,12 +182,12 @@ def status_command(args) -> int:
         # or in progress; every declared run in every profile (117 rows) hides both.
         book = {(p, n) for p, names in progress.book_suites(registry).items() for n in names}
         rows = [r for r in rows if (r["profile"], r["experiment"]) in book or r["state"] != "not run"]
-        suites = {p: tuple(r["experiment"] for r in rows if r["profile"] == p) for p in suites}
-        suites = {p: names for p, names in suites.items() if names}
     print(jobs.format_table(rows))
-    # What the rows shown add up to, per profile: select a suite to plan it.
-    for profile, chosen in suites.items():
-        print(progress.summary_line(progress.suite_progress(chosen, profile, registry), profile))
+    # What the rows shown add up to, per profile (each row carries its Progress, so the
+    # store is read once): select a suite to plan it.
+    for profile in dict.fromkeys(r["profile"] for r in rows):
+        print(progress.summary_line([r["tally"] for r in rows if r["profile"] == profile],
+                                    profile))
     return 0
 
 

@@ -14,7 +14,7 @@ import signal
 from pathlib import Path
 
 from ddpg import manifest as manifest_lib
-from ddpg import runner, store
+from ddpg import progress, runner, store
 from ddpg.registry import Registry, experiments_path, load_registry
 
 EXECUTORS = ("inline", "local", "slurm")
@@ -151,6 +151,8 @@ def run_status(profile: str, name: str, registry: Registry) -> dict:
            "progress": 0.0, "wall_time_s": None, "device": None, "job": None, "problem": None,
            "bytes": None}
     found = store.inspect(experiment)
+    # What the summary lines under the table add up, from this same inspection.
+    row["tally"] = progress.of_inspection(name, experiment, found)
     if found.state == "damaged":
         row.update(state="damaged", problem=found.problem)
         return row

@@ -51,16 +51,17 @@ def book_suites(registry: Registry | None = None) -> dict[str, tuple[str, ...]]:
 def suite_progress(names, profile: str, registry: Registry | None = None) -> list[Progress]:
     """`Progress` of each named experiment in `profile`, in the order given."""
     registry = registry or load_registry()
-    rows = []
-    for name in names:
-        experiment = registry.resolve(name, profile)
-        found = store.inspect(experiment)
-        stored = found.result
-        rows.append(Progress(
-            name, experiment.figure, found.state,
-            0 if stored is None else len(stored.trials), len(experiment.run.seeds),
-            experiment.run.total_steps, () if stored is None else tuple(stored.groups)))
-    return rows
+    return [of_inspection(name, experiment, store.inspect(experiment))
+            for name in names for experiment in [registry.resolve(name, profile)]]
+
+
+def of_inspection(name: str, experiment, found: store.Inspection) -> Progress:
+    """The `Progress` that one `store.inspect` of the experiment gives (the status table
+    builds its rows from the same inspection, so the store is read once for both)."""
+    stored = found.result
+    return Progress(name, experiment.figure, found.state,
+                    0 if stored is None else len(stored.trials), len(experiment.run.seeds),
+                    experiment.run.total_steps, () if stored is None else tuple(stored.groups))
 
 
 @dataclasses.dataclass(frozen=True)

@@ -145,3 +145,22 @@ def test_status_shows_the_book_and_whatever_else_is_stored_and_all_with_all(
         main(["status", "--all", "--book"])
     assert "not allowed with argument" in capsys.readouterr().err
 
+
+
+def test_status_reads_the_store_once_per_row_and_adds_up_the_same_inspection(
+        monkeypatch, capsys, tiny_registry):
+    from ddpg import store
+    from ddpg.cli import main
+
+    tiny = tiny_registry(TINY_YAML)  # status reads this experiments file and its store
+    runner.run_experiment(tiny.resolve("tiny", "smoke"), trials=(1,), show_progress=False)
+    inspected = []
+    real_inspect = store.inspect
+    monkeypatch.setattr(store, "inspect",
+                        lambda experiment: inspected.append(experiment.name) or real_inspect(experiment))
+    assert main(["status", "--all"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert inspected == ["tiny"]  # one row, one inspection: the summary reuses it
+    assert "partial 1/2" in lines[2]
+    assert lines[-1].startswith("smoke: 0 of 1 experiments complete, 1 of 2 trials stored, "
+                                "600 seed-steps to train")
