@@ -51,8 +51,11 @@ def book_suites(registry: Registry | None = None) -> dict[str, tuple[str, ...]]:
 def suite_progress(names, profile: str, registry: Registry | None = None) -> list[Progress]:
     """`Progress` of each named experiment in `profile`, in the order given."""
     registry = registry or load_registry()
-    return [of_inspection(name, experiment, store.inspect(experiment))
-            for name in names for experiment in [registry.resolve(name, profile)]]
+    rows = []
+    for name in names:
+        experiment = registry.resolve(name, profile)
+        rows.append(of_inspection(name, experiment, store.inspect(experiment)))
+    return rows
 
 
 def of_inspection(name: str, experiment, found: store.Inspection) -> Progress:

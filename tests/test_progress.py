@@ -146,7 +146,6 @@ def test_status_shows_the_book_and_whatever_else_is_stored_and_all_with_all(
     assert "not allowed with argument" in capsys.readouterr().err
 
 
-
 def test_status_reads_the_store_once_per_row_and_adds_up_the_same_inspection(
         monkeypatch, capsys, tiny_registry):
     from ddpg import store
