@@ -219,6 +219,14 @@ def bridge_findings(rows: list[BridgeRow]) -> str:
         total = len([r for r in rows if r.side == side and len(r.changes) == 1])
         return end, points, total
 
+    def partly(points):  # which of the points run so far hold only some of their trials
+        partial = [r for r in points if not r.result.complete]
+        if not partial:
+            return ""
+        return (f" ({len(partial)} of them only partly: "
+                + ", ".join(f"{r.change} {len(r.result.trials)} of {r.result.trials_declared} "
+                            "trials" for r in partial) + ")")
+
     parts = []
     end, points, total = ends("thesis")
     if end is not None and points:
@@ -226,7 +234,7 @@ def bridge_findings(rows: list[BridgeRow]) -> str:
         best = max(points, key=median)
         text = (f"At the Table 4.1 end (median final return {median(end):.0f}, "
                 f"{learned(end)[0]} of {learned(end)[1]} trials learned), {len(points)} of the "
-                f"{total} single stock values have run. ")
+                f"{total} single stock values have run{partly(points)}. ")
         if learners:
             text += "With " + ", ".join(
                 f"{r.change} back at its stock value {learned(r)[0]} of {learned(r)[1]} trials "
@@ -246,7 +254,8 @@ def bridge_findings(rows: list[BridgeRow]) -> str:
                 f"(median {median(end):.0f})")
         if points:
             breakers = [r for r in points if median(r) <= LEARNED_RETURN]
-            text += (f"; of the {len(points)} of {total} single Table 4.1 values run there, "
+            text += (f"; of the {len(points)} of {total} single Table 4.1 values run there"
+                     f"{partly(points)}, "
                      + (", ".join(f"{r.change} (median {median(r):.0f}, p = "
                                   f"{p_against_end(rows, r):.2f})" for r in breakers)
                         + (" brings" if len(breakers) == 1 else " bring")

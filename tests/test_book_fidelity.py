@@ -67,13 +67,14 @@ def test_the_bridge_findings_are_read_from_its_points():
     row = lambda side, change, name, finals: fid.BridgeRow(  # noqa: E731
         side, change, name, None if finals is None else _bridge_result(name, finals))
     rows = [row("thesis", None, "bridge_thesis", [150.0, 150.0, 160.0, 140.0]),
-            row("thesis", "tau_1e-3", "bridge_thesis-tau_1e-3", [150.0, 140.0, 130.0, 150.0]),
+            row("thesis", "tau_1e-3", "bridge_thesis-tau_1e-3", [150.0, 140.0]),  # 2 of 4
             row("thesis", "batch_32", "bridge_thesis-batch_32", [800.0, 150.0, 150.0, 150.0]),
             row("thesis", "critic_l2", "bridge_thesis-critic_l2", None),
             row("stock", None, "bridge_stock", [800.0, 900.0, 74.0, 850.0]),
             row("stock", "tau_1e-3", "bridge_stock+tau_1e-3", [100.0, 90.0, 80.0, 95.0])]
     text = fid.bridge_findings(rows)
-    assert "2 of the 3 single stock values have run" in text
+    assert ("2 of the 3 single stock values have run (1 of them only partly: tau_1e-3 2 of 4 "
+            "trials). ") in text
     assert "With batch_32 back at its stock value 1 of 4 trials learned" in text
     # 800/150/150/150 against 150/150/160/140: the ranks barely separate.
     assert "undoing batch_32 (150, +0; rank-sum p = " in text
@@ -82,7 +83,8 @@ def test_the_bridge_findings_are_read_from_its_points():
     assert fid.p_against_end(rows, rows[3]) is None  # not run
     assert "At the stock end 3 of 4 trials learned" in text
     # 100/90/80/95 against 800/900/74/850: 24 of the 70 splits are as far apart.
-    assert "tau_1e-3 (median 92, p = 0.34) brings the median below the threshold" in text
+    assert ("of the 1 of 1 single Table 4.1 values run there, tau_1e-3 (median 92, p = 0.34) "
+            "brings the median below the threshold") in text  # complete: no "partly"
     assert fid.bridge_findings([row("thesis", "x", "bridge_thesis-x", None)]) == \
         "No point of the bridge has run yet."
 
