@@ -69,28 +69,45 @@ def of_inspection(name: str, experiment, found: store.Inspection) -> Progress:
 
 @dataclasses.dataclass(frozen=True)
 class Rate:
-    """Seed-steps per second of wall time that stored groups ran at on one kind of device."""
+    """Seed-steps per second of wall time that stored groups ran at on one kind of device
+    (and, where `model` is set, on one model of it)."""
 
     seed_steps_per_s: float
     groups: int
     device_kind: str
+    model: str | None = None
 
     def hours_for(self, seed_steps: int) -> float:
         return seed_steps / self.seed_steps_per_s / 3600
 
 
-def measured_rate(rows: list[Progress], device_kind: str = "cpu") -> Rate | None:
-    """The rate of every stored group of `rows` that ran on `device_kind`: their seed-steps
-    (a resumed group counts only the steps it trained after its resume) over their wall
-    time, both summed. Training, evaluation and checkpoints are all in it, and whatever
-    shared the machine with the run: it is the speed results were actually made at. None
-    when no such group is stored."""
+def _kind(group: dict) -> str | None:
+    """The kind of device a stored group ran on: cpu, gpu, tpu."""
+    device = group.get("device") or {}
+    return device.get("platform") or device.get("device_kind")
+
+
+def _model(group: dict) -> str:
+    """The model a stored group ran on: the CPU's name on a CPU, the accelerator's kind else."""
+    device = group.get("device") or {}
+    if _kind(group) == "cpu":
+        return device.get("cpu") or "cpu"
+    return device.get("device_kind") or "unknown"
+
+
+def measured_rate(rows: list[Progress], device_kind: str = "cpu",
+                  model: str | None = None) -> Rate | None:
+    """The rate of every stored group of `rows` that ran on `device_kind` (and on `model`,
+    where given): their seed-steps (a resumed group counts only the steps it trained after
+    its resume) over their wall time, both summed. Training, evaluation and checkpoints are
+    all in it, and whatever shared the machine with the run: it is the speed results were
+    actually made at. None when no such group is stored."""
     seed_steps, wall, groups = 0, 0.0, 0
     for row in rows:
         for group in row.groups:
-            device = group.get("device") or {}
-            kind = device.get("platform") or device.get("device_kind")
-            if kind != device_kind or not group.get("wall_time_s"):
+            if _kind(group) != device_kind or not group.get("wall_time_s"):
+                continue
+            if model is not None and _model(group) != model:
                 continue
             trained = row.steps - int(group.get("resumed_from_step") or 0)
             seed_steps += trained * len(group.get("trials") or ())
@@ -98,7 +115,16 @@ def measured_rate(rows: list[Progress], device_kind: str = "cpu") -> Rate | None
             groups += 1
     if not groups or wall <= 0 or seed_steps <= 0:
         return None
-    return Rate(seed_steps / wall, groups, device_kind)
+    return Rate(seed_steps / wall, groups, device_kind, model)
+
+
+def measured_rates(rows: list[Progress], device_kind: str = "cpu") -> list[Rate]:
+    """`measured_rate` per model of `device_kind`, fastest first. Hosts of one kind can
+    differ by a factor of two or more, so one rate averaged over all of them says how fast
+    no machine ran."""
+    models = {_model(g) for row in rows for g in row.groups if _kind(g) == device_kind}
+    rates = [measured_rate(rows, device_kind, m) for m in sorted(models)]
+    return sorted((r for r in rates if r is not None), key=lambda r: -r.seed_steps_per_s)
 
 
 def remaining_seed_steps(rows: list[Progress]) -> int:
@@ -108,15 +134,17 @@ def remaining_seed_steps(rows: list[Progress]) -> int:
 
 def summary_line(rows: list[Progress], profile: str) -> str:
     """One line: trials stored of those declared, and the seed-steps that remain, with the
-    hours they take at the CPU rate measured over these rows (where one is stored)."""
+    hours they take at the rate measured over these rows on each CPU model that ran them
+    (where one is stored), fastest first."""
     stored = sum(r.trials_stored for r in rows)
     declared = sum(r.trials_declared for r in rows)
     remaining = remaining_seed_steps(rows)
     done = sum(r.complete for r in rows)
     line = (f"{profile}: {done} of {len(rows)} experiments complete, {stored} of {declared} "
             f"trials stored, {remaining:,} seed-steps to train")
-    rate = measured_rate(rows)
-    if rate is not None and remaining:
-        line += (f" (about {rate.hours_for(remaining):.1f} h at the {rate.seed_steps_per_s:,.0f} "
-                 f"seed-steps/s that {rate.groups} stored group(s) ran at on the CPU)")
+    rates = measured_rates(rows)
+    if rates and remaining:
+        line += " (about " + "; ".join(
+            f"{r.hours_for(remaining):.1f} h at the {r.seed_steps_per_s:,.0f} seed-steps/s that "
+            f"{r.groups} stored group(s) ran at on the CPU {r.model}" for r in rates) + ")"
     return line

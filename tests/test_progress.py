@@ -67,9 +67,28 @@ def test_the_summary_line_adds_up_the_rows_it_is_given():
     assert progress.remaining_seed_steps(rows) == 18_000
     assert progress.summary_line(rows, "full") == (
         "full: 1 of 3 experiments complete, 12 of 30 trials stored, 18,000 seed-steps to "
-        "train (about 5.0 h at the 1 seed-steps/s that 6 stored group(s) ran at on the CPU)")
+        "train (about 5.0 h at the 1 seed-steps/s that 6 stored group(s) ran at on the CPU x)")
     assert progress.summary_line(rows[:1], "full") == (
         "full: 1 of 1 experiments complete, 10 of 10 trials stored, 0 seed-steps to train")
+
+
+def test_each_cpu_model_gets_its_own_rate_fastest_first():
+    slow = dict(CPU, cpu="slow")
+    rows = [_row("a", 4, [{"trials": [0, 1], "device": CPU, "wall_time_s": 900.0},
+                          {"trials": [2, 3], "device": slow, "wall_time_s": 3600.0}],
+                 steps=900_000),
+            _row("b", 0, [{"trials": [0], "device": GPU, "wall_time_s": 1.0}], steps=500)]
+    fast, slower = progress.measured_rates(rows)
+    assert (fast.model, fast.seed_steps_per_s, fast.groups) == ("x", 2000.0, 1)
+    assert (slower.model, slower.seed_steps_per_s) == ("slow", 500.0)
+    # Over both models together: 3.6M seed-steps in 4,500 s, a speed neither host ran at.
+    assert progress.measured_rate(rows).seed_steps_per_s == pytest.approx(800.0)
+    assert [r.model for r in progress.measured_rates(rows, "gpu")] == ["NVIDIA H100"]
+    # 6 trials of 900k and 10 of 500 to go: 5,405,000 seed-steps, 0.75 h or 3.0 h.
+    assert progress.summary_line(rows, "full").endswith(
+        "5,405,000 seed-steps to train (about 0.8 h at the 2,000 seed-steps/s that 1 stored "
+        "group(s) ran at on the CPU x; 3.0 h at the 500 seed-steps/s that 1 stored group(s) "
+        "ran at on the CPU slow)")
 
 
 def test_the_evaluation_chapter_shows_every_experiment_of_the_full_profile():
