@@ -146,13 +146,13 @@ def run_status(profile: str, name: str, registry: Registry) -> dict:
     work = store.work_folder(profile, name)
     status = _latest_status(work)
     declared = len(experiment.run.seeds)
-    row = {"experiment": name, "profile": profile, "figure": experiment.figure,
-           "steps": experiment.run.total_steps, "trials": declared, "trials_stored": 0,
+    found = store.inspect(experiment)
+    # The figure, trials stored and declared, and steps per trial are the tally's (one
+    # inspection for the row and for the summary lines under the table).
+    row = {"experiment": name, "profile": profile,
+           "tally": progress.of_inspection(name, experiment, found),
            "progress": 0.0, "wall_time_s": None, "device": None, "job": None, "problem": None,
            "bytes": None}
-    found = store.inspect(experiment)
-    # What the summary lines under the table add up, from this same inspection.
-    row["tally"] = progress.of_inspection(name, experiment, found)
     if found.state == "damaged":
         row.update(state="damaged", problem=found.problem)
         return row
@@ -161,7 +161,7 @@ def run_status(profile: str, name: str, registry: Registry) -> dict:
         # What the result takes in the repository: its files as the manifest lists them.
         row["bytes"] = sum(int(f.get("bytes") or 0)
                            for f in (stored.manifest.get("files") or {}).values())
-        row.update(trials_stored=len(stored.trials), wall_time_s=stored.wall_time_s,
+        row.update(wall_time_s=stored.wall_time_s,
                    device=describe_device(stored.groups[-1].get("device") or {}),
                    finished=max(g.get("finished") or "" for g in stored.groups))
         if stored.complete:
@@ -279,17 +279,19 @@ def cancel(name: str, profile: str, registry: Registry | None = None) -> str:
 
 
 def format_table(rows: list[dict]) -> str:
-    width = max([34] + [len(r["experiment"]) for r in rows])  # the longest name sets it
-    header = f"{'profile':<7} {'experiment':<{width}} {'figure':<16} {'state':<12} {'progress':>8} " \
-             f"{'wall time':>10} {'size':>8}  device"
+    # The longest name and the longest figure set their columns' widths.
+    width = max([34] + [len(r["experiment"]) for r in rows])
+    figure = max([16] + [len(r["tally"].figure) for r in rows])
+    header = f"{'profile':<7} {'experiment':<{width}} {'figure':<{figure}} {'state':<12} " \
+             f"{'progress':>8} {'wall time':>10} {'size':>8}  device"
     lines = [header, "-" * len(header)]
     for r in rows:
         wall = "" if r["wall_time_s"] is None else f"{r['wall_time_s']:.0f} s"
-        state = r["state"]
-        if r.get("trials_stored") and state != "done":  # partial, or adding trials now
-            state += f" {r['trials_stored']}/{r['trials']}"
+        state, tally = r["state"], r["tally"]
+        if tally.trials_stored and state != "done":  # partial, or adding trials now
+            state += f" {tally.trials_stored}/{tally.trials_declared}"
         size = f"{r['bytes'] / 1e6:.2f} MB" if r.get("bytes") else ""
-        lines.append(f"{r['profile']:<7} {r['experiment']:<{width}} {r['figure']:<16} {state:<12} "
+        lines.append(f"{r['profile']:<7} {r['experiment']:<{width}} {tally.figure:<{figure}} {state:<12} "
                      f"{100 * r['progress']:>7.0f}% {wall:>10} {size:>8}  {r['device'] or ''}")
         if r.get("problem"):
             lines.append(f"{'':<8}{r['problem']}; {registry_command(r)} regenerates it")

@@ -514,11 +514,18 @@ def test_status_progress_adds_every_unfinished_group_once(tiny):
     assert row["progress"] == pytest.approx(0.5) and row["state"] == "interrupted", row
 
 
-def test_the_status_table_widens_to_the_longest_name():
-    row = {"profile": "pilot", "figure": "pilot", "state": "not run", "progress": 0.0,
-           "wall_time_s": None, "device": None}
-    names = ["short", "a_name_longer_than_the_thirty_four_columns_of_the_table"]
-    lines = jobs.format_table([{**row, "experiment": n} for n in names]).splitlines()
-    # Every column after the names starts where the header's does.
-    starts = {line.index("pilot", len("pilot ")) for line in lines[2:]}
+def test_the_status_table_widens_to_the_longest_name_and_figure():
+    from ddpg.progress import Progress
+
+    row = {"profile": "pilot", "state": "not run", "progress": 0.0, "wall_time_s": None,
+           "device": None}
+    rows = [{**row, "experiment": name, "tally": Progress(name, figure, "not run", 0, 4, 1000)}
+            for name, figure in (("short", "pilot"),
+                                 ("a_name_longer_than_the_thirty_four_columns_of_the_table",
+                                  "a figure longer than sixteen"))]
+    lines = jobs.format_table(rows).splitlines()
+    # Every column after the names, and after the figures, starts where the header's does.
+    starts = {line.index("pilot", len("pilot ")) if "short" in line
+              else line.index("a figure") for line in lines[2:]}
     assert starts == {lines[0].index("figure")}
+    assert {line.index("not run") for line in lines[2:]} == {lines[0].index("state")}
