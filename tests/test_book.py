@@ -225,16 +225,26 @@ def test_every_claim_that_differs_is_discussed_and_the_untested_are_named():
 
 def test_every_claim_says_what_may_explain_a_verdict_against_it():
     """Each claim has its hypothesis, and whatever it names by identifier (an experiment,
-    a bridge point's change) is declared: a renamed point must not leave a dangling one."""
+    a bridge point's change) is declared, and every chapter it sends the reader to ("the
+    fidelity chapter") is in the book: a renamed point or chapter must not leave a dangling
+    reference."""
     import re
+    from pathlib import Path
 
     registry = load_registry()
     known = set(registry.names) | {"dm_control"} | {
         p.change for points in registry.bridges.values() for p in points if p.change}
+    toc = (Path(__file__).parents[1] / "book" / "_toc.yml").read_text()
+    chapters = set(re.findall(r"(?:file|root): (\w+)", toc))
+    sent_to = 0
     for claim in book.CLAIMS:
         assert len(claim.if_not) > 80, claim.text
         named = set(re.findall(r"[A-Za-z0-9.\-]*_[A-Za-z0-9_.\-]*[A-Za-z0-9]", claim.if_not))
         assert named <= known, (claim.text, named - known)
+        cited = set(re.findall(r"the (\w+) chapter", claim.if_not))
+        assert cited <= chapters, (claim.text, cited - chapters)
+        sent_to += len(cited)
+    assert sent_to and {"fidelity", "evaluation"} <= chapters
 
 
 def test_the_outcome_sentence_reads_the_last_episode_and_the_later_half():
