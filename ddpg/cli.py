@@ -1,4 +1,4 @@
-"""Command line: ``python -m ddpg train|run|merge|analyse|status|compact|cancel ...``.
+"""Command line: ``python -m ddpg train|run|merge|analyse|status|plan|compact|cancel ...``.
 
 Everything is validated before anything runs or is written: an unknown reward, a
 mistyped config field, a negative step count or a batch larger than the memory fails
@@ -7,6 +7,7 @@ at once with a message that names the field and what it allows.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import fnmatch
 import sys
 from pathlib import Path
@@ -106,6 +107,20 @@ def build_parser() -> argparse.ArgumentParser:
                    "patterns (default: all)")
     k.add_argument("--profile", default=None, help="only this profile")
     k.add_argument("--experiments", type=Path, default=None)
+    pl = sub.add_parser("plan", help="the missing trials of a suite as groups, in order, with "
+                                     "the time each should take here; --run runs, one after "
+                                     "another, those that fit in --hours")
+    pl.add_argument("names", nargs="*", help="experiments or shell patterns, in the order to run "
+                    "them (default: what the book reads in the profile, in the book's order)")
+    pl.add_argument("--profile", default="full", help="a profile of experiments.yaml")
+    pl.add_argument("--group", type=int, default=None, metavar="TRIALS",
+                    help="trials per group (default: this machine's devices, one seed each)")
+    pl.add_argument("--hours", type=float, default=None,
+                    help="only the groups whose estimates, added up in order, fit in these hours")
+    pl.add_argument("--run", action="store_true",
+                    help="run the planned groups here, each merged into the store as it ends; "
+                         "with --hours, a group starts only if its estimate fits the time left")
+    pl.add_argument("--experiments", type=Path, default=None)
     c = sub.add_parser("cancel", help="cancel the queued or running jobs of an experiment")
     c.add_argument("name")
     c.add_argument("--profile", default="smoke")
@@ -189,6 +204,75 @@ def status_command(args) -> int:
         print(progress.summary_line([r["tally"] for r in rows if r["profile"] == profile],
                                     profile))
     return 0
+
+
+def plan_command(args) -> int:
+    import time
+
+    import jax
+
+    from ddpg import jobs, plan, progress, store
+    from ddpg.registry import load_registry
+    from ddpg.store import format_trials
+
+    registry = load_registry(args.experiments)
+    if args.profile not in registry.profiles:
+        raise ValueError(f"--profile: unknown {args.profile!r}; allowed: {', '.join(registry.profiles)}")
+    if args.hours is not None and not args.hours > 0:
+        raise ValueError(f"--hours: must be a number of hours > 0, got {args.hours!r}")
+    names = _ordered_names(args.names, registry) if args.names else list(
+        progress.book_suites(registry).get(args.profile) or registry.names)
+    device = jax.devices()[0]
+    devices = jax.device_count()
+    size = devices if args.group is None else args.group
+    rows = progress.suite_progress(names, args.profile, registry)
+    # Estimates are made for the CPU, whose seeds run one after another on each core; an
+    # accelerator runs a device's seeds side by side (`ddpg.parallel`).
+    model = manifest.cpu_model() if device.platform == "cpu" else None
+    groups = plan.plan(rows, size, model, devices) if model else [
+        dataclasses.replace(g, seconds=None, rate=None, rate_source="estimates are for the CPU only")
+        for g in plan.plan(rows, size, "", devices)]
+    groups = [dataclasses.replace(g, busy=store.trials_being_run(
+        registry.resolve(g.name, args.profile), g.trials)) for g in groups]
+    where = f"this CPU ({model}, {devices} devices)" if model else f"this {device.device_kind}"
+    print(f"{args.profile}: {len(groups)} group(s) of up to {size} trials to run on {where}")
+    for i, group in enumerate(groups, 1):
+        print(f"{i:>3}. {plan.describe(group, args.profile)}")
+    if args.hours is not None:
+        fit = plan.fitting(groups, args.hours * 3600)
+        numbers = ", ".join(str(groups.index(g) + 1) for g in fit) or "none"
+        print(f"within {args.hours:g} h: {len(fit)} group(s) ({numbers}), about "
+              f"{sum(g.seconds for g in fit) / 3600:.1f} h")
+    if not args.run:
+        return 0
+    deadline = None if args.hours is None else time.time() + args.hours * 3600
+    for group in groups:
+        if group.busy:
+            continue  # another run has it
+        if deadline is not None and (group.seconds is None or time.time() + group.seconds > deadline):
+            left = max(0.0, deadline - time.time()) / 60
+            print(f"stopped before {group.name} trials {format_trials(group.trials)}: "
+                  + ("its time is unknown" if group.seconds is None
+                     else f"about {group.seconds / 60:.0f} min, {left:.0f} min left"))
+            break
+        jobs.submit([group.name], args.profile, "inline", None, registry,
+                    format_trials(group.trials))
+    print(progress.summary_line(progress.suite_progress(names, args.profile, registry),
+                                args.profile))
+    return 0
+
+
+def _ordered_names(patterns, registry) -> list[str]:
+    """The declared experiments that the names or shell patterns match, in the patterns'
+    order (each pattern's matches in the declared order), each once."""
+    names = []
+    for pattern in patterns:
+        matched = [n for n in registry.names if fnmatch.fnmatchcase(n, pattern)]
+        if not matched:
+            raise ValueError(f"names: no declared experiment matches {pattern!r}; "
+                             f"declared: {', '.join(registry.names)}")
+        names += [n for n in matched if n not in names]
+    return names
 
 
 def _selection(args, registry) -> tuple[list[str] | None, list[str] | None]:
@@ -298,7 +382,7 @@ def main(argv=None) -> int:
     try:
         commands = {"train": train_command, "run": run_command, "merge": merge_command,
                     "analyse": analyse_command, "compact": compact_command,
-                    "status": status_command, "cancel": cancel_command}
+                    "status": status_command, "plan": plan_command, "cancel": cancel_command}
         return commands[args.command](args)
     except (ValueError, DamagedResult, RunInProgress) as error:
         print(f"error: {error}", file=sys.stderr)

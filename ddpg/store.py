@@ -384,6 +384,20 @@ def trial_locks(experiment: Experiment, trials):
         yield
 
 
+def trials_being_run(experiment: Experiment, trials) -> tuple[int, ...]:
+    """The trials of `trials` whose lock a run holds now (this machine's, or one sharing
+    this store's folder). Probing takes each free lock and drops it at once."""
+    folder = work_folder(experiment.profile, experiment.name) / "locks"
+    busy = []
+    for trial in trials:
+        path = folder / f"trial-{trial}.lock"
+        if path.exists():
+            with _flock(path, blocking=False) as (f, _):
+                if f is None:
+                    busy.append(trial)
+    return tuple(busy)
+
+
 def _describe_holder(text: str | None) -> str:
     try:
         holder = json.loads(text or "")

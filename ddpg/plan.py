@@ -1,0 +1,114 @@
+"""What to run next, and what fits in the hours a machine has: a suite's missing trials
+in groups, in the suite's order, each with the wall time it should take at the speed
+stored groups have run at on this machine's model.
+
+A suite produced over many sittings (evenings on a laptop, a cluster's short queue) is
+made of trial groups, and a group that has not finished when the machine is taken back
+leaves only a checkpoint. So a plan starts a group only when the time left covers the
+group's estimate, and it cuts the missing trials into the same groups each time it is
+asked (consecutive trials, in order), so that an interrupted group is the next plan's
+first group again and resumes from its checkpoint.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from ddpg import progress
+from ddpg.progress import Progress, Rate
+
+
+@dataclasses.dataclass(frozen=True)
+class Group:
+    """One group of trials to run, with its estimate (None where no rate is known)."""
+
+    name: str
+    trials: tuple[int, ...]
+    steps: int              # environment steps per trial
+    seconds: float | None
+    rate: Rate | None       # the measured rate the estimate is taken at
+    rate_source: str        # whose stored groups measured it, in words
+    busy: tuple[int, ...] = ()  # its trials that a run holds now (`store.trials_being_run`)
+
+    @property
+    def seed_steps(self) -> int:
+        return len(self.trials) * self.steps
+
+
+def missing_trials(row: Progress) -> tuple[int, ...]:
+    """The declared trials (0 .. declared-1) that no stored group holds."""
+    stored = {t for group in row.groups for t in group.get("trials") or ()}
+    return tuple(t for t in range(row.trials_declared) if t not in stored)
+
+
+def chunks(trials: tuple[int, ...], size: int) -> list[tuple[int, ...]]:
+    """`trials` cut into groups of `size` consecutive entries, in order (the last may be
+    smaller)."""
+    if size < 1:
+        raise ValueError(f"--group: must be a whole number >= 1, got {size!r}")
+    return [trials[i:i + size] for i in range(0, len(trials), size)]
+
+
+def group_seconds(trials: int, steps: int, rate: Rate, devices: int) -> float:
+    """The wall time of a group of `trials` seeds of `steps` steps at `rate` (seed-steps
+    per second over a machine of `devices` devices, as stored groups that filled them
+    ran). Each device runs its seeds one after another, so a group takes as long as its
+    fullest device: ceil(trials / devices) seeds' worth at the per-device rate."""
+    per_device = rate.seed_steps_per_s / devices
+    return math.ceil(trials / devices) * steps / per_device
+
+
+def rate_for(row: Progress, rows: list[Progress], model: str) -> tuple[Rate | None, str]:
+    """The rate to estimate `row`'s groups at, and where it comes from: the experiment's
+    own stored groups on this CPU model; else all of the suite's on this model; else the
+    slowest model that ran the suite (never a hopeful guess); else none."""
+    own = progress.measured_rate([row], "cpu", model)
+    if own is not None:
+        return own, f"{row.name}'s own groups on this CPU"
+    suite = progress.measured_rate(rows, "cpu", model)
+    if suite is not None:
+        return suite, "the suite's groups on this CPU"
+    others = progress.measured_rates(rows)
+    if others:
+        return others[-1], f"the suite's groups on the slowest CPU that ran them ({others[-1].model})"
+    return None, "no stored group"
+
+
+def plan(rows: list[Progress], size: int, model: str, devices: int) -> list[Group]:
+    """Every missing trial of `rows`, in their order, as groups of `size` trials."""
+    groups = []
+    for row in rows:
+        rate, source = rate_for(row, rows, model)
+        for trials in chunks(missing_trials(row), size):
+            seconds = None if rate is None else group_seconds(len(trials), row.steps, rate, devices)
+            groups.append(Group(row.name, trials, row.steps, seconds, rate, source))
+    return groups
+
+
+def fitting(groups: list[Group], seconds: float) -> list[Group]:
+    """The groups, from the first, whose estimates add up to at most `seconds`, passing
+    over those being run now (elsewhere); the plan keeps the suite's order, so it stops at
+    the first group that does not fit (or whose time is unknown) rather than jump ahead to
+    a smaller one."""
+    chosen, total = [], 0.0
+    for group in groups:
+        if group.busy:
+            continue
+        if group.seconds is None or total + group.seconds > seconds:
+            break
+        chosen.append(group)
+        total += group.seconds
+    return chosen
+
+
+def describe(group: Group, profile: str) -> str:
+    """One line of the plan: the command that runs the group, and its estimate."""
+    from ddpg.store import format_trials
+
+    command = f"python -m ddpg run {group.name} --profile {profile} --trials {format_trials(group.trials)}"
+    if group.busy:
+        return f"{command}  (being run now: trials {format_trials(group.busy)})"
+    if group.seconds is None:
+        return f"{command}  ({group.seed_steps:,} seed-steps; time unknown: {group.rate_source})"
+    return (f"{command}  ({group.seed_steps:,} seed-steps, about {group.seconds / 60:.0f} min at "
+            f"{group.rate.seed_steps_per_s:,.0f} seed-steps/s, {group.rate_source})")
