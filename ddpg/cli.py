@@ -226,14 +226,10 @@ def plan_command(args) -> int:
     devices = jax.device_count()
     size = devices if args.group is None else args.group
     rows = progress.suite_progress(names, args.profile, registry)
-    # Estimates are made for the CPU, whose seeds run one after another on each core; an
-    # accelerator runs a device's seeds side by side (`ddpg.parallel`).
-    model = manifest.cpu_model() if device.platform == "cpu" else None
-    groups = plan.plan(rows, size, model, devices) if model else [
-        dataclasses.replace(g, seconds=None, rate=None, rate_source="estimates are for the CPU only")
-        for g in plan.plan(rows, size, "", devices)]
+    model = manifest.cpu_model() if device.platform == "cpu" else None  # estimates: CPU only
     groups = [dataclasses.replace(g, busy=store.trials_being_run(
-        registry.resolve(g.name, args.profile), g.trials)) for g in groups]
+        registry.resolve(g.name, args.profile), g.trials))
+        for g in plan.plan(rows, size, model, devices)]
     where = f"this CPU ({model}, {devices} devices)" if model else f"this {device.device_kind}"
     print(f"{args.profile}: {len(groups)} group(s) of up to {size} trials to run on {where}")
     for i, group in enumerate(groups, 1):

@@ -74,11 +74,13 @@ def rate_for(row: Progress, rows: list[Progress], model: str) -> tuple[Rate | No
     return None, "no stored group"
 
 
-def plan(rows: list[Progress], size: int, model: str, devices: int) -> list[Group]:
-    """Every missing trial of `rows`, in their order, as groups of `size` trials."""
+def plan(rows: list[Progress], size: int, model: str | None, devices: int) -> list[Group]:
+    """Every missing trial of `rows`, in their order, as groups of `size` trials, with
+    estimates for a machine of `devices` CPU cores of `model` (None: not a CPU, and no
+    estimates: an accelerator runs a device's seeds side by side, see `ddpg.parallel`)."""
     groups = []
     for row in rows:
-        rate, source = rate_for(row, rows, model)
+        rate, source = rate_for(row, rows, model) if model else (None, "estimates are for the CPU only")
         for trials in chunks(missing_trials(row), size):
             seconds = None if rate is None else group_seconds(len(trials), row.steps, rate, devices)
             groups.append(Group(row.name, trials, row.steps, seconds, rate, source))

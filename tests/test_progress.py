@@ -250,6 +250,9 @@ def test_the_plan_keeps_the_suites_order_and_stops_at_the_first_group_that_does_
         "python -m ddpg run b --profile full --trials 0-1  (being run now: trials 0)")
     unknown = plan.plan([_planned_row("d", [], declared=1)], 2, "here", 2)
     assert unknown[0].seconds is None and plan.fitting(unknown, 1e9) == []
+    off_the_cpu = plan.plan(rows, 2, None, 1)  # an accelerator: groups, but no estimates
+    assert len(off_the_cpu) == 4 and {g.seconds for g in off_the_cpu} == {None}
+    assert off_the_cpu[0].rate_source == "estimates are for the CPU only"
 
 
 def test_plan_runs_what_fits_passes_over_a_running_group_and_stops_at_an_unknown_time(
