@@ -213,7 +213,6 @@ def plan_command(args) -> int:
 
     from ddpg import jobs, plan, progress, store
     from ddpg.registry import load_registry
-    from ddpg.store import format_trials
 
     registry = load_registry(args.experiments)
     if args.profile not in registry.profiles:
@@ -247,12 +246,12 @@ def plan_command(args) -> int:
             continue  # another run has it
         if deadline is not None and (group.seconds is None or time.time() + group.seconds > deadline):
             left = max(0.0, deadline - time.time()) / 60
-            print(f"stopped before {group.name} trials {format_trials(group.trials)}: "
+            print(f"stopped before {group.name} trials {store.format_trials(group.trials)}: "
                   + ("its time is unknown" if group.seconds is None
                      else f"about {group.seconds / 60:.0f} min, {left:.0f} min left"))
             break
         jobs.submit([group.name], args.profile, "inline", None, registry,
-                    format_trials(group.trials))
+                    store.format_trials(group.trials))
     print(progress.summary_line(progress.suite_progress(names, args.profile, registry),
                                 args.profile))
     return 0

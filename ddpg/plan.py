@@ -16,6 +16,7 @@ import math
 
 from ddpg import progress
 from ddpg.progress import Progress, Rate
+from ddpg.store import format_trials
 
 
 @dataclasses.dataclass(frozen=True)
@@ -105,8 +106,6 @@ def fitting(groups: list[Group], seconds: float) -> list[Group]:
 
 def describe(group: Group, profile: str) -> str:
     """One line of the plan: the command that runs the group, and its estimate."""
-    from ddpg.store import format_trials
-
     command = f"python -m ddpg run {group.name} --profile {profile} --trials {format_trials(group.trials)}"
     if group.busy:
         return f"{command}  (being run now: trials {format_trials(group.busy)})"
