@@ -95,13 +95,26 @@ def _model(group: dict) -> str:
     return device.get("device_kind") or "unknown"
 
 
+def _busy_share(group: dict, trials: int) -> float:
+    """The share of its machine's devices a group kept busy: min(trials, devices) of them
+    (1 where the manifest does not say how many devices there were)."""
+    devices = int((group.get("device") or {}).get("device_count") or 0)
+    if devices < 1 or trials < 1:
+        return 1.0
+    return min(trials, devices) / devices
+
+
 def measured_rate(rows: list[Progress], device_kind: str = "cpu",
                   model: str | None = None) -> Rate | None:
     """The rate of every stored group of `rows` that ran on `device_kind` (and on `model`,
     where given): their seed-steps (a resumed group counts only the steps it trained after
     its resume) over their wall time, both summed. Training, evaluation and checkpoints are
     all in it, and whatever shared the machine with the run: it is the speed results were
-    actually made at. None when no such group is stored."""
+    actually made at. A group of fewer trials than its machine had devices left the rest
+    idle, so only its busy devices' share of its wall time counts: the rate is always that
+    of a full machine, which is what `plan.group_seconds` divides among the devices (else
+    a stored 1-trial group would halve the rate on 2 cores and double every estimate).
+    None when no such group is stored."""
     seed_steps, wall, groups = 0, 0.0, 0
     for row in rows:
         for group in row.groups:
@@ -110,8 +123,9 @@ def measured_rate(rows: list[Progress], device_kind: str = "cpu",
             if model is not None and _model(group) != model:
                 continue
             trained = row.steps - int(group.get("resumed_from_step") or 0)
-            seed_steps += trained * len(group.get("trials") or ())
-            wall += float(group["wall_time_s"])
+            trials = len(group.get("trials") or ())
+            seed_steps += trained * trials
+            wall += float(group["wall_time_s"]) * _busy_share(group, trials)
             groups += 1
     if not groups or wall <= 0 or seed_steps <= 0:
         return None

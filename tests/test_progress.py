@@ -37,7 +37,10 @@ def test_a_partial_result_counts_its_trials_and_a_stale_one_none(tiny_registry, 
     (group,) = row.groups
     assert group["trials"] == [1] and group["device"]["platform"] == "cpu"
     rate = progress.measured_rate([row])
-    assert rate.groups == 1 and rate.seed_steps_per_s == pytest.approx(600 / group["wall_time_s"])
+    # One trial kept one of the machine's devices busy: the rate is that of a full machine.
+    busy = 1 / int(group["device"]["device_count"])
+    assert rate.groups == 1 and rate.seed_steps_per_s == pytest.approx(
+        600 / (group["wall_time_s"] * busy))
     # Trained by older code: nothing of it counts.
     monkeypatch.setattr(registry_module, "CODE_VERSION", registry_module.CODE_VERSION + 1)
     (row,) = progress.suite_progress(["tiny"], "smoke", tiny_registry(TINY_YAML))
@@ -61,6 +64,22 @@ def test_the_rate_counts_only_the_steps_each_group_trained_on_that_device():
     assert rate.hours_for(int(rate.seed_steps_per_s) * 7200) == pytest.approx(2.0, rel=1e-3)
     assert progress.measured_rate(rows, "gpu").seed_steps_per_s == pytest.approx(1000.0)
     assert progress.measured_rate([_row("c", 0, [])]) is None
+
+
+def test_a_group_that_left_devices_idle_is_rated_as_a_full_machine():
+    two = dict(CPU, device_count="2")
+    full = _row("a", 2, [{"trials": [0, 1], "device": two, "wall_time_s": 10.0}])
+    half = _row("b", 1, [{"trials": [0], "device": two, "wall_time_s": 10.0}])
+    # Both ran each seed at 100 steps/s per core, so both rate the machine at 200.
+    assert progress.measured_rate([full]).seed_steps_per_s == pytest.approx(200.0)
+    assert progress.measured_rate([half]).seed_steps_per_s == pytest.approx(200.0)
+    assert progress.measured_rate([full, half]).seed_steps_per_s == pytest.approx(200.0)
+    # And a later 1-trial group is planned at one core's 100 steps/s: 10 s, not 20.
+    rate = progress.measured_rate([half])
+    assert plan.group_seconds(1, 1000, rate, 2) == pytest.approx(10.0)
+    # A manifest that does not say how many devices there were: the wall time as it is.
+    unknown = _row("c", 1, [{"trials": [0], "device": CPU, "wall_time_s": 10.0}])
+    assert progress.measured_rate([unknown]).seed_steps_per_s == pytest.approx(100.0)
 
 
 def test_the_summary_line_adds_up_the_rows_it_is_given():
