@@ -14,13 +14,15 @@ from typing import NamedTuple
 
 from ddpg.experiments import ExperimentResult, load_registry, run_or_load
 
-# What the evaluation chapter shows, in its order: every experiment of the thesis's
-# evaluation, the cross-check with stock settings and the thesis's setting taken literally.
+# What the evaluation chapter shows: every experiment of the thesis's evaluation, the
+# thesis's setting taken literally, DQN beside DDPG and the cross-check with stock
+# settings. Listed in the order `plan` produces them: the thesis's figures first, the
+# comparisons that explain them after.
 EVALUATION_EXPERIMENTS = (
     "baseline", "batch_norm_canonical", "batch_norm_ddpg_paper", "no_target_network",
     "no_replay", "sparse_k1_warmup10k", "sparse_k4_warmup10k", "sparse_k4_warmup50k",
-    "sparse_k4_warmup100k", "reward_shift", "noise_sb3_reading", "dqn", "sb3_defaults",
-    "baseline_literal")
+    "sparse_k4_warmup100k", "reward_shift", "noise_sb3_reading", "baseline_literal", "dqn",
+    "sb3_defaults")
 
 PROFILE_ENV = "DDPG_BOOK_PROFILE"
 DEFAULT_PROFILE = "full"

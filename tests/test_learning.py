@@ -143,20 +143,23 @@ def test_dqn_learns_to_balance_the_cart_pole():
     and epsilon's decay to 20k (the thesis gives no DQN schedule; the default, 100k, is
     longer than this test).
 
-    Which seeds find a balancing policy by 40k steps is not a property of the code alone:
-    the float rounding of one CPU model differs from another's, and DQN's greedy policy
-    here jumps between holding and dropping the pole from one evaluation to the next. On
-    one CPU model seeds 0 and 1 both balanced by 40k; on another only seed 1 did (and 2 of
-    seeds 0-3, 3 of them by 60k). So the test asks that a trial balances, not that each
-    one does, and that every trial's best later policy beats its initial one."""
+    Which seeds find a balancing policy is not a property of the code alone: one CPU
+    model's float rounding differs from another's, and DQN's greedy policy here jumps
+    between holding and dropping the pole from one evaluation to the next. On one CPU
+    model seeds 0 and 1 both balanced by 40k steps; on another only seed 1 did. Measured on
+    the latter, seeds 0-9: 6 of 10 balanced by 40k, 8 of 10 by 60k (seeds 3 and 7 did not).
+    So the test runs six seeds (on two cores, as long as five take) for 60k steps and asks
+    that at least two balance: at the measured rate of 0.8, with seeds independent, a CPU
+    model fails that about once in 600, where a DQN that cannot learn the task fails it
+    every time. Every trial's best later policy must still beat its initial one."""
     from tasks.config import TaskConfig
 
     task = TaskConfig(reward="handcrafted", start="balance", episode_length=500)
     config = DQNConfig(warmup_steps=1000, epsilon_decay_steps=20_000)
-    returns = _test_returns(config, task, 40_000, (0, 1), 2500)
+    returns = _test_returns(config, task, 60_000, tuple(range(6)), 2500)
     # Holding the pole for the 5 s scores about 245; dropping it, below -400. Once epsilon
-    # has reached its floor (step 20k on) a trial must find a balancing policy.
+    # has reached its floor (step 20k on) a trial may find a balancing policy.
     assert (returns[:, 0] < -400).all(), returns
     late = returns[:, 20_000 // 2500:]
-    assert (late.max(axis=1) > 200).any(), returns
+    assert (late.max(axis=1) > 200).sum() >= 2, returns
     assert (late.max(axis=1) > returns[:, 0]).all(), returns
