@@ -178,6 +178,7 @@ def analyse_command(args) -> int:
 
 def status_command(args) -> int:
     from ddpg import jobs, progress
+    from ddpg.book_results import FALLBACK_PROFILE
     from ddpg.registry import load_registry
 
     registry = load_registry(args.experiments)
@@ -203,6 +204,11 @@ def status_command(args) -> int:
     for profile in dict.fromkeys(r["profile"] for r in rows):
         print(progress.summary_line([r["tally"] for r in rows if r["profile"] == profile],
                                     profile))
+    # Smoke results are rebuilt wherever the book is built, never committed: not counted.
+    committed = {p: [r["tally"] for r in rows if r["profile"] == p]
+                 for p in dict.fromkeys(r["profile"] for r in rows) if p != FALLBACK_PROFILE}
+    if committed:
+        print(progress.size_line(committed))
     return 0
 
 

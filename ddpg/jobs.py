@@ -158,9 +158,7 @@ def run_status(profile: str, name: str, registry: Registry) -> dict:
         return row
     stored = found.result
     if stored is not None:
-        # What the result takes in the repository: its files as the manifest lists them.
-        row["bytes"] = sum(int(f.get("bytes") or 0)
-                           for f in (stored.manifest.get("files") or {}).values())
+        row["bytes"] = row["tally"].bytes_stored  # its files, as the manifest lists them
         row.update(wall_time_s=stored.wall_time_s,
                    device=describe_device(stored.groups[-1].get("device") or {}),
                    finished=max(g.get("finished") or "" for g in stored.groups))

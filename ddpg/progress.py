@@ -27,6 +27,7 @@ class Progress:
     trials_declared: int
     steps: int            # environment steps per trial
     groups: tuple[dict, ...] = ()  # the stored groups' records (manifest "groups")
+    bytes_stored: int = 0  # what the stored result's files take (manifest "files")
 
     @property
     def remaining_seed_steps(self) -> int:
@@ -62,9 +63,13 @@ def of_inspection(name: str, experiment, found: store.Inspection) -> Progress:
     """The `Progress` that one `store.inspect` of the experiment gives (the status table
     builds its rows from the same inspection, so the store is read once for both)."""
     stored = found.result
-    return Progress(name, experiment.figure, found.state,
-                    0 if stored is None else len(stored.trials), len(experiment.run.seeds),
-                    experiment.run.total_steps, () if stored is None else tuple(stored.groups))
+    if stored is None:
+        return Progress(name, experiment.figure, found.state, 0, len(experiment.run.seeds),
+                        experiment.run.total_steps)
+    files = (stored.manifest.get("files") or {}).values()
+    return Progress(name, experiment.figure, found.state, len(stored.trials),
+                    len(experiment.run.seeds), experiment.run.total_steps,
+                    tuple(stored.groups), sum(int(f.get("bytes") or 0) for f in files))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -139,6 +144,43 @@ def measured_rates(rows: list[Progress], device_kind: str = "cpu") -> list[Rate]
     models = {_model(g) for row in rows for g in row.groups if _kind(g) == device_kind}
     rates = [measured_rate(rows, device_kind, m) for m in sorted(models)]
     return sorted((r for r in rates if r is not None), key=lambda r: -r.seed_steps_per_s)
+
+
+# What results/ may hold in all: the repository carries every committed result, and a
+# fresh clone must stay small enough to fetch and build the book from.
+RESULTS_LIMIT_BYTES = 100_000_000
+
+
+def projected_bytes(rows: list[Progress]) -> int | None:
+    """What the results of `rows` (one profile's) will take once every declared trial is
+    stored: each experiment at its own stored size per trial (the final networks'
+    parameters and the metrics both grow with the trials), one with nothing stored at the
+    mean size per trial of those with some. None when no row has anything stored."""
+    sized = [r for r in rows if r.trials_stored and r.bytes_stored]
+    if not sized:
+        return None
+    mean = sum(r.bytes_stored for r in sized) / sum(r.trials_stored for r in sized)
+    return round(sum(r.bytes_stored / r.trials_stored * r.trials_declared if r in sized
+                     else mean * r.trials_declared for r in rows))
+
+
+def size_line(by_profile: dict[str, list[Progress]]) -> str:
+    """One line: what the current results of these rows take, and what they will take once
+    complete (`projected_bytes`, profile by profile: a pilot trial is far smaller than a
+    full one), against `RESULTS_LIMIT_BYTES`."""
+    rows = [r for profile_rows in by_profile.values() for r in profile_rows]
+    stored = sum(r.bytes_stored for r in rows)
+    line = f"results: {stored / 1e6:.1f} MB stored under the current configs"
+    projected = [projected_bytes(profile_rows) for profile_rows in by_profile.values()]
+    total = stored
+    if any(p is not None for p in projected) and not all(r.complete for r in rows):
+        total = sum(p or 0 for p in projected)  # a profile's projection >= what it stores
+        line += (f", about {total / 1e6:.0f} MB once every declared trial is (each "
+                 "experiment at its stored size per trial, one with none at the mean of its "
+                 "profile's)")
+    limit = f"{RESULTS_LIMIT_BYTES / 1e6:.0f} MB"
+    return line + (f"; the limit is {limit}" if total <= RESULTS_LIMIT_BYTES
+                   else f"; OVER the limit of {limit}")
 
 
 def remaining_seed_steps(rows: list[Progress]) -> int:

@@ -140,12 +140,14 @@ def test_status_book_lists_what_the_book_reads_and_adds_it_up(tmp_path, monkeypa
     assert "pilot_swingup_no_critic_l2" in suites["pilot"] and "bridge_stock" in suites["pilot"]
     assert main(["status", "--book"]) == 0
     lines = capsys.readouterr().out.splitlines()
-    rows = [line.split()[:2] for line in lines[2:-2]]
+    rows = [line.split()[:2] for line in lines[2:-3]]
     assert rows == [[p, n] for p, names in suites.items() for n in names]
     n_full, n_pilot = len(suites["full"]), len(suites["pilot"])
-    assert lines[-2].startswith(f"full: 0 of {n_full} experiments complete, 0 of {10 * n_full} "
+    assert lines[-3].startswith(f"full: 0 of {n_full} experiments complete, 0 of {10 * n_full} "
                                 "trials stored")
-    assert lines[-1].startswith(f"pilot: 0 of {n_pilot} experiments complete")
+    assert lines[-2].startswith(f"pilot: 0 of {n_pilot} experiments complete")
+    # Nothing stored: nothing to project the size from.
+    assert lines[-1] == "results: 0.0 MB stored under the current configs; the limit is 100 MB"
     assert main(["status", "--book", "--profile", "full"]) == 2
     assert "--book chooses the experiments and profiles itself" in capsys.readouterr().err
 
@@ -204,6 +206,30 @@ def test_status_reads_the_store_once_per_row_and_adds_up_the_same_inspection(
     assert "partial 1/2" in lines[2]
     assert lines[-1].startswith("smoke: 0 of 1 experiments complete, 1 of 2 trials stored, "
                                 "600 seed-steps to train")
+
+
+def test_the_results_size_is_projected_per_profile_at_each_experiments_size_per_trial():
+    def row(stored, declared, size):
+        return Progress("x", "x", "partial" if stored else "not run", stored, declared, 1000,
+                        (), size)
+
+    # 1 MB per trial: 10 MB once complete; 0.5 MB per trial, complete: 5 MB; nothing
+    # stored: 10 trials at the profile's mean of 7 MB over 12 trials. The pilot's small
+    # trials do not lower the full profile's mean.
+    full = [row(2, 10, 2_000_000), row(0, 10, 0), row(10, 10, 5_000_000)]
+    pilot = [row(1, 4, 10_000)]
+    assert progress.projected_bytes(full) == 10_000_000 + 5_833_333 + 5_000_000
+    assert progress.projected_bytes(pilot) == 40_000
+    assert progress.projected_bytes([row(0, 10, 0)]) is None
+    assert progress.size_line({"full": full, "pilot": pilot}) == (
+        "results: 7.0 MB stored under the current configs, about 21 MB once every declared "
+        "trial is (each experiment at its stored size per trial, one with none at the mean "
+        "of its profile's); the limit is 100 MB")
+    assert progress.size_line({"full": [row(10, 10, 5_000_000)]}) == (
+        "results: 5.0 MB stored under the current configs; the limit is 100 MB")
+    assert progress.size_line({"full": [row(1, 200, 1_000_000)]}).endswith(
+        "about 200 MB once every declared trial is (each experiment at its stored size per "
+        "trial, one with none at the mean of its profile's); OVER the limit of 100 MB")
 
 
 # --- what to run next -------------------------------------------------------------------
