@@ -156,12 +156,15 @@ def projected_bytes(rows: list[Progress]) -> int | None:
     stored: each experiment at its own stored size per trial (the final networks'
     parameters and the metrics both grow with the trials), one with nothing stored at the
     mean size per trial of those with some. None when no row has anything stored."""
-    sized = [r for r in rows if r.trials_stored and r.bytes_stored]
-    if not sized:
+    def sized(row):
+        return row.trials_stored > 0 and row.bytes_stored > 0
+
+    if not any(sized(r) for r in rows):
         return None
-    mean = sum(r.bytes_stored for r in sized) / sum(r.trials_stored for r in sized)
-    return round(sum(r.bytes_stored / r.trials_stored * r.trials_declared if r in sized
-                     else mean * r.trials_declared for r in rows))
+    mean = (sum(r.bytes_stored for r in rows if sized(r))
+            / sum(r.trials_stored for r in rows if sized(r)))
+    return round(sum((r.bytes_stored / r.trials_stored if sized(r) else mean)
+                     * r.trials_declared for r in rows))
 
 
 def size_line(by_profile: dict[str, list[Progress]]) -> str:
