@@ -151,14 +151,12 @@ def run_status(profile: str, name: str, registry: Registry) -> dict:
     # inspection for the row and for the summary lines under the table).
     row = {"experiment": name, "profile": profile,
            "tally": progress.of_inspection(name, experiment, found),
-           "progress": 0.0, "wall_time_s": None, "device": None, "job": None, "problem": None,
-           "bytes": None}
+           "progress": 0.0, "wall_time_s": None, "device": None, "job": None, "problem": None}
     if found.state == "damaged":
         row.update(state="damaged", problem=found.problem)
         return row
     stored = found.result
     if stored is not None:
-        row["bytes"] = row["tally"].bytes_stored  # its files, as the manifest lists them
         row.update(wall_time_s=stored.wall_time_s,
                    device=describe_device(stored.groups[-1].get("device") or {}),
                    finished=max(g.get("finished") or "" for g in stored.groups))
@@ -288,7 +286,7 @@ def format_table(rows: list[dict]) -> str:
         state, tally = r["state"], r["tally"]
         if tally.trials_stored and state != "done":  # partial, or adding trials now
             state += f" {tally.trials_stored}/{tally.trials_declared}"
-        size = f"{r['bytes'] / 1e6:.2f} MB" if r.get("bytes") else ""
+        size = f"{tally.bytes_stored / 1e6:.2f} MB" if tally.bytes_stored else ""
         lines.append(f"{r['profile']:<7} {r['experiment']:<{width}} {tally.figure:<{figure}} {state:<12} "
                      f"{100 * r['progress']:>7.0f}% {wall:>10} {size:>8}  {r['device'] or ''}")
         if r.get("problem"):

@@ -174,13 +174,18 @@ def size_line(by_profile: dict[str, list[Progress]]) -> str:
     rows = [r for profile_rows in by_profile.values() for r in profile_rows]
     stored = sum(r.bytes_stored for r in rows)
     line = f"results: {stored / 1e6:.1f} MB stored under the current configs"
-    projected = [projected_bytes(profile_rows) for profile_rows in by_profile.values()]
+    projected = {p: projected_bytes(profile_rows) for p, profile_rows in by_profile.items()}
     total = stored
-    if any(p is not None for p in projected) and not all(r.complete for r in rows):
-        total = sum(p or 0 for p in projected)  # a profile's projection >= what it stores
+    if any(b is not None for b in projected.values()) and not all(r.complete for r in rows):
+        total = sum(b or 0 for b in projected.values())  # a projection >= what is stored
         line += (f", about {total / 1e6:.0f} MB once every declared trial is (each "
                  "experiment at its stored size per trial, one with none at the mean of its "
                  "profile's)")
+        # A profile with nothing stored has no size per trial to project from: say so
+        # rather than count it as nothing.
+        unknown = [p for p, b in projected.items() if b is None]
+        if unknown:
+            line += f" and more for {', '.join(unknown)} (nothing stored there yet)"
     limit = f"{RESULTS_LIMIT_BYTES / 1e6:.0f} MB"
     return line + (f"; the limit is {limit}" if total <= RESULTS_LIMIT_BYTES
                    else f"; OVER the limit of {limit}")

@@ -310,9 +310,9 @@ def test_killed_run_is_never_done_and_resumes_bit_identical(tiny, tmp_path, monk
     assert row["state"] == "done"
     # Its size is that of the files it stores, as status prints it.
     folder = store.result_folder("smoke", "tiny")
-    assert row["bytes"] == sum(p.stat().st_size for p in folder.iterdir()
-                               if p.name != "manifest.json")
-    assert f"{row['bytes'] / 1e6:.2f} MB" in jobs.format_table([row])
+    size = row["tally"].bytes_stored
+    assert size == sum(p.stat().st_size for p in folder.iterdir() if p.name != "manifest.json")
+    assert f"{size / 1e6:.2f} MB" in jobs.format_table([row])
 
     monkeypatch.setenv("DDPG_RESULTS", str(tmp_path / "reference"))
     reference = run_or_load("tiny", "smoke", registry=tiny, show_progress=False)

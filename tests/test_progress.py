@@ -225,6 +225,10 @@ def test_the_results_size_is_projected_per_profile_at_each_experiments_size_per_
         "results: 7.0 MB stored under the current configs, about 21 MB once every declared "
         "trial is (each experiment at its stored size per trial, one with none at the mean "
         "of its profile's); the limit is 100 MB")
+    assert progress.size_line({"full": full, "pilot": [row(0, 4, 0)]}) == (
+        "results: 7.0 MB stored under the current configs, about 21 MB once every declared "
+        "trial is (each experiment at its stored size per trial, one with none at the mean "
+        "of its profile's) and more for pilot (nothing stored there yet); the limit is 100 MB")
     assert progress.size_line({"full": [row(10, 10, 5_000_000)]}) == (
         "results: 5.0 MB stored under the current configs; the limit is 100 MB")
     assert progress.size_line({"full": [row(1, 200, 1_000_000)]}).endswith(
