@@ -236,6 +236,30 @@ def test_the_results_size_is_projected_per_profile_at_each_experiments_size_per_
         "trial, one with none at the mean of its profile's); OVER the limit of 100 MB")
 
 
+
+def test_the_profile_left_out_of_the_size_is_the_one_git_never_commits():
+    """`status` leaves the book's fallback profile out of the committed size because
+    .gitignore keeps its results out of the repository; if either moved, the size line
+    would count results that never land, or miss ones that do."""
+    import shutil
+    import subprocess
+    from pathlib import Path
+
+    from ddpg.book_results import DEFAULT_PROFILE, FALLBACK_PROFILE
+
+    root = Path(__file__).resolve().parent.parent
+    if shutil.which("git") is None or not (root / ".git").exists():
+        pytest.skip("needs the project's git work tree")
+
+    def ignored(profile):
+        path = f"results/{profile}/baseline/manifest.json"
+        done = subprocess.run(["git", "check-ignore", "--no-index", "-q", path], cwd=root)
+        assert done.returncode in (0, 1), done  # 128: git could not answer
+        return done.returncode == 0
+
+    assert ignored(FALLBACK_PROFILE)
+    assert not ignored(DEFAULT_PROFILE) and not ignored("pilot")
+
 # --- what to run next -------------------------------------------------------------------
 
 def _cpu(model):
