@@ -27,6 +27,17 @@ TABLE_4_1_ROWS = [
 ]
 
 
+def show_tables_whole() -> None:
+    """Have the chapter's tables shown whole. What a notebook shows of a DataFrame, pandas
+    cuts short by default: a cell's text at 50 characters and a long table's middle rows,
+    each replaced by "...". The book's tables are its evidence (file and line of the
+    author's code, each curve's sentence, every run's status), so nothing is cut."""
+    import pandas as pd
+
+    for option in ("display.max_colwidth", "display.max_rows", "display.max_columns"):
+        pd.set_option(option, None)
+
+
 def table_4_1(config: DDPGConfig | None = None) -> list[tuple[str, object, str]]:
     """Rows (hyperparameter, value, note) of Table 4.1, read from the config."""
     config = config or DDPGConfig()

@@ -19,6 +19,9 @@ NOISE = ("Failed to import", "GLFWError", "DISPLAY environment variable")
 ASSET = re.compile(r"""<(?:script|img|source)\b[^>]*\bsrc=["']([^"']+)["']|"""
                    r"""<link\b[^>]*\brel=["'](?:stylesheet|preload|modulepreload)["'][^>]*"""
                    r"""\bhref=["']([^"']+)["']""", re.I)
+# What pandas puts in a table it cut short: a cell's text ending "..." (shortened at
+# display.max_colwidth) and a cell of "..." alone (the rows or columns it hid).
+CUT_CELL = re.compile(r"<t[dh][^>]*>([^<]*)\.\.\.</t[dh]>")
 SMOKE_PAGES = ("evaluation.html", "summary.html")
 SMOKE_NOTICE = "checks that the pipeline runs end to end"
 
@@ -37,6 +40,10 @@ def problems(html_dir: Path, smoke: bool) -> list[str]:
         for noise in NOISE:
             if noise in text:
                 found.append(f"{page.name}: shows {noise!r}")
+        for kept in CUT_CELL.findall(text):
+            what = f"a cell cut at {kept.strip()!r}" if kept.strip() else "rows or columns hidden"
+            found.append(f"{page.name}: a table cut short by pandas, {what} (the chapter "
+                         "should call ddpg.report.show_tables_whole)")
         # A page with formulas must load MathJax, and the copy served with the book.
         if 'class="math' in text and not re.search(r'<script[^>]*src="_static/mathjax/', text):
             found.append(f"{page.name}: has formulas but does not load the MathJax copy "

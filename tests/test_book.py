@@ -263,3 +263,35 @@ def test_the_action_change_is_the_mean_step_to_step_change_of_the_first_episode(
     trajectories[1, -1, :, 0] = np.linspace(0, 0.99, STEPS)                 # a slow ramp
     np.testing.assert_allclose(book.action_change(shown.result), [2.0, 0.01], atol=1e-6)
     np.testing.assert_allclose(book.action_change(shown.result, 0), [0.0, 0.0])
+
+
+def test_the_book_check_names_a_table_pandas_cut_short_and_the_chapters_fix_passes(tmp_path):
+    """pandas shows a long cell or a long table cut short unless a chapter says otherwise;
+    the book's check must name both, and a table shown after show_tables_whole passes."""
+    import sys
+    from pathlib import Path
+
+    import pandas as pd
+
+    from ddpg import report
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "scripts"))
+    from check_book import problems
+
+    (tmp_path / "_static" / "mathjax").mkdir(parents=True)
+    (tmp_path / "_static" / "mathjax" / "tex-chtml.js").write_text("")
+    sentence = "ddpg.py:54-55: noise_var.assign_sub(ou_theta * noise_var - N(0, sigma))"
+    table = pd.DataFrame({"evidence": [sentence] * 100})
+
+    def check(html):
+        (tmp_path / "page.html").write_text(f"<html><body>{html}</body></html>")
+        return problems(tmp_path, smoke=False)
+
+    with pd.option_context("display.max_colwidth", 50, "display.max_rows", 60,
+                           "display.max_columns", 20):  # pandas' defaults, restored after
+        found = check(table._repr_html_())
+        assert any("a cell cut at 'ddpg.py:54-55: noise_var" in p for p in found), found
+        assert any("rows or columns hidden" in p for p in found), found
+        report.show_tables_whole()
+        whole = table._repr_html_()
+        assert whole.count(sentence) == 100 and check(whole) == []
