@@ -1,5 +1,7 @@
-"""Tables for the book, computed from the code (never typed)."""
+"""Tables and sentences for the book, computed from the code (never typed)."""
 from __future__ import annotations
+
+import re
 
 import jax
 import jax.numpy as jnp
@@ -36,6 +38,21 @@ def show_tables_whole() -> None:
 
     for option in ("display.max_colwidth", "display.max_rows", "display.max_columns"):
         pd.set_option(option, None)
+
+
+# What Markdown (with MyST's dollar maths) would read as markup in a sentence.
+_MARKUP = re.compile(r"([\\`*_\[\]<>|~$&])")
+
+
+def prose(sentence: str):
+    """A computed sentence, to glue and paste with {glue:md} as plain running text.
+
+    myst-nb sets a pasted {glue:text} value in bold, which suits a number and makes a
+    computed paragraph a block of bold; pasted as Markdown, with every character Markdown
+    would read as markup escaped, it reads as the text around it."""
+    from IPython.display import Markdown
+
+    return Markdown(_MARKUP.sub(r"\\\1", sentence))
 
 
 def table_4_1(config: DDPGConfig | None = None) -> list[tuple[str, object, str]]:

@@ -127,8 +127,16 @@ def shoot(tools: DevTools, page: Path, png: Path, width: int) -> dict:
     # growing (or the page has no formulas to typeset).
     report, last = {}, -1
     for _ in range(40):
-        answer = tools.call("Runtime.evaluate", session=True, expression=REPORT_JS,
-                            returnByValue=True)
+        try:
+            answer = tools.call("Runtime.evaluate", session=True, expression=REPORT_JS,
+                                returnByValue=True)
+        except RuntimeError as error:
+            # A page that redirects (index.html to the first chapter) replaces its
+            # context under the question: ask again once the new page stands.
+            if "navigated or closed" not in str(error):
+                raise
+            time.sleep(0.5)
+            continue
         if "value" not in answer["result"]:  # the page's script context is not ready yet
             time.sleep(0.5)
             continue

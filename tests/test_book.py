@@ -295,3 +295,20 @@ def test_the_book_check_names_a_table_pandas_cut_short_and_the_chapters_fix_pass
         report.show_tables_whole()
         whole = table._repr_html_()
         assert whole.count(sentence) == 100 and check(whole) == []
+
+
+def test_a_computed_sentence_pasted_as_markdown_reads_as_its_own_text():
+    """report.prose escapes what Markdown would read as markup, so a finding that names
+    pilot_thesis_reward_0.05s_no_critic_l2 or a <b> or $x$ shows those characters."""
+    import html
+    import re
+
+    from markdown_it import MarkdownIt
+
+    from ddpg import report
+
+    sentence = ("With pilot_thesis_reward_0.05s_no_critic_l2, -67 over 3 x 5,000 *episodes* "
+                "[a](b) <b>x</b> $x$ `c` _d_ a & b; c | d ~~e~~ f\\g # h")
+    rendered = MarkdownIt("commonmark").renderInline(report.prose(sentence).data)
+    assert "<" not in re.sub(r"&lt;", "", rendered)  # no element: every tag was escaped
+    assert html.unescape(rendered) == sentence
