@@ -1,5 +1,6 @@
 """Checks a built book reads offline and cleanly: every script, style and font it loads is
-served with it (no CDN), and no page shows import noise. Exits 1 naming each problem.
+served with it (no CDN), no page shows import noise, and no table is shown cut short.
+Exits 1 naming each problem.
 
     python scripts/check_book.py [HTML_DIR]    (default: _build/smoke/_build/html)
 
