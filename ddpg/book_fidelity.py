@@ -485,8 +485,7 @@ def pilot_table(rows: list[PilotRow]):
                  "reward": f"{task.reward} {dict(task.reward_params) or ''}".strip(),
                  "control step (s)": f"{task.control_timestep:g}",
                  "episode (steps)": task.episode_length,
-                 "Table 4.1 but": _differs_from_table_4_1(row.experiment) if row.deviation else "",
-                 "command": row.experiment.command}
+                 "Table 4.1 but": _differs_from_table_4_1(row.experiment) if row.deviation else ""}
         if row.result is None:
             entry.update({"trials": f"damaged ({row.problem})" if row.problem else "not run yet",
                           "median final return": "", "swing up / hold at the end": "",
@@ -508,8 +507,7 @@ def pilot_table(rows: list[PilotRow]):
         table.append(entry)
     columns = ["experiment", "reward", "control step (s)", "episode (steps)", "Table 4.1 but",
                "trials", "median final return", "swing up / hold at the end",
-               "held in the later half", "the curve",
-               "command"]
+               "held in the later half", "the curve"]
     return pd.DataFrame(table)[columns].set_index("experiment")
 
 
