@@ -301,7 +301,6 @@ def test_a_computed_sentence_pasted_as_markdown_reads_as_its_own_text():
     """report.prose escapes what Markdown would read as markup, so a finding that names
     pilot_thesis_reward_0.05s_no_critic_l2 or a <b> or $x$ shows those characters."""
     import html
-    import re
 
     from markdown_it import MarkdownIt
 
@@ -310,5 +309,5 @@ def test_a_computed_sentence_pasted_as_markdown_reads_as_its_own_text():
     sentence = ("With pilot_thesis_reward_0.05s_no_critic_l2, -67 over 3 x 5,000 *episodes* "
                 "[a](b) <b>x</b> $x$ `c` _d_ a & b; c | d ~~e~~ f\\g # h")
     rendered = MarkdownIt("commonmark").renderInline(report.prose(sentence).data)
-    assert "<" not in re.sub(r"&lt;", "", rendered)  # no element: every tag was escaped
+    assert "<" not in rendered  # no element: every tag was escaped
     assert html.unescape(rendered) == sentence

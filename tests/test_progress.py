@@ -236,7 +236,6 @@ def test_the_results_size_is_projected_per_profile_at_each_experiments_size_per_
         "trial, one with none at the mean of its profile's); OVER the limit of 100 MB")
 
 
-
 def test_the_profile_left_out_of_the_size_is_the_one_git_never_commits():
     """`status` leaves the book's fallback profile out of the committed size because
     .gitignore keeps its results out of the repository; if either moved, the size line
@@ -259,6 +258,7 @@ def test_the_profile_left_out_of_the_size_is_the_one_git_never_commits():
 
     assert ignored(FALLBACK_PROFILE)
     assert not ignored(DEFAULT_PROFILE) and not ignored("pilot")
+
 
 # --- what to run next -------------------------------------------------------------------
 
