@@ -229,8 +229,10 @@ def reproduction_rows(shown: dict[str, Shown]) -> list[dict]:
             counts = ", ".join(f"{len(shown[n].result.trials)} of "
                                f"{shown[n].result.trials_declared} trials" for n in partial)
             verdict += f" (provisional: {counts})"
+        # No profile column: a "not tested" verdict names its profiles, and only the full
+        # profile gives any other verdict.
         rows.append({"claim of the thesis": claim.text, "rule": claim.rule, "measured": measured,
-                     "profile": ", ".join(profiles), "verdict": verdict,
+                     "verdict": verdict,
                      "rule holds in the later half": f"at {late} of {evaluations} evaluations"})
     return rows
 
