@@ -73,17 +73,26 @@ class Shown(NamedTuple):
     @property
     def note(self) -> str:
         """A sentence for the caption: where these numbers come from."""
+        head, detail = self.note_parts
+        return head + detail
+
+    @property
+    def note_parts(self) -> tuple[str, str]:
+        """The caption's note in two parts: its head (the profile and how many trials of
+        how many steps), which should stand out, and the rest of the sentence, with what
+        explains it (a partial result, or the profile standing in for the one wanted and
+        why), which is running text."""
         result = self.result
         e = result.experiment
         stored, declared, steps = len(result.trials), result.trials_declared, e.run.total_steps
         if stored == declared:
-            text = f"Profile '{self.profile}': {stored} trials of {steps:,} steps"
+            head, detail = f"Profile '{self.profile}': {stored} trials of {steps:,} steps", ""
         else:
-            text = (f"Profile '{self.profile}': {stored} of {declared} trials of {steps:,} steps "
-                    f"(partial: the verdict is provisional; {e.command} adds the rest)")
+            head = f"Profile '{self.profile}': {stored} of {declared} trials of {steps:,} steps"
+            detail = f" (partial: the verdict is provisional; {e.command} adds the rest)"
         if self.fell_back:
-            text += f" ({result.fallback_reason})"
-        return text + "."
+            detail += f" ({result.fallback_reason})"
+        return head, detail + "."
 
 
 def results(name: str, profile: str | None = None) -> Shown:

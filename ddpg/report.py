@@ -52,7 +52,19 @@ def prose(sentence: str):
     would read as markup escaped, it reads as the text around it."""
     from IPython.display import Markdown
 
-    return Markdown(_MARKUP.sub(r"\\\1", sentence))
+    return Markdown(_escape(sentence))
+
+
+def prose_with_head(head: str, rest: str):
+    """Like `prose`, with `head` in bold: a caption's note whose first words (the profile
+    and trial count) should stand out, and whose explanation should not."""
+    from IPython.display import Markdown
+
+    return Markdown(f"**{_escape(head)}**{_escape(rest)}" if head else _escape(rest))
+
+
+def _escape(text: str) -> str:
+    return _MARKUP.sub(r"\\\1", text)
 
 
 def table_4_1(config: DDPGConfig | None = None) -> list[tuple[str, object, str]]:

@@ -185,6 +185,26 @@ def test_a_verdict_on_partial_results_is_provisional_and_says_how_many_trials():
                    and r["claim of the thesis"].startswith(("Raising", "A longer")))
 
 
+def test_a_caption_note_pasted_as_markdown_bolds_only_its_head():
+    """The note's head (profile and trial count) stands out; its explanation, which names
+    a command with underscores and dashes, reads as typed and is not bold."""
+    import html
+
+    from markdown_it import MarkdownIt
+
+    from ddpg import report
+
+    part = _shown("no_replay", "full", 0, 75.0, trials=5)
+    part.result.manifest["trials"] = [0, 1, 2, 3, 4]
+    head, rest = part.note_parts
+    assert head + rest == part.note and head.endswith("5 of 10 trials of 1,000,000 steps")
+    assert "run no_replay --profile full" in rest and "provisional" in rest
+    rendered = MarkdownIt("commonmark").renderInline(report.prose_with_head(head, rest).data)
+    bold = f"<strong>{html.escape(head, quote=False)}</strong>"
+    assert rendered.startswith(bold) and rendered.count("<") == 2  # one element: the head
+    assert html.unescape(rendered.removeprefix(bold)) == rest
+
+
 def test_the_verdict_tally_counts_a_provisional_verdict_with_its_side_and_apart():
     rows = [{"verdict": v} for v in ("reproduced", "reproduced (provisional: 8 of 10 trials)",
                                      "not reproduced", "not tested (smoke profile; the rule holds)",
