@@ -10,15 +10,16 @@ from ddpg.book_results import (DEFAULT_PROFILE, EVALUATION_EXPERIMENTS, FALLBACK
 from ddpg.claims import (CLAIMS, Claim, claim_experiments, differing_verdicts, later_half_holds,
                          outcome_sentence, reproduction_rows, verdict_tally)
 from ddpg.listings import algorithm_html, source_of
-from ddpg.measures import (UPRIGHT, action_change, balances, final_outcomes, late_balance_share,
-                           late_balanced_counts, swings_up, trial_returns)
+from ddpg.measures import (FULL_FORCE, PINNED, UPRIGHT, action_change, balances, final_outcomes,
+                           full_force_share, late_balance_share, late_balanced_counts, pinned,
+                           swings_up, trial_returns)
 from ddpg.plots import final_episodes_figure, plot_returns, returns_figure, trajectories_figure
 
 __all__ = [
     "CLAIMS", "Claim", "DEFAULT_PROFILE", "EVALUATION_EXPERIMENTS", "FALLBACK_PROFILE",
-    "PROFILE_ENV", "Shown", "UPRIGHT", "action_change", "algorithm_html", "balances",
-    "book_profile", "claim_experiments", "differing_verdicts", "final_episodes_figure",
-    "final_outcomes", "late_balance_share", "late_balanced_counts", "later_half_holds",
-    "outcome_sentence", "plot_returns",
+    "FULL_FORCE", "PINNED", "PROFILE_ENV", "Shown", "UPRIGHT", "action_change",
+    "algorithm_html", "balances", "book_profile", "claim_experiments", "differing_verdicts",
+    "final_episodes_figure", "final_outcomes", "full_force_share", "late_balance_share",
+    "late_balanced_counts", "later_half_holds", "outcome_sentence", "pinned", "plot_returns",
     "profile_notice", "reproduction_rows", "results", "returns_figure", "source_of",
     "swings_up", "trajectories_figure", "trial_returns", "verdict_tally"]

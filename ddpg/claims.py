@@ -132,7 +132,9 @@ CLAIMS = (
           if_not=("Batch normalization here uses the minibatch's statistics in updates and the "
                   "running averages when acting; the thesis does not say which it acted with, and "
                   "its agents' failure to balance may have come from that, or from its reward. On "
-                  "this setting either placement may learn, or fail before it swings up.")),
+                  "this setting either placement may learn, or fail before it swings up: the "
+                  "evaluation chapter counts the trials whose actor saturated, pushing the cart "
+                  "at full force against one rail through their test episode.")),
     Claim("Without target networks the agent does worse", ("no_target_network", "baseline"),
           _WORSE, _worse("no_target_network"),
           if_not=("Table 4.1's tau of 1e-3 makes value spread slowly (the bridge's tau_1e-3 "

@@ -285,6 +285,21 @@ def test_the_action_change_is_the_mean_step_to_step_change_of_the_first_episode(
     np.testing.assert_allclose(book.action_change(shown.result, 0), [0.0, 0.0])
 
 
+def test_a_pinned_episode_is_at_full_force_one_way_for_at_least_the_pinned_share_of_it():
+    shown = _shown("baseline", "full", 0, 0.0, trials=4)
+    trajectories = shown.result.test_trajectories
+    cut = int(np.ceil(book.PINNED * STEPS))                 # the fewest full-force steps that pin
+    step = np.arange(STEPS)
+    trajectories[0, -1, :, 0] = -1.0                        # against one rail throughout
+    trajectories[1, -1, :, 0] = np.where(step < cut, 1.0, 0.0)
+    trajectories[2, -1, :, 0] = np.where(step < cut - 1, 1.0, book.FULL_FORCE - 1e-3)
+    trajectories[3, -1, :, 0] = np.where(step % 2, 1.0, -1.0)  # full force, rail to rail
+    np.testing.assert_allclose(book.full_force_share(shown.result),
+                               [1.0, cut / STEPS, (cut - 1) / STEPS, 0.5])
+    assert book.pinned(shown.result).tolist() == [True, True, False, False]
+    assert not book.pinned(shown.result, 0).any()  # the stored first evaluation is untouched
+
+
 def test_the_book_check_names_a_table_pandas_cut_short_and_the_chapters_fix_passes(tmp_path):
     """pandas shows a long cell or a long table cut short unless a chapter says otherwise;
     the book's check must name both, and a table shown after show_tables_whole passes."""
