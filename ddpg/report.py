@@ -63,6 +63,18 @@ def prose_with_head(head: str, rest: str):
     return Markdown(f"**{_escape(head)}**{_escape(rest)}" if head else _escape(rest))
 
 
+def labelled_notes(notes: list[tuple[str, str, str]]):
+    """The caption notes of a figure with several experiments, as Markdown: each as
+    "label: **head**rest", so that every panel's profile and trial count is in its caption
+    (a partial result beside a complete one is then plain to see)."""
+    from IPython.display import Markdown
+
+    if not notes:
+        raise ValueError("notes: expected at least one (label, head, rest), got none")
+    return Markdown(" ".join(f"{_escape(label)}: **{_escape(head)}**{_escape(rest)}"
+                             for label, head, rest in notes))
+
+
 def _escape(text: str) -> str:
     return _MARKUP.sub(r"\\\1", text)
 

@@ -205,6 +205,24 @@ def test_a_caption_note_pasted_as_markdown_bolds_only_its_head():
     assert html.unescape(rendered.removeprefix(bold)) == rest
 
 
+def test_a_figure_of_several_experiments_names_each_with_its_own_note():
+    from markdown_it import MarkdownIt
+
+    from ddpg import report
+
+    whole = _shown("batch_norm_canonical", "full", 0, 75.0)
+    part = _shown("batch_norm_ddpg_paper", "full", 0, 75.0, trials=8)
+    part.result.manifest["trials"] = list(range(8))
+    md = report.labelled_notes([(s.result.experiment.name, *s.note_parts) for s in (whole, part)])
+    rendered = MarkdownIt("commonmark").renderInline(md.data)
+    assert rendered == ("batch_norm_canonical: <strong>Profile 'full': 10 trials of 1,000,000 "
+                        "steps</strong>. batch_norm_ddpg_paper: <strong>Profile 'full': 8 of 10 "
+                        "trials of 1,000,000 steps</strong> (partial: the verdict is provisional; "
+                        "python -m ddpg run batch_norm_ddpg_paper --profile full adds the rest).")
+    with pytest.raises(ValueError, match="notes"):
+        report.labelled_notes([])
+
+
 def test_the_verdict_tally_counts_a_provisional_verdict_with_its_side_and_apart():
     rows = [{"verdict": v} for v in ("reproduced", "reproduced (provisional: 8 of 10 trials)",
                                      "not reproduced", "not tested (smoke profile; the rule holds)",
