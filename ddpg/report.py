@@ -60,7 +60,7 @@ def prose_with_head(head: str, rest: str):
     and trial count) should stand out, and whose explanation should not."""
     from IPython.display import Markdown
 
-    return Markdown(f"**{_escape(head)}**{_escape(rest)}" if head else _escape(rest))
+    return Markdown(f"**{_escape(head)}**{_escape(rest)}")
 
 
 def labelled_notes(notes: list[tuple[str, str, str]]):
