@@ -71,7 +71,7 @@ def labelled_notes(notes: list[tuple[str, str, str]]):
 
     if not notes:
         raise ValueError("notes: expected at least one (label, head, rest), got none")
-    return Markdown(" ".join(f"{_escape(label)}: **{_escape(head)}**{_escape(rest)}"
+    return Markdown(" ".join(f"{_escape(label)}: {prose_with_head(head, rest).data}"
                              for label, head, rest in notes))
 
 
