@@ -116,3 +116,24 @@ def pinned(result: ExperimentResult, evaluation: int = -1) -> np.ndarray:
     """Per trial, whether its test episode pushes at full force one way for at least
     PINNED of its steps."""
     return full_force_share(result, evaluation) >= PINNED
+
+
+def pinned_over_training(result: ExperimentResult) -> np.ndarray:
+    """(trials, kept evaluations): whether each trial's stored test episode at each kept
+    evaluation (`trajectory_steps`) is pinned."""
+    return np.stack([pinned(result, k) for k in range(len(result.trajectory_steps))], axis=1)
+
+
+def pinned_counts(result: ExperimentResult) -> list[tuple[int, int]]:
+    """(step, trials pinned) at each kept evaluation."""
+    counts = pinned_over_training(result).sum(axis=0)
+    return [(int(step), int(n)) for step, n in zip(result.trajectory_steps, counts)]
+
+
+def stays_pinned(result: ExperimentResult) -> tuple[int, int]:
+    """(stayed, pinned): of the test episodes pinned at a kept evaluation that has a next
+    one, how many were pinned again at the next. Near all of them is an actor that, once
+    at one bound of its tanh, does not come back."""
+    over = pinned_over_training(result)
+    before, after = over[:, :-1], over[:, 1:]
+    return int((before & after).sum()), int(before.sum())

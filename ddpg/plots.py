@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ddpg.book_results import Shown
-from ddpg.measures import trial_returns
+from ddpg.measures import pinned_counts, trial_returns
 from ddpg.result import TRAJECTORY_FIELDS
 
 # Colours of the thesis's Figure 5.1, per trajectory field: action blue, cart position
@@ -33,6 +33,27 @@ def plot_returns(ax, shown: Shown, colour: str = "tab:blue", label: str | None =
     ax.set_xlabel("environment steps")
     ax.set_ylabel("test return")
     ax.set_xlim(0, steps[-1])
+
+
+def pinned_figure(named: list[tuple[str, Shown]]):
+    """The share of trials whose test episode is pinned (`measures.pinned`) at each kept
+    evaluation, one line per (label, result): when each setting's actors saturate, and
+    whether they come back. A share, not a count, so that a partial result reads alike."""
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import PercentFormatter
+
+    fig, ax = plt.subplots(figsize=(6.4, 3.4))
+    for label, shown in named:
+        steps, counts = np.array(pinned_counts(shown.result)).T
+        ax.plot(steps, counts / len(shown.result.trials), marker="o", ms=3,
+                label=f"{label} ({len(shown.result.trials)} trials)")
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("trials pinned at full force")
+    ax.yaxis.set_major_formatter(PercentFormatter(1.0))
+    ax.set_ylim(-0.03, 1.03)
+    ax.legend(fontsize=7, loc="upper left")
+    fig.tight_layout()
+    return fig
 
 
 def returns_figure(shown: Shown, title: str):

@@ -318,6 +318,37 @@ def test_a_pinned_episode_is_at_full_force_one_way_for_at_least_the_pinned_share
     assert not book.pinned(shown.result, 0).any()  # the stored first evaluation is untouched
 
 
+def test_pinned_over_training_counts_each_kept_evaluation_and_whether_it_stays_pinned():
+    shown = _shown("baseline", "full", 0, 0.0, trials=3)    # kept at steps 0, 10 and 20
+    actions = shown.result.test_trajectories[..., 0]
+    actions[0] = [[0.0] * STEPS, [1.0] * STEPS, [1.0] * STEPS]    # pinned, then stays
+    actions[1] = [[-1.0] * STEPS, [0.0] * STEPS, [-1.0] * STEPS]  # pinned, comes back, again
+    actions[2] = [[0.0] * STEPS] * 3                              # never
+    assert book.pinned_over_training(shown.result).tolist() == [
+        [False, True, True], [True, False, True], [False, False, False]]
+    assert book.pinned_counts(shown.result) == [(0, 1), (10, 1), (20, 2)]
+    # Episodes pinned with a next evaluation: trial 0 at 10 (stays), trial 1 at 0 (does not);
+    # the last evaluation has no next, so trial 1's pin there is not counted.
+    assert book.stays_pinned(shown.result) == (1, 2)
+
+
+def test_the_pinned_figure_draws_each_result_as_a_share_of_its_own_trials():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ten, two = _shown("baseline", "full", 0, 0.0), _shown("no_replay", "full", 0, 0.0, trials=2)
+    ten.result.test_trajectories[:5, -1, :, 0] = 1.0   # 5 of 10 pinned at the last evaluation
+    two.result.test_trajectories[:1, 1:, :, 0] = -1.0  # 1 of 2 from the second on
+    fig = book.pinned_figure([("ten", ten), ("two", two)])
+    lines = fig.axes[0].get_lines()
+    assert [line.get_label() for line in lines] == ["ten (10 trials)", "two (2 trials)"]
+    np.testing.assert_allclose(lines[0].get_ydata(), [0, 0, 0.5])
+    np.testing.assert_allclose(lines[1].get_ydata(), [0, 0.5, 0.5])
+    np.testing.assert_allclose(lines[1].get_xdata(), [0, 10, 20])
+    plt.close(fig)
+
+
 def test_the_book_check_names_a_table_pandas_cut_short_and_the_chapters_fix_passes(tmp_path):
     """pandas shows a long cell or a long table cut short unless a chapter says otherwise;
     the book's check must name both, and a table shown after show_tables_whole passes."""
