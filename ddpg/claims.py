@@ -134,7 +134,8 @@ CLAIMS = (
                   "its agents' failure to balance may have come from that, or from its reward. On "
                   "this setting either placement may learn, or fail before it swings up: the "
                   "evaluation chapter counts the trials whose actor saturated, pushing the cart "
-                  "at full force against one rail through their test episode.")),
+                  "at full force against one rail through their test episode, and follows them "
+                  "through training: how often a saturated actor stayed saturated.")),
     Claim("Without target networks the agent does worse", ("no_target_network", "baseline"),
           _WORSE, _worse("no_target_network"),
           if_not=("Table 4.1's tau of 1e-3 makes value spread slowly (the bridge's tau_1e-3 "
