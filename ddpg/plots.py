@@ -43,10 +43,13 @@ def pinned_figure(named: list[tuple[str, Shown]]):
     from matplotlib.ticker import PercentFormatter
 
     fig, ax = plt.subplots(figsize=(6.4, 3.4))
-    for label, shown in named:
+    for k, (label, shown) in enumerate(named):
         steps, counts = np.array(pinned_counts(shown.result)).T
-        ax.plot(steps, counts / len(shown.result.trials), marker="o", ms=3,
-                label=f"{label} ({len(shown.result.trials)} trials)")
+        # Each line is drawn thinner than the one before, so that lines which coincide (two
+        # settings that never saturate) both stay visible.
+        widen = len(named) - 1 - k
+        ax.plot(steps, counts / len(shown.result.trials), marker="o", lw=1.2 + 0.7 * widen,
+                ms=2.5 + widen, label=f"{label} ({len(shown.result.trials)} trials)")
     ax.set_xlabel("environment steps")
     ax.set_ylabel("trials pinned at full force")
     ax.yaxis.set_major_formatter(PercentFormatter(1.0))
