@@ -12,8 +12,7 @@ from ddpg.claims import (CLAIMS, Claim, claim_experiments, differing_verdicts, l
 from ddpg.listings import algorithm_html, source_of
 from ddpg.measures import (FULL_FORCE, PINNED, UPRIGHT, action_change, balances, final_outcomes,
                            full_force_share, late_balance_share, late_balanced_counts, pinned,
-                           pinned_counts, pinned_over_training, stays_pinned, swings_up,
-                           trial_returns)
+                           pinned_over_training, stays_pinned, swings_up, trial_returns)
 from ddpg.plots import (final_episodes_figure, pinned_figure, plot_returns, returns_figure,
                         trajectories_figure)
 
@@ -22,7 +21,7 @@ __all__ = [
     "FULL_FORCE", "PINNED", "PROFILE_ENV", "Shown", "UPRIGHT", "action_change",
     "algorithm_html", "balances", "book_profile", "claim_experiments", "differing_verdicts",
     "final_episodes_figure", "final_outcomes", "full_force_share", "late_balance_share",
-    "late_balanced_counts", "later_half_holds", "outcome_sentence", "pinned", "pinned_counts",
+    "late_balanced_counts", "later_half_holds", "outcome_sentence", "pinned",
     "pinned_figure", "pinned_over_training", "plot_returns", "profile_notice",
     "reproduction_rows", "results", "returns_figure", "source_of", "stays_pinned", "swings_up",
     "trajectories_figure", "trial_returns", "verdict_tally"]

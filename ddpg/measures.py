@@ -124,12 +124,6 @@ def pinned_over_training(result: ExperimentResult) -> np.ndarray:
     return np.stack([pinned(result, k) for k in range(len(result.trajectory_steps))], axis=1)
 
 
-def pinned_counts(result: ExperimentResult) -> list[tuple[int, int]]:
-    """(step, trials pinned) at each kept evaluation."""
-    counts = pinned_over_training(result).sum(axis=0)
-    return [(int(step), int(n)) for step, n in zip(result.trajectory_steps, counts)]
-
-
 def stays_pinned(result: ExperimentResult) -> tuple[int, int]:
     """(stayed, pinned): of the test episodes pinned at a kept evaluation that has a next
     one, how many were pinned again at the next. Near all of them is an actor that, once

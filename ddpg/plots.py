@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ddpg.book_results import Shown
-from ddpg.measures import pinned_counts, trial_returns
+from ddpg.measures import pinned_over_training, trial_returns
 from ddpg.result import TRAJECTORY_FIELDS
 
 # Colours of the thesis's Figure 5.1, per trajectory field: action blue, cart position
@@ -44,12 +44,13 @@ def pinned_figure(named: list[tuple[str, Shown]]):
 
     fig, ax = plt.subplots(figsize=(6.4, 3.4))
     for k, (label, shown) in enumerate(named):
-        steps, counts = np.array(pinned_counts(shown.result)).T
+        result = shown.result
+        share = pinned_over_training(result).mean(axis=0)
         # Each line is drawn thinner than the one before, so that lines which coincide (two
         # settings that never saturate) both stay visible.
         widen = len(named) - 1 - k
-        ax.plot(steps, counts / len(shown.result.trials), marker="o", lw=1.2 + 0.7 * widen,
-                ms=2.5 + widen, label=f"{label} ({len(shown.result.trials)} trials)")
+        ax.plot(result.trajectory_steps, share, marker="o", lw=1.2 + 0.7 * widen,
+                ms=2.5 + widen, label=f"{label} ({len(result.trials)} trials)")
     ax.set_xlabel("environment steps")
     ax.set_ylabel("trials pinned at full force")
     ax.yaxis.set_major_formatter(PercentFormatter(1.0))

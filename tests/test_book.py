@@ -326,7 +326,6 @@ def test_pinned_over_training_counts_each_kept_evaluation_and_whether_it_stays_p
     actions[2] = [[0.0] * STEPS] * 3                              # never
     assert book.pinned_over_training(shown.result).tolist() == [
         [False, True, True], [True, False, True], [False, False, False]]
-    assert book.pinned_counts(shown.result) == [(0, 1), (10, 1), (20, 2)]
     # Episodes pinned with a next evaluation: trial 0 at 10 (stays), trial 1 at 0 (does not);
     # the last evaluation has no next, so trial 1's pin there is not counted.
     assert book.stays_pinned(shown.result) == (1, 2)
