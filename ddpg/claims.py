@@ -9,7 +9,8 @@ from typing import Callable
 import numpy as np
 
 from ddpg.book_results import DEFAULT_PROFILE, Shown
-from ddpg.measures import as_of, final_outcomes, late_balance_share, late_evaluations, trial_returns
+from ddpg.measures import (as_of, final_outcomes, late_balance_share, late_evaluations, pinned,
+                           pinned_over_training, stays_pinned, trial_returns)
 from ddpg.significance import rank_sum_p
 
 # The thresholds of the rules.
@@ -291,3 +292,28 @@ def outcome_sentence(shown: Shown) -> str:
             f"{_n(float(np.median(outcomes['return'])))}); over the later half of training "
             f"they held it in a median {np.median(late):.0%} of their stored test episodes "
             f"({late.min():.0%} to {late.max():.0%}). {shown.note}")
+
+
+def stays_pinned_phrase(stayed: int, was: int) -> str:
+    """`measures.stays_pinned`'s (stayed, pinned) counts, one result's or summed over
+    several, as a clause: how many pinned test episodes that had a later evaluation were
+    followed by a pinned one."""
+    stayed, was = int(stayed), int(was)
+    if not was:
+        return "no test episode with a later evaluation was pinned"
+    return (f"{stayed} of the {was} pinned test episodes that had a later evaluation "
+            f"({stayed / was:.0%}) were followed by a pinned one")
+
+
+def pinned_sentence(result) -> str:
+    """How a result's trials were pinned at full force one way, as a clause: at the last
+    evaluation, at any stored one, and whether a pinned episode was followed by another."""
+    ever = pinned_over_training(result).any(axis=1)
+    n = len(ever)
+    if not ever.any():
+        return (f"none of the {n} trials was pinned at full force one way at any stored "
+                "evaluation")
+    k = int(ever.sum())
+    return (f"{int(pinned(result).sum())} of {n} trials ended with the actor pinned at full "
+            f"force one way and {k} {'was' if k == 1 else 'were'} pinned at some stored "
+            f"evaluation; " + stays_pinned_phrase(*stays_pinned(result)))

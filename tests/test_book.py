@@ -331,6 +331,30 @@ def test_pinned_over_training_counts_each_kept_evaluation_and_whether_it_stays_p
     assert book.stays_pinned(shown.result) == (1, 2)
 
 
+def test_the_pinned_sentence_names_the_end_the_whole_of_training_and_what_followed_a_pin():
+    shown = _shown("baseline", "full", 0, 0.0, trials=3)    # kept at steps 0, 10 and 20
+    actions = shown.result.test_trajectories[..., 0]
+    actions[:] = 0.0
+    assert book.pinned_sentence(shown.result) == (
+        "none of the 3 trials was pinned at full force one way at any stored evaluation")
+    actions[0, -1] = 1.0                                    # pinned only at the last evaluation
+    assert book.pinned_sentence(shown.result) == (
+        "1 of 3 trials ended with the actor pinned at full force one way and 1 was pinned at "
+        "some stored evaluation; no test episode with a later evaluation was pinned")
+    actions[1, :2] = -1.0                                   # pinned at 0 and 10, free at 20
+    assert book.pinned_sentence(shown.result) == (
+        "1 of 3 trials ended with the actor pinned at full force one way and 2 were pinned at "
+        "some stored evaluation; 1 of the 2 pinned test episodes that had a later evaluation "
+        "(50%) were followed by a pinned one")
+
+
+def test_the_stays_pinned_phrase_takes_counts_summed_over_results():
+    assert book.stays_pinned_phrase(*np.sum([(2, 3), (1, 1)], axis=0)) == (
+        "3 of the 4 pinned test episodes that had a later evaluation (75%) were followed by "
+        "a pinned one")
+    assert book.stays_pinned_phrase(0, 0) == "no test episode with a later evaluation was pinned"
+
+
 def test_the_pinned_figure_draws_each_result_as_a_share_of_its_own_trials():
     import matplotlib
     matplotlib.use("Agg")
