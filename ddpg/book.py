@@ -1,7 +1,8 @@
 """What the book's chapters share, in one import: which results they show
 (`ddpg.book_results`), the outcome measures (`ddpg.measures`), the plots (`ddpg.plots`),
-the algorithm listings (`ddpg.listings`) and the thesis's claims with their rules
-(`ddpg.claims`). Each lives in its own module; chapters write ``from ddpg import book``.
+the algorithm listings (`ddpg.listings`), how numbers are written (`ddpg.formatting`) and
+the thesis's claims with their rules (`ddpg.claims`). Each lives in its own module;
+chapters write ``from ddpg import book``.
 """
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from ddpg.book_results import (DEFAULT_PROFILE, EVALUATION_EXPERIMENTS, FALLBACK
 from ddpg.claims import (CLAIMS, Claim, claim_experiments, differing_verdicts, later_half_holds,
                          outcome_sentence, pinned_sentence, reproduction_rows,
                          stays_pinned_phrase, verdict_tally)
+from ddpg.formatting import whole
 from ddpg.listings import algorithm_html, source_of
 from ddpg.measures import (FULL_FORCE, PINNED, UPRIGHT, action_change, balances, final_outcomes,
                            full_force_share, late_balance_share, late_balanced_counts, pinned,
@@ -26,4 +28,4 @@ __all__ = [
     "pinned_figure", "pinned_over_training", "pinned_sentence", "plot_returns",
     "profile_notice", "reproduction_rows", "results", "returns_figure", "source_of",
     "stays_pinned", "stays_pinned_phrase", "swings_up", "trajectories_figure",
-    "trial_returns", "verdict_tally"]
+    "trial_returns", "verdict_tally", "whole"]

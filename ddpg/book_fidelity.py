@@ -14,6 +14,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ddpg.config import DDPGConfig
+from ddpg.formatting import whole
 from ddpg.measures import final_outcomes, late_balance_share, trial_returns
 from ddpg.experiments import (DamagedResult, ExperimentResult, Registry, load_registry,
                               load_stored)
@@ -232,7 +233,7 @@ def bridge_findings(rows: list[BridgeRow]) -> str:
     if end is not None and points:
         learners = [r for r in points if learned(r)[0] > 0]
         best = max(points, key=median)
-        text = (f"At the Table 4.1 end (median final return {median(end):.0f}, "
+        text = (f"At the Table 4.1 end (median final return {whole(median(end))}, "
                 f"{learned(end)[0]} of {learned(end)[1]} trials learned), {len(points)} of the "
                 f"{total} single stock values have run{partly(points)}. ")
         if learners:
@@ -242,21 +243,21 @@ def bridge_findings(rows: list[BridgeRow]) -> str:
         else:
             text += "None of them alone makes a trial learn within the budget. "
         text += (f"The largest change in the median comes from undoing {best.change} "
-                 f"({median(best):.0f}, {median(best) - median(end):+.0f}; rank-sum "
+                 f"({whole(median(best))}, {median(best) - median(end):+.0f}; rank-sum "
                  f"p = {p_against_end(rows, best):.2f} against the end's final returns).")
         for pair in (r for r in rows if len(r.changes) == 2 and r.result is not None):
             text += (f" With {' and '.join(pair.changes)} undone together, {learned(pair)[0]} "
-                     f"of {learned(pair)[1]} trials learned (median {median(pair):.0f}).")
+                     f"of {learned(pair)[1]} trials learned (median {whole(median(pair))}).")
         parts.append(text)
     end, points, total = ends("stock")
     if end is not None:
         text = (f"At the stock end {learned(end)[0]} of {learned(end)[1]} trials learned "
-                f"(median {median(end):.0f})")
+                f"(median {whole(median(end))})")
         if points:
             breakers = [r for r in points if median(r) <= LEARNED_RETURN]
             text += (f"; of the {len(points)} of {total} single Table 4.1 values run there"
                      f"{partly(points)}, "
-                     + (", ".join(f"{r.change} (median {median(r):.0f}, p = "
+                     + (", ".join(f"{r.change} (median {whole(median(r))}, p = "
                                   f"{p_against_end(rows, r):.2f})" for r in breakers)
                         + (" brings" if len(breakers) == 1 else " bring")
                         + " the median below the threshold" if breakers
@@ -304,7 +305,7 @@ def bridge_table(rows: list[BridgeRow]):
             entry.update({"trials": str(len(m["final"])) if row.result.complete
                           else f"{len(m['final'])} of {declared}",
                           "learned": f"{int(m['learned'].sum())} of {len(m['learned'])}",
-                          "median final return": f"{np.median(m['final']):.0f}",
+                          "median final return": whole(np.median(m["final"])),
                           "median steps to learn": "never" if np.isnan(steps) else f"{steps:,.0f}"})
         p = p_against_end(rows, row)
         entry["p against its end"] = "" if p is None else f"{p:.2f}"
@@ -390,7 +391,7 @@ def critic_l2_finding(rows: list[BridgeRow], change: str = "critic_l2") -> str:
         end = "the Table 4.1 end" if side == "thesis" else "the stock end"
         parts.append(f"at {end}, the critic's median mean estimate at the end of the budget "
                      f"is {qa:.1f} with the L2 and {qb:.1f} without it (median final returns "
-                     f"{ra:.0f} and {rb:.0f})")
+                     f"{whole(ra)} and {whole(rb)})")
     if not parts:
         return ""
     return "Measured on the stored runs, " + "; ".join(parts) + "."
@@ -496,7 +497,7 @@ def pilot_table(rows: list[PilotRow]):
             curve = budgets.settling(stored.eval_steps, trial_returns(stored),
                                      row.experiment.agent.warmup_steps)
             entry.update({"trials": str(n) if stored.complete else f"{n} of {stored.trials_declared}",
-                          "median final return": f"{np.median(o['return']):.0f}",
+                          "median final return": whole(np.median(o["return"])),
                           "swing up / hold at the end": f"{int(o['swings_up'].sum())} / "
                                                         f"{int(o['balances'].sum())} of {n}",
                           # The final episode is one per trial: how often each trial held
@@ -527,8 +528,8 @@ def pilot_findings(rows: list[PilotRow], analysis: dict | None) -> str:
         parts.append(
             f"With {title}, {int(o['swings_up'].sum())} of {trials} swing the pole up "
             f"at the end of {experiment.run.total_steps:,} steps and {int(o['balances'].sum())} "
-            f"hold it (median final test return {np.median(o['return']):.0f}"
-            + ("" if hanging is None else f"; hanging still scores {hanging:.0f}") + ").")
+            f"hold it (median final test return {whole(np.median(o['return']))}"
+            + ("" if hanging is None else f"; hanging still scores {whole(hanging)}") + ").")
     return " ".join(parts) or "No pilot setting has run yet."
 
 

@@ -9,6 +9,7 @@ from typing import Callable
 import numpy as np
 
 from ddpg.book_results import DEFAULT_PROFILE, Shown
+from ddpg.formatting import whole
 from ddpg.measures import (as_of, final_outcomes, late_balance_share, late_evaluations, pinned,
                            pinned_over_training, stays_pinned, trial_returns)
 from ddpg.significance import rank_sum_p
@@ -31,11 +32,6 @@ class Claim:
     # What may explain a verdict of "not reproduced" on this book's setting: hypotheses
     # pointing at what the fidelity chapter computes, never numbers of a run.
     if_not: str = ""
-
-
-def _n(x: float) -> str:
-    """A return for a table cell: whole units, and never "-0"."""
-    return f"{int(round(x))}"
 
 
 def _median(shown: Shown) -> float:
@@ -78,8 +74,8 @@ def _worse(name):
         # The rank-sum p-value says how surely the two groups of trials differ at all; it
         # is reported beside the rule, which it does not change.
         p = rank_sum_p(variant, reference)
-        return m < q25, (f"median {_n(m)} vs reference lower quartile {_n(q25)} (rank-sum "
-                         f"p = {p:.2g}, {len(variant)} vs {len(reference)} trials)")
+        return m < q25, (f"median {whole(m)} vs reference lower quartile {whole(q25)} "
+                         f"(rank-sum p = {p:.2g}, {len(variant)} vs {len(reference)} trials)")
     return check
 
 
@@ -87,18 +83,18 @@ def _sparse_nothing(s):
     x = s["sparse_k1_warmup10k"]
     gain, b = _median(x) - _initial_median(x), _fraction(x, "balances")
     return gain < SPARSE_GAIN_STEPS * _sparse_magnitude(x) and b <= FAILS, \
-        f"median gain {_n(gain)} over the initial policy, {b:.0%} balance"
+        f"median gain {whole(gain)} over the initial policy, {b:.0%} balance"
 
 
 def _k4_helps(s):
     one, four = s["sparse_k1_warmup10k"], s["sparse_k4_warmup10k"]
     a, b = _median(one) / _sparse_magnitude(one), _median(four) / _sparse_magnitude(four)
-    return b > a, f"median return / k: {_n(b)} (k = 4) vs {_n(a)} (k = 1)"
+    return b > a, f"median return / k: {whole(b)} (k = 4) vs {whole(a)} (k = 1)"
 
 
 def _warmup_helps(s):
     m = [_median(s[f"sparse_k4_warmup{w}"]) for w in ("10k", "50k")]
-    return m[1] > m[0], f"median {_n(m[1])} (50k) vs {_n(m[0])} (10k)"
+    return m[1] > m[0], f"median {whole(m[1])} (50k) vs {whole(m[0])} (10k)"
 
 
 def _bias_helps(s):
@@ -108,9 +104,10 @@ def _bias_helps(s):
     zero, biased = sorted((s["baseline"], s["reward_shift"]), key=lambda x: abs(_initial_median(x)))
     fz, fb = _fraction(zero, "balances"), _fraction(biased, "balances")
     return fb > fz, (f"{fb:.0%} of trials balance with the negative start "
-                     f"({biased.result.experiment.name}, initial median {_n(_initial_median(biased))}) "
+                     f"({biased.result.experiment.name}, initial median "
+                     f"{whole(_initial_median(biased))}) "
                      f"vs {fz:.0%} with the zero start ({zero.result.experiment.name}, "
-                     f"{_n(_initial_median(zero))})")
+                     f"{whole(_initial_median(zero))})")
 
 
 _WORSE = "median final return below the reference's lower quartile"
@@ -289,7 +286,7 @@ def outcome_sentence(shown: Shown) -> str:
     title = result.experiment.title[0].lower() + result.experiment.title[1:]
     return (f"With {title}, {int(outcomes['balances'].sum())} of {n} trials held the pole "
             f"through the last quarter of their last test episode (median final return "
-            f"{_n(float(np.median(outcomes['return'])))}); over the later half of training "
+            f"{whole(float(np.median(outcomes['return'])))}); over the later half of training "
             f"they held it in a median {np.median(late):.0%} of their stored test episodes "
             f"({late.min():.0%} to {late.max():.0%}). {shown.note}")
 

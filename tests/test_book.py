@@ -285,6 +285,11 @@ def test_every_claim_says_what_may_explain_a_verdict_against_it():
     assert sent_to and {"fidelity", "evaluation"} <= chapters
 
 
+def test_a_return_is_written_in_whole_units_and_never_as_minus_zero():
+    assert [book.whole(x) for x in (-0.4, -0.0, np.float32(-0.3), -25.9, 854.2)] == [
+        "0", "0", "0", "-26", "854"]
+
+
 def test_the_outcome_sentence_reads_the_last_episode_and_the_later_half():
     shown = _shown("baseline", "full", 3, 250.0)  # 3 evaluations of a 1M budget: one is late
     text = book.outcome_sentence(shown)

@@ -1,0 +1,9 @@
+"""How the book writes a number it computed."""
+from __future__ import annotations
+
+
+def whole(x: float) -> str:
+    """A return in whole units, never "-0": a sparse reward's returns sit just below zero
+    (an actor that does almost nothing pays a little action cost), and "-0" next to "0"
+    would read as a difference that is not there."""
+    return f"{int(round(float(x)))}"
