@@ -13,6 +13,7 @@ from ddpg.formatting import whole
 from ddpg.measures import (as_of, final_outcomes, late_balance_share, late_evaluations, pinned,
                            pinned_over_training, stays_pinned, trial_returns)
 from ddpg.significance import rank_sum_p
+from ddpg.store import ExperimentResult
 
 # The thresholds of the rules.
 CONSISTENT = 0.8      # "learns consistently": this share of trials balances at the end
@@ -302,7 +303,7 @@ def stays_pinned_phrase(stayed: int, was: int) -> str:
             f"({stayed / was:.0%}) were followed by a pinned one")
 
 
-def pinned_sentence(result) -> str:
+def pinned_sentence(result: ExperimentResult) -> str:
     """How a result's trials were pinned at full force one way, as a clause: at the last
     evaluation, at any stored one, and whether a pinned episode was followed by another."""
     ever = pinned_over_training(result).any(axis=1)
