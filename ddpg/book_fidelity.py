@@ -95,13 +95,13 @@ def objective_finding(result: dict, discount: float = 0.99) -> str:
     return (f"At dm_control's {fine:g} s step and a discount of {discount:g} per step, the "
             "thesis's reward "
             f"{'asks for the swing-up' if at_fine.asks_for_swing_up else 'asks the pole to stay down'}: "
-            f"the best swing-up found scores {at_fine.swing_up:.0f}, the best policy that never "
-            f"comes up {at_fine.never_up:.0f}. "
+            f"the best swing-up found scores {whole(at_fine.swing_up)}, the best policy that "
+            f"never comes up {whole(at_fine.never_up)}. "
             + ("No swept spin weight makes the swing-up the optimum there. " if critical is None
                else f"Lowering the spin weight to {critical:g} makes the swing-up the optimum. ")
             + f"At a {coarse:g} s step the thesis's own reward "
             f"{'asks for the swing-up' if at_coarse.asks_for_swing_up else 'still asks to stay down'} "
-            f"({at_coarse.swing_up:.0f} against {at_coarse.never_up:.0f}).")
+            f"({whole(at_coarse.swing_up)} against {whole(at_coarse.never_up)}).")
 
 
 def verdict_table(result: dict):
@@ -625,9 +625,9 @@ def pilot_exploration_finding(rows: list[PilotRow], analysis: dict | None) -> st
             continue
         episodes = result.metrics["train_returns"]  # (trials, episodes)
         best = float(np.nanmax(episodes))
-        parts.append(f"{row.experiment.name} {best:.0f} over {episodes.shape[0]} x "
-                     f"{episodes.shape[1]:,} episodes (swing-up {verdict.swing_up:.0f}, hanging "
-                     f"still {verdict.hanging:.0f})")
+        parts.append(f"{row.experiment.name} {whole(best)} over {episodes.shape[0]} x "
+                     f"{episodes.shape[1]:,} episodes (swing-up {whole(verdict.swing_up)}, "
+                     f"hanging still {whole(verdict.hanging)})")
         if best < (verdict.swing_up + verdict.hanging) / 2:
             short.append(row.experiment.name)
     if not parts:

@@ -296,7 +296,6 @@ def stays_pinned_phrase(stayed: int, was: int) -> str:
     """`measures.stays_pinned`'s (stayed, pinned) counts, one result's or summed over
     several, as a clause: how many pinned test episodes that had a later evaluation were
     followed by a pinned one."""
-    stayed, was = int(stayed), int(was)
     if not was:
         return "no test episode with a later evaluation was pinned"
     return (f"{stayed} of the {was} pinned test episodes that had a later evaluation "
