@@ -14,7 +14,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ddpg.config import DDPGConfig
-from ddpg.formatting import whole
+from ddpg.formatting import signed_whole, whole
 from ddpg.measures import final_outcomes, late_balance_share, trial_returns
 from ddpg.experiments import (DamagedResult, ExperimentResult, Registry, load_registry,
                               load_stored)
@@ -243,7 +243,7 @@ def bridge_findings(rows: list[BridgeRow]) -> str:
         else:
             text += "None of them alone makes a trial learn within the budget. "
         text += (f"The largest change in the median comes from undoing {best.change} "
-                 f"({whole(median(best))}, {median(best) - median(end):+.0f}; rank-sum "
+                 f"({whole(median(best))}, {signed_whole(median(best) - median(end))}; rank-sum "
                  f"p = {p_against_end(rows, best):.2f} against the end's final returns).")
         for pair in (r for r in rows if len(r.changes) == 2 and r.result is not None):
             text += (f" With {' and '.join(pair.changes)} undone together, {learned(pair)[0]} "
@@ -284,7 +284,12 @@ def p_against_end(rows: list[BridgeRow], row: BridgeRow) -> float | None:
     return rank_sum_p(learning_measures(row.result)["final"], learning_measures(end.result)["final"])
 
 
+FIRST_ABOVE = "steps to a test return above the threshold"  # the bridge table's column
+
+
 def bridge_table(rows: list[BridgeRow]):
+    """One row per point of the bridge, with its end, its change and, where it has run, its
+    learning measures and p-value against its end."""
     import pandas as pd
 
     table = []
@@ -297,16 +302,19 @@ def bridge_table(rows: list[BridgeRow]):
         if row.result is None:
             entry.update({"trials": f"damaged ({row.problem})" if row.problem else "not run yet",
                           "learned": "", "median final return": "",
-                          "median steps to learn": "", "p against its end": ""})
+                          FIRST_ABOVE: "", "p against its end": ""})
         else:
             m = learning_measures(row.result)
-            steps = np.nanmedian(m["first_above"]) if np.isfinite(m["first_above"]).any() else np.nan
+            passed = np.isfinite(m["first_above"])
             declared = row.result.trials_declared
             entry.update({"trials": str(len(m["final"])) if row.result.complete
                           else f"{len(m['final'])} of {declared}",
                           "learned": f"{int(m['learned'].sum())} of {len(m['learned'])}",
                           "median final return": whole(np.median(m["final"])),
-                          "median steps to learn": "never" if np.isnan(steps) else f"{steps:,.0f}"})
+                          # Over the trials that passed, which a trial that fell back
+                          # again counts in but "learned" does not: say how many they are.
+                          FIRST_ABOVE: f"{np.median(m['first_above'][passed]):,.0f} (median of "
+                          f"{int(passed.sum())} of {len(passed)})" if passed.any() else "never"})
         p = p_against_end(rows, row)
         entry["p against its end"] = "" if p is None else f"{p:.2f}"
         table.append(entry)

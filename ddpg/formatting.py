@@ -7,3 +7,10 @@ def whole(x: float) -> str:
     (an actor that does almost nothing pays a little action cost), and "-0" next to "0"
     would read as a difference that is not there."""
     return f"{int(round(float(x)))}"
+
+
+def signed_whole(x: float) -> str:
+    """A difference of returns in whole units with its sign ("+452", "-12"), and a plain
+    "0" where it rounds to nothing: "+0" or "-0" would claim a direction that is not there."""
+    n = int(round(float(x)))
+    return f"{n:+d}" if n else "0"

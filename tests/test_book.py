@@ -290,6 +290,12 @@ def test_a_return_is_written_in_whole_units_and_never_as_minus_zero():
         "0", "0", "0", "-26", "854"]
 
 
+def test_a_difference_of_returns_carries_its_sign_unless_it_rounds_to_nothing():
+    from ddpg.formatting import signed_whole
+    assert [signed_whole(x) for x in (452.3, -11.6, 0.4, -0.4, np.float32(-0.0))] == [
+        "+452", "-12", "0", "0", "0"]
+
+
 def test_the_outcome_sentence_reads_the_last_episode_and_the_later_half():
     shown = _shown("baseline", "full", 3, 250.0)  # 3 evaluations of a 1M budget: one is late
     text = book.outcome_sentence(shown)

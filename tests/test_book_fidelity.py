@@ -52,15 +52,18 @@ def test_learning_measures_and_the_bridge_table():
     np.testing.assert_array_equal(m["learned"], [True, False, True, False])
     np.testing.assert_array_equal(m["first_above"], [100_000, np.nan, 200_000, np.nan])
     rows = [fid.BridgeRow("stock", None, "bridge_stock", result),
-            fid.BridgeRow("thesis", "batch_32", "bridge_thesis-batch_32", None)]
+            fid.BridgeRow("thesis", "batch_32", "bridge_thesis-batch_32", None),
+            fid.BridgeRow("thesis", None, "bridge_thesis", _bridge_result("bridge_thesis", [150.0, 140.0]))]
     table = fid.bridge_table(rows).reset_index()
-    assert list(table["learned"]) == ["2 of 4", ""]
+    assert list(table["learned"]) == ["2 of 4", "", "0 of 2"]
     assert table["median final return"][0] == f"{np.median([900, 74, 700, 74]):.0f}"
-    assert table["median steps to learn"][0] == "150,000"
+    # The median over the two trials that passed (100k and 200k), and how many they are.
+    assert table[fid.FIRST_ABOVE][0] == "150,000 (median of 2 of 4)"
+    assert table[fid.FIRST_ABOVE][2] == "never"
     assert table["trials"][1] == "not run yet"
-    assert list(table["p against its end"]) == ["", ""]  # an end; a point not run
+    assert list(table["p against its end"]) == ["", "", ""]  # an end; a point not run; an end
     fig = fid.bridge_figure(rows)
-    assert len(fig.axes[0].patches) == 1  # one bar: the point that ran
+    assert len(fig.axes[0].patches) == 2  # one bar per point that ran
 
 
 def test_the_bridge_findings_are_read_from_its_points():
@@ -77,7 +80,7 @@ def test_the_bridge_findings_are_read_from_its_points():
             "trials). ") in text
     assert "With batch_32 back at its stock value 1 of 4 trials learned" in text
     # 800/150/150/150 against 150/150/160/140: the ranks barely separate.
-    assert "undoing batch_32 (150, +0; rank-sum p = " in text
+    assert "undoing batch_32 (150, 0; rank-sum p = " in text  # no sign on no change
     p = fid.p_against_end(rows, rows[2])
     assert 0.3 < p <= 1.0 and fid.p_against_end(rows, rows[0]) is None
     assert fid.p_against_end(rows, rows[3]) is None  # not run
