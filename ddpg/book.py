@@ -10,7 +10,7 @@ from ddpg.book_results import (DEFAULT_PROFILE, EVALUATION_EXPERIMENTS, FALLBACK
                                PROFILE_ENV, Shown, book_profile, profile_notice, results)
 from ddpg.claims import (CLAIMS, Claim, claim_experiments, differing_verdicts, later_half_holds,
                          outcome_sentence, pinned_sentence, reproduction_rows,
-                         stays_pinned_phrase, verdict_tally)
+                         stays_pinned_cases, stays_pinned_phrase, verdict_tally)
 from ddpg.formatting import whole
 from ddpg.listings import algorithm_html, source_of
 from ddpg.measures import (FULL_FORCE, PINNED, UPRIGHT, action_change, balances, final_outcomes,
@@ -27,5 +27,5 @@ __all__ = [
     "late_balanced_counts", "later_half_holds", "outcome_sentence", "pinned",
     "pinned_figure", "pinned_over_training", "pinned_sentence", "plot_returns",
     "profile_notice", "reproduction_rows", "results", "returns_figure", "source_of",
-    "stays_pinned", "stays_pinned_phrase", "swings_up", "trajectories_figure",
+    "stays_pinned", "stays_pinned_cases", "stays_pinned_phrase", "swings_up", "trajectories_figure",
     "trial_returns", "verdict_tally", "whole"]

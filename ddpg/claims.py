@@ -302,6 +302,14 @@ def stays_pinned_phrase(stayed: int, was: int) -> str:
             f"({stayed / was:.0%}) were followed by a pinned one")
 
 
+def stays_pinned_cases(stayed: int, was: int) -> str:
+    """The same counts as "in ___" of a sentence: "42 of 45 cases", or, where no episode
+    had a later one to follow it, a plain "no case" with the reason (not "0 of 0 cases")."""
+    if not was:
+        return "no case (no test episode with a later evaluation was pinned)"
+    return f"{stayed} of {was} cases"
+
+
 def pinned_sentence(result: ExperimentResult) -> str:
     """How a result's trials were pinned at full force one way, as a clause: at the last
     evaluation, at any stored one, and whether a pinned episode was followed by another."""

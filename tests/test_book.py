@@ -366,6 +366,13 @@ def test_the_stays_pinned_phrase_takes_counts_summed_over_results():
     assert book.stays_pinned_phrase(0, 0) == "no test episode with a later evaluation was pinned"
 
 
+def test_the_stays_pinned_cases_never_read_zero_of_zero():
+    assert book.stays_pinned_cases(42, 45) == "42 of 45 cases"
+    assert book.stays_pinned_cases(0, 3) == "0 of 3 cases"
+    assert book.stays_pinned_cases(0, 0) == (
+        "no case (no test episode with a later evaluation was pinned)")
+
+
 def test_the_pinned_figure_draws_each_result_as_a_share_of_its_own_trials():
     import matplotlib
     matplotlib.use("Agg")
