@@ -91,14 +91,16 @@ def build_parser() -> argparse.ArgumentParser:
                                       "default what the book reads and whatever else is stored)")
     s.add_argument("names", nargs="*", help="only experiments matching these names or shell "
                    "patterns, e.g. 'bridge_*', in every profile (or --profile's)")
-    s.add_argument("--profile", default=None, help="only this profile")
+    s.add_argument("--profile", default=None, help="only this profile (what the book reads "
+                   "there and whatever else is stored, unless names or --all are given)")
     shown = s.add_mutually_exclusive_group()
     shown.add_argument("--book", action="store_true",
                        help="only what the book reads: the evaluation's experiments in the full "
                             "profile, the pilots and the bridge in the pilot profile (no names "
                             "or --profile)")
     shown.add_argument("--all", action="store_true",
-                       help="every declared experiment in every profile, stored or not")
+                       help="every declared experiment in every profile (or --profile's), "
+                            "stored or not")
     s.add_argument("--experiments", type=Path, default=None)
     k = sub.add_parser("compact", help="write stored results again in the current storage "
                                        "format (trajectories thinned, networks dropped where "
@@ -182,8 +184,7 @@ def status_command(args) -> int:
     from ddpg.registry import load_registry
 
     registry = load_registry(args.experiments)
-    chosen_by_hand = bool(args.names or args.profile)
-    if args.book and chosen_by_hand:
+    if args.book and (args.names or args.profile):
         raise ValueError("status: --book chooses the experiments and profiles itself; "
                          "give it no names and no --profile")
     if args.book:
@@ -193,9 +194,11 @@ def status_command(args) -> int:
         suites = {p: tuple(names or registry.names) for p in profiles or list(registry.profiles)}
     rows = [row for profile, chosen in suites.items()
             for row in jobs.status_table([profile], registry, list(chosen))]
-    if not (args.book or args.all or chosen_by_hand):
-        # The default: what the book reads, and any other run that has something stored
-        # or in progress; every declared run in every profile (117 rows) hides both.
+    if not (args.book or args.all or args.names):
+        # The default, in every profile or --profile's: what the book reads, and any other
+        # run that has something stored or in progress; every declared run (117 rows)
+        # hides both, and its size line would count runs nobody means to make (the
+        # bridge's points in the full profile), as `plan` does not.
         book = {(p, n) for p, names in progress.book_suites(registry).items() for n in names}
         rows = [r for r in rows if (r["profile"], r["experiment"]) in book or r["state"] != "not run"]
     print(jobs.format_table(rows))

@@ -183,7 +183,11 @@ def test_status_shows_the_book_and_whatever_else_is_stored_and_all_with_all(
     assert set(shown) == book | {("smoke", "baseline")} and shown[0] == ("smoke", "baseline")
     assert listed.summaries[0].startswith("smoke: 0 of 1 experiments")
     assert len(listed("--all")) == len(registry.profiles) * len(registry.names)
-    assert set(listed("--profile", "pilot")) == {("pilot", n) for n in registry.names}
+    assert set(listed("--all", "--profile", "pilot")) == {("pilot", n) for n in registry.names}
+    # --profile alone narrows the default to one profile: the book's runs there, and the
+    # failed smoke run, but not every declared run (the bridge's points in full).
+    assert set(listed("--profile", "full")) == {("full", n) for n in suites["full"]}
+    assert set(listed("--profile", "smoke")) == {("smoke", "baseline")}
     with pytest.raises(SystemExit):  # argparse: --book and --all exclude each other
         main(["status", "--all", "--book"])
     assert "not allowed with argument" in capsys.readouterr().err
