@@ -11,7 +11,8 @@ import numpy as np
 from ddpg.book_results import DEFAULT_PROFILE, Shown
 from ddpg.formatting import whole
 from ddpg.measures import (as_of, final_outcomes, late_balance_share, late_evaluations, pinned,
-                           pinned_over_training, stays_pinned, trial_returns)
+                           pinned_over_training, stays_pinned, trial_returns,
+                           upright_band_steps)
 from ddpg.significance import rank_sum_p
 from ddpg.store import ExperimentResult
 
@@ -88,9 +89,12 @@ def _sparse_nothing(s):
 
 
 def _k4_helps(s):
-    one, four = s["sparse_k1_warmup10k"], s["sparse_k4_warmup10k"]
-    a, b = _median(one) / _sparse_magnitude(one), _median(four) / _sparse_magnitude(four)
-    return b > a, f"median return / k: {whole(b)} (k = 4) vs {whole(a)} (k = 1)"
+    # In the units k multiplies (steps in the upright band), not the return over k: the
+    # action cost does not scale with k, and over k it would favour k = 4 by itself.
+    a, b = (float(np.median(upright_band_steps(s[name].result)))
+            for name in ("sparse_k1_warmup10k", "sparse_k4_warmup10k"))
+    return b > a, (f"median steps in the upright band in the last test episode: {whole(b)} "
+                   f"(k = 4) vs {whole(a)} (k = 1)")
 
 
 def _warmup_helps(s):
@@ -155,7 +159,8 @@ CLAIMS = (
                   "thesis's agent, with the L2, may have learned nothing for that reason as much "
                   "as for the reward's.")),
     Claim("Raising the sparse reward to k = 4 helps", ("sparse_k1_warmup10k", "sparse_k4_warmup10k"),
-          "median final return divided by k larger with k = 4", _k4_helps,
+          "more steps (median) in the reward's upright band in the last test episode with "
+          "k = 4", _k4_helps,
           if_not=("Adam's steps hardly depend on the loss's scale, so a larger k changes learning "
                   "mainly against what does not scale with it: with Table 4.1's critic L2, a "
                   "larger k weakens the L2's pull relative to the TD error, which may be how k = "

@@ -8,6 +8,7 @@ import numpy as np
 
 from ddpg.result import TRAJECTORY_FIELDS
 from ddpg.store import ExperimentResult
+from tasks.rewards import reward_parameters
 
 ANGLE = TRAJECTORY_FIELDS.index("pole_angle_over_pi")
 ACTION = TRAJECTORY_FIELDS.index("action")
@@ -31,6 +32,22 @@ def balances(trajectory: np.ndarray, tail: float = 0.25) -> bool:
 def swings_up(trajectory: np.ndarray) -> bool:
     """Whether the pole is upright at some step of a test trajectory."""
     return bool(np.any(np.abs(trajectory[:, ANGLE]) < UPRIGHT))
+
+
+def upright_band_steps(result: ExperimentResult) -> np.ndarray:
+    """Per trial, the steps of its last stored test episode with the pole inside its sparse
+    reward's upright band (|s1| < threshold, the reward's own parameter): what that reward
+    pays k for. It compares sparse rewards of different k in the same units, which the
+    return divided by k does not: the action cost (0.03 a^2 a step) is not scaled by k, so
+    an actor pinned at a rail, which never reaches the band, scores -30 whatever k is,
+    -7.5 "per k" at k = 4 against -30 at k = 1."""
+    task = result.experiment.task
+    if task.reward != "sparse":
+        raise ValueError(f"upright_band_steps: {result.experiment.name} has reward "
+                         f"{task.reward!r}; allowed: 'sparse'")
+    threshold = {**reward_parameters("sparse"), **task.reward_params}["threshold"]
+    angle = result.test_trajectories[:, -1, :, ANGLE].astype(float) * np.pi
+    return (np.abs(angle) < threshold).sum(axis=-1)
 
 
 def final_outcomes(result: ExperimentResult) -> dict:

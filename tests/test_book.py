@@ -101,6 +101,27 @@ def test_the_reward_bias_claim_reads_which_reward_starts_at_zero_off_the_data():
     assert row["measured"].startswith("30% of trials balance with the negative start (reward_shift")
 
 
+def test_the_k4_claim_counts_upright_steps_not_the_return_over_k():
+    """Both sparse settings pinned at a rail: each scores the whole episode's action cost,
+    -30 whatever k is. Over k that is -7.5 at k = 4 against -30 at k = 1, an improvement
+    that is nothing but the unscaled action cost; in upright steps it is 0 against 0."""
+    (claim,) = [c for c in book.CLAIMS if c.text.startswith("Raising the sparse reward to k = 4")]
+    shown = {name: _shown(name, "full", 0, -30.0, initial_return=0.0)  # hanging: 0.99
+             for name in claim.experiments}
+    assert claim.check(shown) == (False, "median steps in the upright band in the last test "
+                                         "episode: 0 (k = 4) vs 0 (k = 1)")
+    # Inside the band (|s1| < 0.01 rad, i.e. |s1 / pi| < 0.00318) for the last 30 steps of
+    # 6 of the 10 k = 4 trials; 18 degrees (0.1 pi) is upright but far outside the band.
+    four = shown["sparse_k4_warmup10k"].result.test_trajectories
+    four[:6, -1, -30:, 2] = 0.003
+    four[6:, -1, -30:, 2] = 0.05
+    assert book.upright_band_steps(shown["sparse_k4_warmup10k"].result).tolist() == [30] * 6 + [0] * 4
+    assert claim.check(shown) == (True, "median steps in the upright band in the last test "
+                                        "episode: 30 (k = 4) vs 0 (k = 1)")
+    with pytest.raises(ValueError, match="baseline has reward 'swingup'; allowed: 'sparse'"):
+        book.upright_band_steps(_shown("baseline", "full", 0, 0.0).result)
+
+
 def _over_budget(name, balanced_per_evaluation, final_return=400.0, trials=10):
     """A full-profile result kept at 0, 1/4, 1/2, 3/4 and all of its budget, with the given
     number of trials balancing at each kept evaluation (the first three hang)."""
