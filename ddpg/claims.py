@@ -88,18 +88,21 @@ def _sparse_nothing(s):
         f"median gain {whole(gain)} over the initial policy, {b:.0%} balance"
 
 
-def _k4_helps(s):
-    # In the units k multiplies (steps in the upright band), not the return over k: the
-    # action cost does not scale with k, and over k it would favour k = 4 by itself.
-    a, b = (float(np.median(upright_band_steps(s[name].result)))
-            for name in ("sparse_k1_warmup10k", "sparse_k4_warmup10k"))
-    return b > a, (f"median steps in the upright band in the last test episode: {whole(b)} "
-                   f"(k = 4) vs {whole(a)} (k = 1)")
+def _more_in_band(before: str, after: str, label_before: str, label_after: str):
+    """A sparse claim that `after` learns more than `before`, in the units the sparse reward
+    pays for: median steps in its upright band in the last test episode. Not the return (over
+    k where k differs): the action cost is not scaled by k, and an actor pinned at a rail
+    (-30, the whole episode's cost) against one that does nothing (0) differs by it alone,
+    neither having reached the goal."""
+    def check(s):
+        a, b = (float(np.median(upright_band_steps(s[name].result))) for name in (before, after))
+        return b > a, (f"median steps in the upright band in the last test episode: "
+                       f"{whole(b)} ({label_after}) vs {whole(a)} ({label_before})")
+    return check
 
 
-def _warmup_helps(s):
-    m = [_median(s[f"sparse_k4_warmup{w}"]) for w in ("10k", "50k")]
-    return m[1] > m[0], f"median {whole(m[1])} (50k) vs {whole(m[0])} (10k)"
+_k4_helps = _more_in_band("sparse_k1_warmup10k", "sparse_k4_warmup10k", "k = 1", "k = 4")
+_warmup_helps = _more_in_band("sparse_k4_warmup10k", "sparse_k4_warmup50k", "10k", "50k")
 
 
 def _bias_helps(s):
@@ -165,9 +168,12 @@ CLAIMS = (
                   "mainly against what does not scale with it: with Table 4.1's critic L2, a "
                   "larger k weakens the L2's pull relative to the TD error, which may be how k = "
                   "4 helped the thesis. The setting has no L2, and k then matters little beyond "
-                  "the exploration noise reaching the upright reward at all.")),
+                  "the exploration noise reaching the upright reward at all; an actor pinned at a "
+                  "rail (the evaluation chapter's sparse section counts them) never reaches it, "
+                  "whatever k.")),
     Claim("A longer warm-up (50k rather than 10k) helps", ("sparse_k4_warmup10k", "sparse_k4_warmup50k"),
-          "median final return larger with the 50k warm-up", _warmup_helps,
+          "more steps (median) in the reward's upright band in the last test episode with "
+          "the 50k warm-up", _warmup_helps,
           if_not=("A longer warm-up fills the memory with the initial policy's transitions; it "
                   "helps only where those reach the reward region, which the author's noise, "
                   "correlated over a few steps only, rarely does from the hanging start.")),

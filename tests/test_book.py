@@ -101,7 +101,7 @@ def test_the_reward_bias_claim_reads_which_reward_starts_at_zero_off_the_data():
     assert row["measured"].startswith("30% of trials balance with the negative start (reward_shift")
 
 
-def test_the_k4_claim_counts_upright_steps_not_the_return_over_k():
+def test_the_sparse_claims_count_upright_steps_not_the_return_over_k():
     """Both sparse settings pinned at a rail: each scores the whole episode's action cost,
     -30 whatever k is. Over k that is -7.5 at k = 4 against -30 at k = 1, an improvement
     that is nothing but the unscaled action cost; in upright steps it is 0 against 0."""
@@ -118,6 +118,13 @@ def test_the_k4_claim_counts_upright_steps_not_the_return_over_k():
     assert book.upright_band_steps(shown["sparse_k4_warmup10k"].result).tolist() == [30] * 6 + [0] * 4
     assert claim.check(shown) == (True, "median steps in the upright band in the last test "
                                         "episode: 30 (k = 4) vs 0 (k = 1)")
+    # The warm-up claim counts the same way: pinned (-30) against doing nothing (0) is a
+    # higher return but no step nearer the goal.
+    (warmup,) = [c for c in book.CLAIMS if c.text.startswith("A longer warm-up")]
+    shown = {name: _shown(name, "full", 0, ret, initial_return=0.0)
+             for name, ret in zip(warmup.experiments, (-30.0, 0.0))}
+    assert warmup.check(shown) == (False, "median steps in the upright band in the last test "
+                                          "episode: 0 (50k) vs 0 (10k)")
     with pytest.raises(ValueError, match="baseline has reward 'swingup'; allowed: 'sparse'"):
         book.upright_band_steps(_shown("baseline", "full", 0, 0.0).result)
 
