@@ -111,7 +111,8 @@ def test_the_sparse_claims_count_upright_steps_not_the_return_over_k():
     assert claim.check(shown) == (False, "median steps in the upright band in the last test "
                                          "episode: 0 (k = 4) vs 0 (k = 1)")
     # Inside the band (|s1| < 0.01 rad, i.e. |s1 / pi| < 0.00318) for the last 30 steps of
-    # 6 of the 10 k = 4 trials; 18 degrees (0.1 pi) is upright but far outside the band.
+    # 6 of the 10 k = 4 trials; the others at 0.05 pi (9 degrees), upright by the book's
+    # 0.1 pi but far outside the band.
     four = shown["sparse_k4_warmup10k"].result.test_trajectories
     four[:6, -1, -30:, 2] = 0.003
     four[6:, -1, -30:, 2] = 0.05
