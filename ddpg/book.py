@@ -9,8 +9,9 @@ from __future__ import annotations
 from ddpg.book_results import (DEFAULT_PROFILE, EVALUATION_EXPERIMENTS, FALLBACK_PROFILE,
                                PROFILE_ENV, Shown, book_profile, profile_notice, results)
 from ddpg.claims import (CLAIMS, Claim, claim_experiments, differing_verdicts, later_half_holds,
-                         outcome_sentence, pinned_sentence, reproduction_rows,
-                         stays_pinned_cases, stays_pinned_phrase, verdict_tally)
+                         outcome_sentence, pinned_sentence, pinned_threshold_sentence,
+                         reproduction_rows, stays_pinned_cases, stays_pinned_phrase,
+                         verdict_tally)
 from ddpg.formatting import whole
 from ddpg.listings import algorithm_html, source_of
 from ddpg.measures import (FULL_FORCE, PINNED, UPRIGHT, action_change, balances, final_outcomes,
@@ -26,7 +27,8 @@ __all__ = [
     "algorithm_html", "balances", "book_profile", "claim_experiments", "differing_verdicts",
     "final_episodes_figure", "final_outcomes", "full_force_share", "late_balance_share",
     "late_balanced_counts", "later_half_holds", "outcome_sentence", "pinned",
-    "pinned_figure", "pinned_over_training", "pinned_sentence", "plot_returns",
+    "pinned_figure", "pinned_over_training", "pinned_sentence", "pinned_threshold_sentence",
+    "plot_returns",
     "profile_notice", "reproduction_rows", "results", "returns_figure", "source_of",
     "stays_pinned", "stays_pinned_cases", "stays_pinned_phrase", "swings_up", "trajectories_figure",
     "trial_returns", "upright_band_steps", "verdict_tally", "whole"]

@@ -10,7 +10,7 @@ import numpy as np
 
 from ddpg.book_results import DEFAULT_PROFILE, Shown
 from ddpg.formatting import whole
-from ddpg.measures import (as_of, final_outcomes, late_balance_share, late_evaluations, pinned,
+from ddpg.measures import (FULL_FORCE, as_of, final_outcomes, late_balance_share, late_evaluations, pinned,
                            pinned_over_training, stays_pinned, trial_returns,
                            upright_band_steps)
 from ddpg.significance import rank_sum_p
@@ -319,6 +319,24 @@ def stays_pinned_cases(stayed: int, was: int) -> str:
     if not was:
         return "no case (no test episode with a later evaluation was pinned)"
     return f"{stayed} of {was} cases"
+
+
+def pinned_threshold_sentence(results: dict[str, ExperimentResult],
+                              looser: tuple[float, ...] = (0.98, 0.95)) -> str:
+    """How much the counts of trials pinned at the last evaluation rest on where full force
+    begins (FULL_FORCE): for each looser bound, which results' counts change, as a sentence.
+    An actor whose tanh sits at 0.98-1.0 on every step is as stuck as one at 0.99-1.0."""
+    clauses = []
+    for bound in looser:
+        changed = []
+        for name, result in results.items():
+            now, then = int(pinned(result).sum()), int(pinned(result, full_force=bound).sum())
+            if then != now:
+                changed.append(f"{name} ({now} to {then} of {len(result.trials)})")
+        clauses.append(f"from |a| ≥ {bound:g}, for " + (", ".join(changed) or "no setting"))
+    return (f"How far these counts rest on where full force begins (|a| ≥ {FULL_FORCE:g}): the "
+            "number of trials pinned at the last evaluation changes, with full force "
+            f"{'; '.join(clauses)}.")
 
 
 def pinned_sentence(result: ExperimentResult) -> str:

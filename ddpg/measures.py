@@ -117,22 +117,24 @@ FULL_FORCE = 0.99  # |a| at or above this pushes the cart at (nearly) the motor'
 PINNED = 0.95      # a test episode at full force at this share of its steps or more
 
 
-def full_force_share(result: ExperimentResult, evaluation: int = -1) -> np.ndarray:
+def full_force_share(result: ExperimentResult, evaluation: int = -1,
+                     full_force: float = FULL_FORCE) -> np.ndarray:
     """Per trial, the share of the first test episode's steps (at one of the kept
     evaluations, the last by default) whose action is at full force in the episode's
-    commoner direction: a >= FULL_FORCE, or a <= -FULL_FORCE. A share near 1 is an actor
+    commoner direction: a >= full_force, or a <= -full_force. A share near 1 is an actor
     whose output sits at one bound of its tanh whatever the pole does, pushing the cart
     against one rail; there the tanh's gradient is near zero, so the critic hardly moves
     it. A force switched from rail to rail counts only in its commoner direction."""
     actions = result.test_trajectories[:, evaluation, :, ACTION]
-    return np.maximum((actions >= FULL_FORCE).mean(axis=-1),
-                      (actions <= -FULL_FORCE).mean(axis=-1))
+    return np.maximum((actions >= full_force).mean(axis=-1),
+                      (actions <= -full_force).mean(axis=-1))
 
 
-def pinned(result: ExperimentResult, evaluation: int = -1) -> np.ndarray:
+def pinned(result: ExperimentResult, evaluation: int = -1,
+           full_force: float = FULL_FORCE) -> np.ndarray:
     """Per trial, whether its test episode pushes at full force one way for at least
     PINNED of its steps."""
-    return full_force_share(result, evaluation) >= PINNED
+    return full_force_share(result, evaluation, full_force) >= PINNED
 
 
 def pinned_over_training(result: ExperimentResult) -> np.ndarray:

@@ -395,6 +395,24 @@ def test_the_stays_pinned_phrase_takes_counts_summed_over_results():
     assert book.stays_pinned_phrase(0, 0) == "no test episode with a later evaluation was pinned"
 
 
+def test_the_pinned_threshold_sentence_names_the_counts_a_looser_bound_changes():
+    shown = _shown("baseline", "full", 0, 0.0, trials=3)
+    actions = shown.result.test_trajectories[..., 0]
+    actions[:] = 0.0
+    actions[0, -1] = 1.0     # pinned at any bound
+    actions[1, -1] = 0.985   # stuck at the rail, but below 0.99
+    actions[2, -1] = -0.96   # pinned only from 0.95
+    other = _shown("no_replay", "full", 0, 0.0, trials=2)
+    other.result.test_trajectories[..., 0] = 0.0
+    head = ("How far these counts rest on where full force begins (|a| ≥ 0.99): the number of "
+            "trials pinned at the last evaluation changes, with full force ")
+    assert book.pinned_threshold_sentence({"baseline": shown.result, "no_replay": other.result}) == (
+        head + "from |a| ≥ 0.98, for baseline (1 to 2 of 3); from |a| ≥ 0.95, for baseline (1 to "
+        "3 of 3).")
+    assert book.pinned_threshold_sentence({"no_replay": other.result}) == (
+        head + "from |a| ≥ 0.98, for no setting; from |a| ≥ 0.95, for no setting.")
+
+
 def test_the_stays_pinned_cases_never_read_zero_of_zero():
     assert book.stays_pinned_cases(42, 45) == "42 of 45 cases"
     assert book.stays_pinned_cases(0, 3) == "0 of 3 cases"
