@@ -1,4 +1,6 @@
 # The two commands of the README, each creating the virtual environment it needs.
+# bash: a book target pipes the build through tee and must fail when the build does.
+SHELL := bash
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
@@ -32,15 +34,22 @@ define fresh_cache
 endef
 
 # The book: full-profile results where committed, else smoke runs (see the README).
+# Each build's log goes to check_book, which fails on a value a page asked for and did
+# not get (the build itself only warns).
 book: $(BIN)/.installed
 	$(call fresh_cache,_build/.jupyter_cache)
-	$(BIN)/jupyter-book build book/
+	@mkdir -p _build
+	set -o pipefail; $(BIN)/jupyter-book build book/ 2>&1 | tee _build/build.log
+	$(BIN)/python scripts/check_book.py _build/html --log _build/build.log
 
 # What CI builds: every chapter on the smoke profile, into its own folder.
 book-smoke: $(BIN)/.installed
 	$(call fresh_cache,_build/smoke/_build/.jupyter_cache)
-	DDPG_BOOK_PROFILE=smoke $(BIN)/jupyter-book build book/ --path-output _build/smoke
-	DDPG_BOOK_PROFILE=smoke $(BIN)/python scripts/check_book.py _build/smoke/_build/html
+	@mkdir -p _build/smoke
+	set -o pipefail; DDPG_BOOK_PROFILE=smoke $(BIN)/jupyter-book build book/ \
+	  --path-output _build/smoke 2>&1 | tee _build/smoke/build.log
+	DDPG_BOOK_PROFILE=smoke $(BIN)/python scripts/check_book.py _build/smoke/_build/html \
+	  --log _build/smoke/build.log
 
 crosscheck: $(BIN)/.installed
 	$(BIN)/python benchmarks/crosscheck_sb3_defaults.py

@@ -1,8 +1,10 @@
 """Checks a built book reads offline and cleanly: every script, style and font it loads is
-served with it (no CDN), no page shows import noise, and no table is shown cut short.
-Exits 1 naming each problem.
+served with it (no CDN), no page shows import noise, no table is shown cut short, and,
+given the build's log, no computed value is missing from its sentence. Exits 1 naming
+each problem.
 
-    python scripts/check_book.py [HTML_DIR]    (default: _build/smoke/_build/html)
+    python scripts/check_book.py [HTML_DIR] [--log BUILD_LOG]
+                                             (default: _build/smoke/_build/html)
 
 With DDPG_BOOK_PROFILE=smoke it also checks that the chapters with results say that
 they were built to check the pipeline.
@@ -23,6 +25,12 @@ ASSET = re.compile(r"""<(?:script|img|source)\b[^>]*\bsrc=["']([^"']+)["']|"""
 # What pandas puts in a table it cut short: a cell's text ending "..." (shortened at
 # display.max_colwidth) and a cell of "..." alone (the rows or columns it hid).
 CUT_CELL = re.compile(r"<t[dh][^>]*>([^<]*)\.\.\.</t[dh]>")
+# What the build's log says when a value a chapter computed did not reach its page: the
+# page shows the sentence with a gap, and the build still succeeds. nbclient waits 4 s
+# after a cell ends for its outputs; on a loaded machine it can give up and drop the rest
+# of a cell's glued values, and says so only in its log.
+MISSING_GLUE = re.compile(r"(\S+?\.md):(\d+): WARNING: No key '([^']+)' found in glue data")
+IOPUB_TIMEOUT = "Timeout waiting for IOPub output"
 SMOKE_PAGES = ("evaluation.html", "summary.html")
 SMOKE_NOTICE = "checks that the pipeline runs end to end"
 
@@ -59,9 +67,33 @@ def problems(html_dir: Path, smoke: bool) -> list[str]:
     return found
 
 
+def log_problems(log: str) -> list[str]:
+    """What a build's log says is missing from its pages: each glued value a page asked for
+    and did not get, and a cell whose outputs nbclient stopped waiting for."""
+    log = re.sub(r"\x1b\[[0-9;]*m", "", log)  # the terminal's colours
+    found = [f"{Path(source).name}:{line}: the computed value {key!r} is missing from the page "
+             "(its cell's output was lost or never glued)"
+             for source, line, key in MISSING_GLUE.findall(log)]
+    if IOPUB_TIMEOUT in log:
+        found.append(f"the build log says {IOPUB_TIMEOUT!r}: a cell's outputs were dropped; "
+                     "build again on a less loaded machine")
+    return found
+
+
 def main() -> int:
-    html_dir = Path(sys.argv[1] if len(sys.argv) > 1 else "_build/smoke/_build/html")
+    args = sys.argv[1:]
+    log = None
+    if "--log" in args:
+        at = args.index("--log")
+        if at + 1 >= len(args):
+            print("--log: give the build's log file", file=sys.stderr)
+            return 2
+        log = Path(args[at + 1])
+        del args[at:at + 2]
+    html_dir = Path(args[0] if args else "_build/smoke/_build/html")
     found = problems(html_dir, os.environ.get("DDPG_BOOK_PROFILE") == "smoke")
+    if log is not None:
+        found += log_problems(log.read_text(errors="replace"))
     for problem in found:
         print(problem, file=sys.stderr)
     print(f"{html_dir}: {len(found)} problems")

@@ -469,6 +469,28 @@ def test_the_book_check_names_a_table_pandas_cut_short_and_the_chapters_fix_pass
         assert whole.count(sentence) == 100 and check(whole) == []
 
 
+def test_the_book_check_names_each_glued_value_the_build_log_says_is_missing():
+    """A page whose cell lost its outputs still builds, with gaps where the values were;
+    only the build's log says so, in the colours of a terminal."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "scripts"))
+    from check_book import log_problems
+
+    log = ("\x1b[91m/repo/book/evaluation.md:140: WARNING: No key 'warmup_sb3_defaults' found "
+           "in glue data for this document. (use `path::key`, to glue from another document) "
+           "[mystnb.glue]\x1b[39;49;00m\n"
+           "/repo/book/evaluation.md:21: WARNING: unknown document: 'summary'\n")
+    assert log_problems(log) == [
+        "evaluation.md:140: the computed value 'warmup_sb3_defaults' is missing from the page "
+        "(its cell's output was lost or never glued)"]
+    assert log_problems("build succeeded.\n") == []
+    assert log_problems("Timeout waiting for IOPub output\n") == [
+        "the build log says 'Timeout waiting for IOPub output': a cell's outputs were "
+        "dropped; build again on a less loaded machine"]
+
+
 def test_a_computed_sentence_pasted_as_markdown_reads_as_its_own_text():
     """report.prose escapes what Markdown would read as markup, so a finding that names
     pilot_thesis_reward_0.05s_no_critic_l2 or a <b> or $x$ shows those characters."""
