@@ -491,6 +491,31 @@ def test_the_book_check_names_each_glued_value_the_build_log_says_is_missing():
         "dropped; build again on a less loaded machine"]
 
 
+def test_the_books_build_gives_the_notebook_client_time_for_every_output(monkeypatch):
+    """The chapters run through jupyter-cache's single_nb_execution (myst-nb's cache and
+    force modes); the book's extension makes it hand the notebook client a long wait for a
+    cell's outputs and an error, not silence, where they do not come."""
+    import nbformat
+    from jupyter_cache.executors import utils
+    from myst_nb.core.execute import cache, direct
+
+    from ddpg import book_build
+
+    for module in (cache, direct):  # restored after the test
+        monkeypatch.setattr(module, "single_nb_execution", module.single_nb_execution)
+    passed = {}
+    monkeypatch.setattr(utils, "executenb", lambda nb, **kwargs: passed.update(kwargs))
+    book_build.setup(None)
+    book_build.setup(None)  # a second app in one process: still one wrapper
+    for module in (cache, direct):
+        passed.clear()
+        module.single_nb_execution(nbformat.v4.new_notebook(), cwd=None, timeout=60,
+                                   allow_errors=False)
+        assert passed["iopub_timeout"] == 120 and passed["raise_on_iopub_timeout"] is True
+        assert passed["timeout"] == 60
+    assert module.single_nb_execution.__wrapped__ is utils.single_nb_execution
+
+
 def test_a_computed_sentence_pasted_as_markdown_reads_as_its_own_text():
     """report.prose escapes what Markdown would read as markup, so a finding that names
     pilot_thesis_reward_0.05s_no_critic_l2 or a <b> or $x$ shows those characters."""
