@@ -11,6 +11,7 @@ they were built to check the pipeline.
 """
 from __future__ import annotations
 
+import argparse
 import os
 import re
 import sys
@@ -26,9 +27,10 @@ ASSET = re.compile(r"""<(?:script|img|source)\b[^>]*\bsrc=["']([^"']+)["']|"""
 # display.max_colwidth) and a cell of "..." alone (the rows or columns it hid).
 CUT_CELL = re.compile(r"<t[dh][^>]*>([^<]*)\.\.\.</t[dh]>")
 # What the build's log says when a value a chapter computed did not reach its page: the
-# page shows the sentence with a gap, and the build still succeeds. nbclient waits 4 s
-# after a cell ends for its outputs; on a loaded machine it can give up and drop the rest
-# of a cell's glued values, and says so only in its log.
+# page shows the sentence with a gap, and the build still succeeds. By default nbclient
+# waits 4 s after a cell ends for its outputs, then drops the rest of a cell's glued values
+# and says so only in its log; the book's extension (ddpg/book_build.py) makes it wait and
+# fail instead, and this check catches any other way a key goes missing.
 MISSING_GLUE = re.compile(r"(\S+?\.md):(\d+): WARNING: No key '([^']+)' found in glue data")
 IOPUB_TIMEOUT = "Timeout waiting for IOPub output"
 SMOKE_PAGES = ("evaluation.html", "summary.html")
@@ -81,19 +83,16 @@ def log_problems(log: str) -> list[str]:
 
 
 def main() -> int:
-    args = sys.argv[1:]
-    log = None
-    if "--log" in args:
-        at = args.index("--log")
-        if at + 1 >= len(args):
-            print("--log: give the build's log file", file=sys.stderr)
-            return 2
-        log = Path(args[at + 1])
-        del args[at:at + 2]
-    html_dir = Path(args[0] if args else "_build/smoke/_build/html")
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("html_dir", nargs="?", type=Path, default=Path("_build/smoke/_build/html"))
+    parser.add_argument("--log", type=Path, default=None, help="the build's log, to read too")
+    args = parser.parse_args()
+    if args.log is not None and not args.log.is_file():
+        parser.error(f"--log: no such file {str(args.log)!r}")
+    html_dir = args.html_dir
     found = problems(html_dir, os.environ.get("DDPG_BOOK_PROFILE") == "smoke")
-    if log is not None:
-        found += log_problems(log.read_text(errors="replace"))
+    if args.log is not None:
+        found += log_problems(args.log.read_text(errors="replace"))
     for problem in found:
         print(problem, file=sys.stderr)
     print(f"{html_dir}: {len(found)} problems")
