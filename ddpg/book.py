@@ -17,7 +17,7 @@ from ddpg.listings import algorithm_html, source_of
 from ddpg.measures import (FULL_FORCE, PINNED, UPRIGHT, action_change, balances, final_outcomes,
                            full_force_share, late_balance_share, late_balanced_counts, pinned,
                            pinned_over_training, stays_pinned, swings_up, trial_returns,
-                           upright_band_steps)
+                           upright_band, upright_band_steps)
 from ddpg.plots import (final_episodes_figure, pinned_figure, plot_returns, returns_figure,
                         trajectories_figure)
 
@@ -31,4 +31,4 @@ __all__ = [
     "plot_returns",
     "profile_notice", "reproduction_rows", "results", "returns_figure", "source_of",
     "stays_pinned", "stays_pinned_cases", "stays_pinned_phrase", "swings_up", "trajectories_figure",
-    "trial_returns", "upright_band_steps", "verdict_tally", "whole"]
+    "trial_returns", "upright_band", "upright_band_steps", "verdict_tally", "whole"]

@@ -34,6 +34,15 @@ def swings_up(trajectory: np.ndarray) -> bool:
     return bool(np.any(np.abs(trajectory[:, ANGLE]) < UPRIGHT))
 
 
+def upright_band(result: ExperimentResult) -> float:
+    """The |s1| (radians) below which a sparse reward pays k: its own `threshold`."""
+    task = result.experiment.task
+    if task.reward != "sparse":
+        raise ValueError(f"upright_band: {result.experiment.name} has reward "
+                         f"{task.reward!r}; allowed: 'sparse'")
+    return float({**reward_parameters("sparse"), **task.reward_params}["threshold"])
+
+
 def upright_band_steps(result: ExperimentResult) -> np.ndarray:
     """Per trial, the steps of its last stored test episode with the pole inside its sparse
     reward's upright band (|s1| < threshold, the reward's own parameter): what that reward
@@ -41,13 +50,8 @@ def upright_band_steps(result: ExperimentResult) -> np.ndarray:
     return divided by k does not: the action cost (0.03 a^2 a step) is not scaled by k, so
     an actor pinned at a rail, which never reaches the band, scores -30 whatever k is,
     -7.5 "per k" at k = 4 against -30 at k = 1."""
-    task = result.experiment.task
-    if task.reward != "sparse":
-        raise ValueError(f"upright_band_steps: {result.experiment.name} has reward "
-                         f"{task.reward!r}; allowed: 'sparse'")
-    threshold = {**reward_parameters("sparse"), **task.reward_params}["threshold"]
     angle = result.test_trajectories[:, -1, :, ANGLE].astype(float) * np.pi
-    return (np.abs(angle) < threshold).sum(axis=-1)
+    return (np.abs(angle) < upright_band(result)).sum(axis=-1)
 
 
 def final_outcomes(result: ExperimentResult) -> dict:

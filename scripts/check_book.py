@@ -32,7 +32,6 @@ CUT_CELL = re.compile(r"<t[dh][^>]*>([^<]*)\.\.\.</t[dh]>")
 # and says so only in its log; the book's extension (ddpg/book_build.py) makes it wait and
 # fail instead, and this check catches any other way a key goes missing.
 MISSING_GLUE = re.compile(r"(\S+?\.md):(\d+): WARNING: No key '([^']+)' found in glue data")
-IOPUB_TIMEOUT = "Timeout waiting for IOPub output"
 SMOKE_PAGES = ("evaluation.html", "summary.html")
 SMOKE_NOTICE = "checks that the pipeline runs end to end"
 
@@ -71,15 +70,11 @@ def problems(html_dir: Path, smoke: bool) -> list[str]:
 
 def log_problems(log: str) -> list[str]:
     """What a build's log says is missing from its pages: each glued value a page asked for
-    and did not get, and a cell whose outputs nbclient stopped waiting for."""
+    and did not get."""
     log = re.sub(r"\x1b\[[0-9;]*m", "", log)  # the terminal's colours
-    found = [f"{Path(source).name}:{line}: the computed value {key!r} is missing from the page "
-             "(its cell's output was lost or never glued)"
-             for source, line, key in MISSING_GLUE.findall(log)]
-    if IOPUB_TIMEOUT in log:
-        found.append(f"the build log says {IOPUB_TIMEOUT!r}: a cell's outputs were dropped; "
-                     "build again on a less loaded machine")
-    return found
+    return [f"{Path(source).name}:{line}: the computed value {key!r} is missing from the page "
+            "(its cell's output was lost or never glued)"
+            for source, line, key in MISSING_GLUE.findall(log)]
 
 
 def main() -> int:

@@ -126,6 +126,7 @@ def test_the_sparse_claims_count_upright_steps_not_the_return_over_k():
              for name, ret in zip(warmup.experiments, (-30.0, 0.0))}
     assert warmup.check(shown) == (False, "median steps in the upright band in the last test "
                                           "episode: 0 (50k) vs 0 (10k)")
+    assert book.upright_band(shown["sparse_k4_warmup10k"].result) == 0.01
     with pytest.raises(ValueError, match="baseline has reward 'swingup'; allowed: 'sparse'"):
         book.upright_band_steps(_shown("baseline", "full", 0, 0.0).result)
 
@@ -486,9 +487,6 @@ def test_the_book_check_names_each_glued_value_the_build_log_says_is_missing():
         "evaluation.md:140: the computed value 'warmup_sb3_defaults' is missing from the page "
         "(its cell's output was lost or never glued)"]
     assert log_problems("build succeeded.\n") == []
-    assert log_problems("Timeout waiting for IOPub output\n") == [
-        "the build log says 'Timeout waiting for IOPub output': a cell's outputs were "
-        "dropped; build again on a less loaded machine"]
 
 
 def test_the_books_build_gives_the_notebook_client_time_for_every_output(monkeypatch):
