@@ -141,7 +141,8 @@ CLAIMS = (
                   "this setting either placement may learn, or fail before it swings up: the "
                   "evaluation chapter counts the trials whose actor saturated, pushing the cart "
                   "at full force against one rail through their test episode, and follows them "
-                  "through training: how often a saturated actor stayed saturated.")),
+                  "through training: how often a saturated actor stayed saturated, and on how "
+                  "many of its states its gradient through the tanh is exactly zero.")),
     Claim("Without target networks the agent does worse", ("no_target_network", "baseline"),
           _WORSE, _worse("no_target_network"),
           if_not=("Table 4.1's tau of 1e-3 makes value spread slowly (the bridge's tau_1e-3 "

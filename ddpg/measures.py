@@ -129,7 +129,13 @@ def full_force_share(result: ExperimentResult, evaluation: int = -1,
     whose output sits at one bound of its tanh whatever the pole does, pushing the cart
     against one rail; there the tanh's gradient is near zero, so the critic hardly moves
     it. A force switched from rail to rail counts only in its commoner direction."""
-    actions = result.test_trajectories[:, evaluation, :, ACTION]
+    return one_way_share(result.test_trajectories[:, evaluation, :, ACTION], full_force)
+
+
+def one_way_share(actions, full_force: float = FULL_FORCE) -> np.ndarray:
+    """Over the last axis of `actions` (an episode's steps), the share at full force in the
+    commoner direction; `full_force_share` on any array of actions."""
+    actions = np.asarray(actions)
     return np.maximum((actions >= full_force).mean(axis=-1),
                       (actions <= -full_force).mean(axis=-1))
 

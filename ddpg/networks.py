@@ -61,11 +61,14 @@ def _linear(size, name, fan_in):
     return hk.Linear(size, w_init=init, b_init=init, name=name)
 
 
-def make_actor(hidden=(400, 300), action_size=1, batch_norm="off", final_layer_init=3e-3):
+def make_actor(hidden=(400, 300), action_size=1, batch_norm="off", final_layer_init=3e-3,
+               squash=True):
     """pi(s | xi): state -> tanh action in [-1, 1]^action_size.
 
     batch_norm ``canonical`` normalises each hidden pre-activation; ``ddpg_paper`` also
-    normalises the state input (the paper: "all layers of the actor").
+    normalises the state input (the paper: "all layers of the actor"). squash=False returns
+    the final layer's pre-activation z instead of tanh(z), with the same parameters: how
+    deep in the tanh's flat tails an actor sits (`ddpg.saturation`).
     """
 
     def actor(obs, is_training):
@@ -78,7 +81,8 @@ def make_actor(hidden=(400, 300), action_size=1, batch_norm="off", final_layer_i
                 x = _batch_norm(f"bn_{i}")(x, is_training)
             x = jax.nn.relu(x)
         w_init = _final_init(final_layer_init)
-        return jnp.tanh(hk.Linear(action_size, w_init=w_init, b_init=w_init, name="action")(x))
+        z = hk.Linear(action_size, w_init=w_init, b_init=w_init, name="action")(x)
+        return jnp.tanh(z) if squash else z
 
     return hk.without_apply_rng(hk.transform_with_state(actor))
 

@@ -1,0 +1,135 @@
+"""How deep in its tanh's flat tails a stored actor sits, and where its gradient is zero.
+
+DDPG's actor ends in a = tanh(z). The actor's update (the thesis's Algorithm 2, line 11)
+reaches every weight through dQ/da * tanh'(z), and in float32 tanh(z) rounds to exactly
++-1 once |z| is a little above 9, where JAX's derivative 1 - tanh(z)^2 is exactly zero. In
+such a state no critic, whatever action it ranks highest, can move the actor's output:
+Adam rescales a small gradient to a step of about its learning rate, but a zero gradient
+stays zero. An actor "pinned at full force" (`ddpg.measures.pinned`) may sit there with a
+gradient that is merely small, or exactly zero; this module measures which.
+
+Each trial's final policy is run for one episode of its own task from a start that no
+training run used (seed 10_000 + trial, as `ddpg.scoring` does), and its pre-activation z
+is computed, in inference mode, on every state of that episode.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ddpg import measures, networks
+from ddpg.config import DDPGConfig
+from ddpg.experiments import Policy, load_policies
+from ddpg.registry import Registry
+from tasks.cartpole_dm import make_environment
+
+
+@dataclasses.dataclass(frozen=True)
+class Saturation:
+    """One final actor over the states of one episode of its task."""
+
+    trial: int
+    median_abs_z: float  # median over steps of |z|, the tanh's input
+    zero_share: float    # share of steps whose tanh'(z) is exactly zero in float32
+    steps: int
+    pinned: bool         # the episode at full force one way, by `measures.pinned`'s rule
+
+    @property
+    def frozen(self) -> bool:
+        """The gradient through the tanh is zero on every step of the episode."""
+        return self.zero_share == 1.0
+
+
+def tanh_gradient(z) -> np.ndarray:
+    """d tanh(z) / dz as training computes it (JAX, float32): exactly 0 where tanh(z)
+    rounds to +-1."""
+    z = jnp.asarray(z, jnp.float32)
+    return np.asarray(jax.vmap(jax.grad(jnp.tanh))(z.reshape(-1))).reshape(z.shape)
+
+
+def episode_observations(policy: Policy, seed: int) -> np.ndarray:
+    """The observations of one episode of `policy` on its own task, (steps, obs)."""
+    env = make_environment(policy.experiment.task, seed=seed)
+    timestep, seen = env.reset(), []
+    while not timestep.last():
+        seen.append(np.asarray(timestep.observation, np.float32))
+        timestep = env.step(policy(timestep.observation))
+    return np.stack(seen)
+
+
+def preactivations(policy: Policy, observations: np.ndarray) -> np.ndarray:
+    """The actor's final pre-activation z at each observation, (steps, action_size)."""
+    config = policy.experiment.agent
+    if not isinstance(config, DDPGConfig):
+        raise ValueError(f"agent: saturation needs a DDPG actor (tanh output), got "
+                         f"{type(config).__name__} for experiment {policy.experiment.name!r}")
+    actor = policy.state.actor
+    action_size = actor.params["action"]["b"].shape[-1]
+    net = networks.make_actor(config.actor_hidden, action_size, config.batch_norm,
+                              config.actor_final_init, squash=False)
+    z, _ = net.apply(actor.params, actor.state, jnp.asarray(observations), False)
+    return np.asarray(z)
+
+
+def measure(policy: Policy, seed: int) -> Saturation:
+    """`policy`'s saturation over one episode of its task from `seed`'s start."""
+    z = preactivations(policy, episode_observations(policy, seed))
+    zero = (tanh_gradient(z) == 0.0).all(axis=-1)  # every action dimension is stuck
+    pinned = measures.one_way_share(np.tanh(z[:, 0])) >= measures.PINNED
+    return Saturation(policy.trial, float(np.median(np.abs(z))), float(zero.mean()), len(z),
+                      bool(pinned))
+
+
+def saturations(name: str, profile: str, registry: Registry | None = None) -> dict[int, Saturation]:
+    """Trial -> its final actor's saturation, for every stored trial of the experiment."""
+    return {t: measure(policy, 10_000 + t)
+            for t, policy in load_policies(name, profile, registry=registry).items()}
+
+
+def table_rows(by_name: dict[str, dict[int, Saturation]]) -> list[dict[str, str]]:
+    """One row per setting: its trials pinned on their episode, the median over trials of
+    the median |z|, the trials frozen (zero gradient on every step), and the share of all
+    its steps with a zero gradient."""
+    rows = []
+    for name, trials in by_name.items():
+        found = list(trials.values())
+        n = len(found)
+        rows.append({
+            "setting": name,
+            "pinned on the episode": f"{sum(s.pinned for s in found)} of {n}",
+            "median |z|": f"{np.median([s.median_abs_z for s in found]):.1f}",
+            "frozen (tanh' = 0 on every step)": f"{sum(s.frozen for s in found)} of {n}",
+            "steps with tanh' = 0": f"{np.mean([s.zero_share for s in found]):.0%}",
+        })
+    return rows
+
+
+def frozen_sentence(by_name: dict[str, dict[int, Saturation]]) -> str:
+    """Pooled over the settings: how many of the actors pinned on their episode are frozen,
+    on what share of their steps the others, and those not pinned, have a zero gradient,
+    and how many of those not pinned are frozen all the same."""
+    found = [s for trials in by_name.values() for s in trials.values()]
+    pinned = [s for s in found if s.pinned]
+    free = [s for s in found if not s.pinned]
+    if pinned:
+        frozen = sum(s.frozen for s in pinned)
+        parts = [f"{frozen} of the {len(pinned)} final actors pinned on their episode "
+                 f"{'has' if frozen == 1 else 'have'} a gradient through the tanh that is "
+                 "exactly zero on every step of it"]
+        thawed = [s.zero_share for s in pinned if not s.frozen]
+        if thawed:
+            parts.append(f"the other {len(thawed)}, on a median of {np.median(thawed):.0%} "
+                         "of their steps")
+    else:
+        parts = [f"none of the {len(found)} final actors is pinned on its episode"]
+    if free:
+        frozen_free = sum(s.frozen for s in free)
+        parts.append(f"the {len(free)} not pinned, on a median of "
+                     f"{np.median([s.zero_share for s in free]):.0%} of theirs"
+                     + (f", and {frozen_free} of them on every step (saturated both ways, "
+                        "switching from rail to rail)" if frozen_free else ""))
+    text = "; ".join(parts) + "."
+    return text[0].upper() + text[1:]
