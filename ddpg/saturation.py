@@ -1,8 +1,10 @@
 """How deep in its tanh's flat tails a stored actor sits, and where its gradient is zero.
 
 DDPG's actor ends in a = tanh(z). The actor's update (the thesis's Algorithm 2, line 11)
-reaches every weight through dQ/da * tanh'(z), and in float32 tanh(z) rounds to exactly
-+-1 once |z| is a little above 9, where JAX's derivative 1 - tanh(z)^2 is exactly zero. In
+reaches every weight through dQ/da * tanh'(z), and in float32 tanh(z) is exactly +-1 once
+|z| passes a bound (`flat_from`: about 8 with XLA's tanh on the CPU, where the exact value
+would still round below 1 up to about 9), where JAX's derivative 1 - tanh(z)^2 is exactly
+zero. In
 such a state no critic, whatever action it ranks highest, can move the actor's output:
 Adam rescales a small gradient to a step of about its learning rate, but a zero gradient
 stays zero. An actor "pinned at full force" (`ddpg.measures.pinned`) may sit there with a
@@ -48,6 +50,16 @@ def tanh_gradient(z) -> np.ndarray:
     rounds to +-1."""
     z = jnp.asarray(z, jnp.float32)
     return np.asarray(jax.vmap(jax.grad(jnp.tanh))(z.reshape(-1))).reshape(z.shape)
+
+
+def flat_from(high: float = 20.0, points: int = 200_001) -> float:
+    """The smallest z >= 0 (on a grid of `points` over [0, high]) at which `tanh_gradient`
+    is exactly zero on this backend: where the tanh's flat tails begin in float32."""
+    z = np.linspace(0.0, high, points, dtype=np.float32)
+    zero = tanh_gradient(z) == 0.0
+    if not zero.any():
+        raise ValueError(f"high: tanh's gradient is nowhere zero up to {high!r}; use a larger bound")
+    return float(z[np.argmax(zero)])
 
 
 def episode_observations(policy: Policy, seed: int) -> np.ndarray:

@@ -3,6 +3,7 @@ float32's rounding of tanh, and the book's sentence about it."""
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from ddpg import networks, saturation
 from ddpg.experiments import Policy, load_registry
@@ -29,12 +30,28 @@ def test_the_tanh_gradient_is_exactly_zero_where_float32_rounds_tanh_to_one():
     assert g[0] == 1.0
     np.testing.assert_allclose(g[1:3], 1.0 / np.cosh(3.0) ** 2, rtol=1e-5)
     assert (g[3:] == 0.0).all()
+    # Where the flat tails begin on this backend: zero from there on, not just before.
+    start = saturation.flat_from()
+    assert 7.0 < start < 10.0
+    assert (saturation.tanh_gradient(np.array([start, start + 0.5, -start])) == 0.0).all()
+    assert saturation.tanh_gradient(np.array([start - 1e-3]))[0] > 0.0
+
+
+def _policy(name: str) -> tuple:
+    """A smoke experiment's freshly initialised agent: (experiment, agent, state)."""
+    experiment = load_registry().resolve(name, "smoke")
+    agent = make_agent(experiment.agent, experiment.task)
+    return experiment, agent, agent.init(jax.random.PRNGKey(0))
+
+
+def test_a_dqn_policy_is_refused_by_name():
+    experiment, agent, state = _policy("dqn")
+    with pytest.raises(ValueError, match="agent: saturation needs a DDPG actor.*DQNConfig"):
+        saturation.preactivations(Policy(experiment, 0, agent, state), np.zeros((1, 5)))
 
 
 def _policy_with_final_bias(bias: float) -> Policy:
-    experiment = load_registry().resolve("baseline", "smoke")
-    agent = make_agent(experiment.agent, experiment.task)
-    state = agent.init(jax.random.PRNGKey(0))
+    experiment, agent, state = _policy("baseline")
     params = state.actor.params
     final = {"w": jnp.zeros_like(params["action"]["w"]),
              "b": jnp.full_like(params["action"]["b"], bias)}
