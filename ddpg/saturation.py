@@ -17,16 +17,23 @@ is computed, in inference mode, on every state of that episode.
 from __future__ import annotations
 
 import dataclasses
+import inspect
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optax
 
 from ddpg import measures, networks
 from ddpg.config import DDPGConfig
 from ddpg.experiments import Policy, load_policies
 from ddpg.registry import Registry
 from tasks.cartpole_dm import make_environment
+
+
+# The agents' Adam keeps optax's default epsilon: a gradient far below it moves a weight by
+# far less than the learning rate, one well above it by about the learning rate.
+ADAM_EPS = inspect.signature(optax.adam).parameters["eps"].default
 
 
 @dataclasses.dataclass(frozen=True)
@@ -145,3 +152,22 @@ def frozen_sentence(by_name: dict[str, dict[int, Saturation]]) -> str:
                         "switching from rail to rail)" if frozen_free else ""))
     text = "; ".join(parts) + "."
     return text[0].upper() + text[1:]
+
+
+def pinned_frozen_sentence(by_name: dict[str, dict[int, Saturation]]) -> str:
+    """Per setting, how many final actors are pinned on their episode and how many of
+    those are frozen, as a sentence; and, where some pinned actor is not frozen, that a
+    zero gradient is not what holds it."""
+    counts = []
+    for name, trials in by_name.items():
+        found = list(trials.values())
+        pinned = [s for s in found if s.pinned]
+        counts.append(f"{name}, {len(pinned)} and {sum(s.frozen for s in pinned)} of "
+                      f"{len(found)}")
+    text = ("Pinned on a fresh episode, and of those frozen (a zero gradient through the tanh "
+            "on every step): " + "; ".join(counts) + ".")
+    if any(s.pinned and not s.frozen for trials in by_name.values() for s in trials.values()):
+        text += (" A pinned actor that is not frozen still gets a nonzero gradient, so a zero "
+                 "gradient is not what holds it at the rail (one far below Adam's epsilon, "
+                 f"{ADAM_EPS:g}, would still move it little).")
+    return text

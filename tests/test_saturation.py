@@ -93,3 +93,16 @@ def test_the_sentence_counts_frozen_pinned_actors_and_the_zero_steps_of_the_rest
     assert rows[0] == {"setting": "a", "pinned on the episode": "2 of 3", "median |z|": "10.0",
                        "frozen (tanh' = 0 on every step)": "1 of 3",
                        "steps with tanh' = 0": "53%"}
+
+
+def test_the_sparse_sentence_says_when_a_pinned_actor_is_held_by_something_else():
+    both = {"k4": {0: _s(0, 1.0, True), 1: _s(1, 0.4, True), 2: _s(2, 0.0, False)}}
+    assert saturation.pinned_frozen_sentence(both) == (
+        "Pinned on a fresh episode, and of those frozen (a zero gradient through the tanh on "
+        "every step): k4, 2 and 1 of 3. A pinned actor that is not frozen still gets a "
+        "nonzero gradient, so a zero gradient is not what holds it at the rail (one far "
+        "below Adam's epsilon, 1e-08, would still move it little).")
+    frozen = {"k4": {0: _s(0, 1.0, True), 2: _s(2, 1.0, False)}, "k1": {0: _s(0, 0.0, False)}}
+    assert saturation.pinned_frozen_sentence(frozen) == (
+        "Pinned on a fresh episode, and of those frozen (a zero gradient through the tanh on "
+        "every step): k4, 1 and 1 of 2; k1, 0 and 0 of 1.")
