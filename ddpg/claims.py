@@ -170,8 +170,8 @@ CLAIMS = (
                   "larger k weakens the L2's pull relative to the TD error, which may be how k = "
                   "4 helped the thesis. The setting has no L2, and k then matters little beyond "
                   "the exploration noise reaching the upright reward at all; an actor pinned at a "
-                  "rail (the evaluation chapter's sparse section counts them) never reaches it, "
-                  "whatever k.")),
+                  "rail (the evaluation chapter's sparse section counts them, and those whose "
+                  "gradient through the tanh is zero) never reaches it, whatever k.")),
     Claim("A longer warm-up (50k rather than 10k) helps", ("sparse_k4_warmup10k", "sparse_k4_warmup50k"),
           "more steps (median) in the reward's upright band in the last test episode with "
           "the 50k warm-up", _warmup_helps,
