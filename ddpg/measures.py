@@ -127,8 +127,8 @@ def full_force_share(result: ExperimentResult, evaluation: int = -1,
     evaluations, the last by default) whose action is at full force in the episode's
     commoner direction: a >= full_force, or a <= -full_force. A share near 1 is an actor
     whose output sits at one bound of its tanh whatever the pole does, pushing the cart
-    against one rail; there the tanh's gradient is near zero, so the critic hardly moves
-    it. A force switched from rail to rail counts only in its commoner direction."""
+    against one rail; there the tanh's gradient is small or exactly zero
+    (`ddpg.saturation` measures which). A force switched from rail to rail counts only in its commoner direction."""
     return one_way_share(result.test_trajectories[:, evaluation, :, ACTION], full_force)
 
 

@@ -11,7 +11,7 @@ stays zero. An actor "pinned at full force" (`ddpg.measures.pinned`) may sit the
 gradient that is merely small, or exactly zero; this module measures which.
 
 Each trial's final policy is run for one episode of its own task from a start that no
-training run used (seed 10_000 + trial, as `ddpg.scoring` does), and its pre-activation z
+training run used (`ddpg.scoring.fresh_start_seed`), and its pre-activation z
 is computed, in inference mode, on every state of that episode.
 """
 from __future__ import annotations
@@ -28,6 +28,7 @@ from ddpg import measures, networks
 from ddpg.config import DDPGConfig
 from ddpg.experiments import Policy, load_policies
 from ddpg.registry import Registry
+from ddpg.scoring import fresh_start_seed
 from tasks.cartpole_dm import make_environment
 
 
@@ -104,7 +105,7 @@ def measure(policy: Policy, seed: int) -> Saturation:
 
 def saturations(name: str, profile: str, registry: Registry | None = None) -> dict[int, Saturation]:
     """Trial -> its final actor's saturation, for every stored trial of the experiment."""
-    return {t: measure(policy, 10_000 + t)
+    return {t: measure(policy, fresh_start_seed(t))
             for t, policy in load_policies(name, profile, registry=registry).items()}
 
 

@@ -19,6 +19,12 @@ from tasks.cartpole import observe, physics_steps_per_control
 SUITE_CONTROL_TIMESTEP = 0.01  # cartpole.swingup acts every physics step
 
 
+def fresh_start_seed(trial: int) -> int:
+    """The seed of trial `trial`'s starts when its final policy is run again after training:
+    10_000 + trial, apart from every training and test seed."""
+    return 10_000 + trial
+
+
 def swingup_returns(policy, episodes: int, seed: int) -> np.ndarray:
     """Returns of `policy` (a ddpg.experiments.Policy) over `episodes` episodes of
     dm_control's cartpole.swingup, the suite's own starts drawn from `seed`."""
@@ -44,6 +50,6 @@ def swingup_returns(policy, episodes: int, seed: int) -> np.ndarray:
 def swingup_scores(name: str, profile: str, episodes: int = 10,
                    registry: Registry | None = None) -> dict[int, np.ndarray]:
     """Trial -> its final policy's returns on dm_control's cartpole.swingup (`episodes`
-    each; trial t's starts from seed 10_000 + t, apart from every training seed)."""
-    return {t: swingup_returns(policy, episodes, 10_000 + t)
+    each; trial t's starts from `fresh_start_seed(t)`, apart from every training seed)."""
+    return {t: swingup_returns(policy, episodes, fresh_start_seed(t))
             for t, policy in load_policies(name, profile, registry=registry).items()}
