@@ -109,6 +109,13 @@ def saturations(name: str, profile: str, registry: Registry | None = None) -> di
             for t, policy in load_policies(name, profile, registry=registry).items()}
 
 
+def _pinned_and_frozen(trials: dict[int, Saturation]) -> tuple[int, int, int]:
+    """(trials, pinned on their episode, pinned and frozen) of one setting."""
+    found = list(trials.values())
+    return (len(found), sum(s.pinned for s in found),
+            sum(s.pinned and s.frozen for s in found))
+
+
 def table_rows(by_name: dict[str, dict[int, Saturation]]) -> list[dict[str, str]]:
     """One row per setting: its trials pinned on their episode, the median over trials of
     the median |z|, the trials frozen (zero gradient on every step), and the share of all
@@ -116,10 +123,10 @@ def table_rows(by_name: dict[str, dict[int, Saturation]]) -> list[dict[str, str]
     rows = []
     for name, trials in by_name.items():
         found = list(trials.values())
-        n = len(found)
+        n, pinned, _ = _pinned_and_frozen(trials)
         rows.append({
             "setting": name,
-            "pinned on the episode": f"{sum(s.pinned for s in found)} of {n}",
+            "pinned on the episode": f"{pinned} of {n}",
             "median |z|": f"{np.median([s.median_abs_z for s in found]):.1f}",
             "frozen (tanh' = 0 on every step)": f"{sum(s.frozen for s in found)} of {n}",
             "steps with tanh' = 0": f"{np.mean([s.zero_share for s in found]):.0%}",
@@ -161,10 +168,8 @@ def pinned_frozen_sentence(by_name: dict[str, dict[int, Saturation]]) -> str:
     zero gradient is not what holds it."""
     counts = []
     for name, trials in by_name.items():
-        found = list(trials.values())
-        pinned = [s for s in found if s.pinned]
-        counts.append(f"{name}, {len(pinned)} and {sum(s.frozen for s in pinned)} of "
-                      f"{len(found)}")
+        n, pinned, frozen = _pinned_and_frozen(trials)
+        counts.append(f"{name}, {pinned} and {frozen} of {n}")
     text = ("Pinned on a fresh episode, and of those frozen (a zero gradient through the tanh "
             "on every step): " + "; ".join(counts) + ".")
     if any(s.pinned and not s.frozen for trials in by_name.values() for s in trials.values()):

@@ -30,9 +30,13 @@ def test_the_tanh_gradient_is_exactly_zero_where_float32_rounds_tanh_to_one():
     assert g[0] == 1.0
     np.testing.assert_allclose(g[1:3], 1.0 / np.cosh(3.0) ** 2, rtol=1e-5)
     assert (g[3:] == 0.0).all()
-    # Where the flat tails begin on this backend: zero from there on, not just before.
+    # Where the flat tails begin on this backend: zero from there on, not just before, and
+    # exactly where float32's tanh itself reaches 1 (any faithful float32 tanh is below 1
+    # at 5, where 1 - tanh is 9e-5, far above float32's spacing of 6e-8 below 1).
     start = saturation.flat_from()
-    assert 7.0 < start < 10.0
+    assert start > 5.0
+    assert float(jnp.tanh(jnp.float32(start))) == 1.0
+    assert float(jnp.tanh(jnp.float32(start - 1e-3))) < 1.0
     assert (saturation.tanh_gradient(np.array([start, start + 0.5, -start])) == 0.0).all()
     assert saturation.tanh_gradient(np.array([start - 1e-3]))[0] > 0.0
 
