@@ -263,3 +263,23 @@ analyses:
       - {reward: swingup}                              # dm_control's own
     search: {population: 64, elites: 8, iterations: 30, feasibility_iterations: 20}
     seed: 0
+  # A stored result keeps only what acts; this one asks the critic. It reruns the first
+  # 100k steps of four full-profile trials of sparse_k4_warmup10k (a seed's run does not
+  # depend on its budget, so these are those trials' first steps; most have pinned by
+  # then), and evaluates each final critic on a grid of actions at the states of one fresh
+  # episode of its actor (ddpg.critic_ranking).
+  critic_ranking_sparse_k4:
+    kind: critic_ranking
+    title: Which action the sparse reward's critics rank highest
+    experiment: sparse_k4_warmup10k
+    steps: 100000
+    trials: [0, 1, 2, 3]
+    actions: 41
+  # The same question of the reference, whose critics learn: a control for the measure.
+  critic_ranking_baseline:
+    kind: critic_ranking
+    title: Which action the reference's critics rank highest
+    experiment: baseline
+    steps: 100000
+    trials: [0, 1]
+    actions: 41

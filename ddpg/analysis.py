@@ -1,10 +1,12 @@
-"""Declared analyses of the task itself (no learning): specified in experiments.yaml under
-``analyses``, run once with ``python -m ddpg analyse NAME`` (`ddpg.analysis_run`), stored under
-results/analysis/NAME/ with a manifest, and loaded by the book through
-`ddpg.experiments.load_analysis`. This module only resolves and validates them.
+"""Declared analyses: specified in experiments.yaml under ``analyses``, run once with
+``python -m ddpg analyse NAME`` (`ddpg.analysis_run`), stored under results/analysis/NAME/
+with a manifest, and loaded by the book through `ddpg.experiments.load_analysis`. This
+module only resolves and validates them.
 
-``reward_objective`` asks, for every reward, discount and control step it lists, whether
-the optimum of the discounted objective swings the pole up (`tasks.objective`).
+``reward_objective`` asks of the task itself (no learning), for every reward, discount and
+control step it lists, whether the optimum of the discounted objective swings the pole up
+(`tasks.objective`). ``critic_ranking`` asks a learner's critic which action it ranks
+highest where its actor acts (`ddpg.critic_ranking`).
 """
 from __future__ import annotations
 
@@ -19,7 +21,7 @@ from tasks.rewards import make_reward
 
 # Bumped whenever the search or the scoring changes what a stored result would hold.
 ANALYSIS_VERSION = 1
-KINDS = ("reward_objective",)
+KINDS = ("reward_objective", "critic_ranking")
 SPEC_FIELDS = ("kind", "title", "control_timesteps", "episode_seconds", "discounts", "rewards",
                "search", "seed")
 
@@ -61,13 +63,21 @@ class Analysis:
         return [objective.Setting(r, dict(p), g) for r, p in self.rewards for g in self.discounts]
 
 
-def resolve(name: str, spec: Any, where: str) -> Analysis:
-    """Validate one entry of ``analyses``; errors name the field and what it allows."""
+def resolve(name: str, spec: Any, where: str, registry=None):
+    """Validate one entry of ``analyses``; errors name the field and what it allows. A
+    ``critic_ranking`` analysis names an experiment, which `registry` resolves."""
     def error(field, message):
         return ValueError(f"{where}: analysis {name!r}: {field}: {message}")
 
     if not isinstance(spec, dict):
         raise error("(entry)", "must be a mapping")
+    if spec.get("kind") == "critic_ranking":
+        from ddpg import critic_ranking  # it reads results' measures, which need the store
+
+        if registry is None:
+            raise error("experiment", "a critic_ranking analysis needs the registry that "
+                                      "declares its experiment")
+        return critic_ranking.resolve(name, spec, where, registry)
     for key in spec:
         if key not in SPEC_FIELDS:
             raise error(key, f"unknown field; allowed: {', '.join(SPEC_FIELDS)}")

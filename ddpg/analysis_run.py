@@ -7,9 +7,11 @@ from pathlib import Path
 
 import numpy as np
 
+from ddpg import critic_ranking
 from ddpg import manifest as manifest_lib
 from ddpg import outputs, store
 from ddpg.analysis import Analysis
+from ddpg.critic_ranking import CriticRanking
 from tasks import objective
 
 RESULT = "result.npz"
@@ -19,7 +21,7 @@ def results_folder(name: str) -> Path:
     return store.results_root() / "analysis" / name
 
 
-def load(analysis: Analysis) -> dict | None:
+def load(analysis) -> dict | None:
     """The stored result of exactly this analysis, or None (missing, incomplete, stale)."""
     folder = results_folder(analysis.name)
     manifest = store.read_json(folder / "manifest.json") or {}
@@ -30,9 +32,61 @@ def load(analysis: Analysis) -> dict | None:
     return {"analysis": analysis, "manifest": manifest, **arrays}
 
 
-def run(analysis: Analysis, show_progress: bool = True) -> dict:
-    """Search every setting, then store the result atomically (a temporary folder renamed
-    into place: an interrupted run leaves nothing that looks complete)."""
+def run(analysis, show_progress: bool = True) -> dict:
+    """Run a resolved analysis of either kind and store its result atomically (a temporary
+    folder renamed into place: an interrupted run leaves nothing that looks complete)."""
+    if isinstance(analysis, CriticRanking):
+        return run_critic_ranking(analysis, show_progress)
+    return run_reward_objective(analysis, show_progress)
+
+
+def run_critic_ranking(analysis: CriticRanking, show_progress: bool = True) -> dict:
+    """Train the analysis's trials for its steps (the experiment's own config, the critic
+    kept in memory), then ask each trial's critic about the states of one fresh episode
+    of its actor (`ddpg.critic_ranking`)."""
+    import jax
+    from tqdm.auto import tqdm
+
+    from ddpg.fast_loop import train_mjx
+    from ddpg.host_loop import greedy_action
+    from ddpg.run_config import fresh_start_seed
+    from ddpg.train import make_agent
+    from tasks.cartpole_dm import episode_observations
+    from tasks.cartpole_mjx import CartPoleMJX
+
+    started, wall_start = manifest_lib.now(), time.time()
+    experiment = analysis.experiment
+    agent = make_agent(experiment.agent, experiment.task)
+    with tqdm(total=analysis.steps, unit="step", disable=not show_progress,
+              desc=f"analysis {analysis.name} [{len(analysis.trials)} seeds]") as bar:
+        trained = train_mjx(agent, CartPoleMJX(experiment.task), experiment.run,
+                            progress=bar.update)
+    wall_train = time.time() - wall_start
+    act = greedy_action(agent)
+    found = {"action": [], "q_actor": [], "q_grid": [], "alive": []}
+    for i, trial in enumerate(analysis.trials):
+        state = jax.tree_util.tree_map(lambda x: x[i], trained.final_state)
+        observations = episode_observations(
+            experiment.task, lambda obs: np.asarray(act(state, np.asarray(obs, np.float32))),
+            fresh_start_seed(trial))
+        values = critic_ranking.critic_values(experiment.agent, state, observations,
+                                              analysis.grid)
+        for key, value in zip(found, values):
+            found[key].append(value)
+    arrays = {"trials": np.asarray(analysis.trials), "grid": analysis.grid,
+              "eval_steps": trained.arrays()["eval_steps"],
+              "test_returns": trained.arrays()["test_returns"],
+              "hidden_sizes": np.asarray(experiment.agent.critic_hidden),
+              **{key: np.stack(value) for key, value in found.items()}}
+    info = {"analysis": analysis.name, "config_hash": analysis.config_hash,
+            "config": analysis.config_dict(), "training_wall_time_s": round(wall_train, 1),
+            **manifest_lib.run_record(analysis.command, started, time.time() - wall_start)}
+    _write(results_folder(analysis.name), arrays, info)
+    return load(analysis)
+
+
+def run_reward_objective(analysis: Analysis, show_progress: bool = True) -> dict:
+    """Search every setting, then store the result."""
     from tqdm.auto import tqdm
 
     started, wall_start = manifest_lib.now(), time.time()

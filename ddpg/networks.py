@@ -87,17 +87,20 @@ def make_actor(hidden=(400, 300), action_size=1, batch_norm="off", final_layer_i
     return hk.without_apply_rng(hk.transform_with_state(actor))
 
 
-def make_critic(hidden=(400, 300), batch_norm="off", final_layer_init=3e-4, action_layer=1):
+def make_critic(hidden=(400, 300), batch_norm="off", final_layer_init=3e-4, action_layer=1,
+                hidden_outputs=False):
     """Q(s, a | theta): the action joins the state features at hidden layer `action_layer`
     (1, the second layer, as in the thesis and the DDPG paper; 0 is the input, as in
     stable-baselines3 and TD3).
 
     batch_norm ``canonical`` normalises every hidden pre-activation; ``ddpg_paper``
-    normalises the state input and the layers before the action enters.
+    normalises the state input and the layers before the action enters. With
+    `hidden_outputs` the network returns its hidden layers' outputs (after the ReLU), a
+    tuple, instead of Q: the same parameters, to see which units are alive.
     """
 
     def critic(obs, action, is_training):
-        x = obs
+        x, layers = obs, []
         if batch_norm == "ddpg_paper":
             x = _batch_norm("bn_input")(x, is_training)
         for i, size in enumerate(hidden):
@@ -107,6 +110,9 @@ def make_critic(hidden=(400, 300), batch_norm="off", final_layer_init=3e-4, acti
             if batch_norm == "canonical" or (batch_norm == "ddpg_paper" and i < action_layer):
                 x = _batch_norm(f"bn_{i}")(x, is_training)
             x = jax.nn.relu(x)
+            layers.append(x)
+        if hidden_outputs:
+            return tuple(layers)
         w_init = _final_init(final_layer_init)
         return hk.Linear(1, w_init=w_init, b_init=w_init, name="q")(x)[..., 0]
 

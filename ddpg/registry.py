@@ -290,7 +290,7 @@ class Registry:
         if name not in self.analyses:
             raise ValueError(f"{self.path}: unknown analysis {name!r}; allowed: "
                              f"{', '.join(self.analyses) or '(none declared)'}")
-        return analysis.resolve(name, self.analyses[name], str(self.path))
+        return analysis.resolve(name, self.analyses[name], str(self.path), self)
 
     def resolve(self, name: str, profile: str) -> Experiment:
         if name not in self.experiments:

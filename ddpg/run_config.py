@@ -58,3 +58,9 @@ class RunConfig:
         d = dataclasses.asdict(self)
         d["seeds"] = list(self.seeds)
         return d
+
+
+def fresh_start_seed(trial: int) -> int:
+    """The seed of trial `trial`'s starts when its final policy is run again after training:
+    10_000 + trial, apart from every training and test seed."""
+    return 10_000 + trial

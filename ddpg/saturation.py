@@ -11,7 +11,7 @@ stays zero. An actor "pinned at full force" (`ddpg.measures.pinned`) may sit the
 gradient that is merely small, or exactly zero; this module measures which.
 
 Each trial's final policy is run for one episode of its own task from a start that no
-training run used (`ddpg.scoring.fresh_start_seed`), and its pre-activation z
+training run used (`ddpg.run_config.fresh_start_seed`), and its pre-activation z
 is computed, in inference mode, on every state of that episode.
 """
 from __future__ import annotations
@@ -28,8 +28,8 @@ from ddpg import measures, networks
 from ddpg.config import DDPGConfig
 from ddpg.experiments import Policy, load_policies
 from ddpg.registry import Registry
-from ddpg.scoring import fresh_start_seed
-from tasks.cartpole_dm import make_environment
+from ddpg.run_config import fresh_start_seed
+from tasks import cartpole_dm
 
 
 # The agents' Adam keeps optax's default epsilon: a gradient far below it moves a weight by
@@ -72,12 +72,7 @@ def flat_from(high: float = 20.0, points: int = 200_001) -> float:
 
 def episode_observations(policy: Policy, seed: int) -> np.ndarray:
     """The observations of one episode of `policy` on its own task, (steps, obs)."""
-    env = make_environment(policy.experiment.task, seed=seed)
-    timestep, seen = env.reset(), []
-    while not timestep.last():
-        seen.append(np.asarray(timestep.observation, np.float32))
-        timestep = env.step(policy(timestep.observation))
-    return np.stack(seen)
+    return cartpole_dm.episode_observations(policy.experiment.task, policy, seed)
 
 
 def preactivations(policy: Policy, observations: np.ndarray) -> np.ndarray:

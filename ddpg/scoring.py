@@ -14,15 +14,10 @@ from dm_control import suite
 
 from ddpg.experiments import load_policies
 from ddpg.registry import Registry
+from ddpg.run_config import fresh_start_seed
 from tasks.cartpole import observe, physics_steps_per_control
 
 SUITE_CONTROL_TIMESTEP = 0.01  # cartpole.swingup acts every physics step
-
-
-def fresh_start_seed(trial: int) -> int:
-    """The seed of trial `trial`'s starts when its final policy is run again after training:
-    10_000 + trial, apart from every training and test seed."""
-    return 10_000 + trial
 
 
 def swingup_returns(policy, episodes: int, seed: int) -> np.ndarray:

@@ -95,3 +95,14 @@ def make_environment(config: TaskConfig | None = None, seed: int | None = None):
     env = control.Environment(physics, task, time_limit=float("inf"),
                               n_sub_steps=config.physics_steps)
     return ConstantLengthEnvironment(env, config.episode_length)
+
+
+def episode_observations(config: TaskConfig, act, seed: int) -> np.ndarray:
+    """The observations of one episode of the task under `act` (observation -> action),
+    from `seed`'s start: (steps, observation size), float32."""
+    env = make_environment(config, seed=seed)
+    timestep, seen = env.reset(), []
+    while not timestep.last():
+        seen.append(np.asarray(timestep.observation, np.float32))
+        timestep = env.step(act(timestep.observation))
+    return np.stack(seen)
