@@ -171,7 +171,10 @@ CLAIMS = (
                   "4 helped the thesis. The setting has no L2, and k then matters little beyond "
                   "the exploration noise reaching the upright reward at all; an actor pinned at a "
                   "rail (the evaluation chapter's sparse section counts them, and those whose "
-                  "gradient through the tanh is zero) never reaches it, whatever k.")),
+                  "gradient through the tanh is zero) never reaches it, whatever k. That section "
+                  "also counts the trials whose test episodes stopped changing altogether, and "
+                  "asks the critics of reruns of k = 4 trials whether their values still depend "
+                  "on the action at all.")),
     Claim("A longer warm-up (50k rather than 10k) helps", ("sparse_k4_warmup10k", "sparse_k4_warmup50k"),
           "more steps (median) in the reward's upright band in the last test episode with "
           "the 50k warm-up", _warmup_helps,

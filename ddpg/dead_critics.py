@@ -11,6 +11,7 @@ import dataclasses
 import numpy as np
 
 from ddpg import measures
+from tasks.rewards import reward_parameters
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,10 +60,20 @@ def table_rows(found: list[Ranking], sizes) -> list[dict[str, str]]:
              "steps with the actor's rail best": f"{r.rail_best:.0%}"} for r in found]
 
 
-def dead_sentence(found: list[Ranking], sizes, action_layer: int, cost: float) -> str:
+def sparse_action_cost(task) -> float:
+    """The sparse reward's c in -c a^2, as `task` (a tasks.TaskConfig) sets it."""
+    if task.reward != "sparse":
+        raise ValueError(f"task.reward: the action cost is the sparse reward's, got "
+                         f"{task.reward!r}; allowed: 'sparse'")
+    return float({**reward_parameters("sparse"), **task.reward_params}["action_cost"])
+
+
+def dead_sentence(found: list[Ranking], sizes, action_layer: int,
+                  cost: float | None = None) -> str:
     """How many critics have no live unit left in a hidden layer at or after the one the
     action enters (so Q cannot depend on the action there), of the pinned trials and of
-    the others, and what that means for the actor's gradient; as a sentence."""
+    the others, and what that means for the actor's gradient; as a sentence. With the
+    sparse reward's action `cost`, also that it cannot reach such an actor."""
     if not found:
         raise ValueError("found: no trial to describe")
 
@@ -74,14 +85,91 @@ def dead_sentence(found: list[Ranking], sizes, action_layer: int, cost: float) -
         group = [r for r in found if r.pinned == pinned]
         if group:
             parts.append(f"{sum(dead(r) for r in group)} of the {len(group)} {words} on it")
+    living = [r for r in found if not dead(r)]
+    kept = (f"; the other {len(living)} keep a median of "
+            f"{np.median([r.alive[action_layer] for r in living]):.0f} live units in the layer "
+            f"where the action enters" if living else "")
     text = (f"On the states of their actor's fresh episode, the critics with no live unit "
-            f"left in a hidden layer where the action has entered (of {', '.join(str(n) for n in sizes[action_layer:])} "
-            f"units): " + ", and ".join(parts) + ".")
+            f"left in a hidden layer where the action has entered (of "
+            f"{', '.join(str(n) for n in sizes[action_layer:])} units): "
+            + ", and ".join(parts) + kept + ".")
     if any(dead(r) for r in found):
         text += (" Such a critic returns one number whatever the action, so its gradient "
                  "with respect to the action, all that the actor's update follows, is "
                  "exactly zero on those states, the ones its actor now visits and stores: "
-                 "the transitions it collects cannot move it, and the action cost, the "
-                 f"{cost:g} that separates full force from rest, cannot reach it through "
-                 "them.")
+                 "the transitions it collects cannot move it" + (
+                     "." if cost is None else
+                     f", and the action cost, the {cost:g} that separates full force from "
+                     "rest, cannot reach it through them."))
+    held = [r for r in living if r.pinned]
+    if cost is not None and held:
+        text += (f" The critics of pinned actors that still depend on the action value their "
+                 f"actor's action above rest by a median of "
+                 f"{np.median([r.preference for r in held]):+.3f}, where the true difference "
+                 f"for an actor at full force that never reaches the band is -{cost:g}, and "
+                 f"rank the rail it pushes towards best of the grid on a median of "
+                 f"{np.median([r.rail_best for r in held]):.0%} of the steps.")
     return text
+
+
+def _cpu(device: dict | None) -> str | None:
+    return (device or {}).get("cpu") or (device or {}).get("device_kind")
+
+
+def rerun_matches(stored: dict, result) -> str:
+    """Whether the analysis's reruns scored exactly what the stored full-profile trials of
+    the same experiment scored at every evaluation they share (the reruns are those trials'
+    first steps): "equal" or "differ"; "other machine" where a trial's group ran on another
+    processor model than the analysis (float rounding differs between models, so runs part
+    after a few updates and are not comparable to the bit); "not shown" where `result` is
+    not the full profile's or lacks one of the trials."""
+    trials = [int(t) for t in stored["trials"]]
+    if result.experiment.profile != "full" or not set(trials) <= set(result.trials):
+        return "not shown"
+    mine = _cpu(stored["manifest"].get("device"))
+    theirs = {_cpu(g.get("device")) for g in result.groups if set(g["trials"]) & set(trials)}
+    if theirs != {mine}:
+        return "other machine"
+    rows = [result.trials.index(t) for t in trials]
+    shared = len(stored["eval_steps"])
+    equal = (np.array_equal(result.eval_steps[:shared], stored["eval_steps"])
+             and np.array_equal(result.test_returns[rows, :shared], stored["test_returns"]))
+    return "equal" if equal else "differ"
+
+
+def rerun_phrase(matches: dict[str, str]) -> str:
+    """What `rerun_matches` found for each analysis (label -> its answer), as a clause."""
+    said = {
+        "equal": "scored exactly what the full trials scored at every evaluation they share, "
+                 "so they are those trials' first steps",
+        "differ": "did not score what the full trials scored: they are not those trials' "
+                  "first steps",
+        "other machine": "ran on another processor model than the full trials, whose float "
+                         "rounding differs, so they part from them after a few updates: they "
+                         "are the same config and seeds, not the same runs",
+        "not shown": "were not compared: the page does not show the full trials they rerun"}
+    unknown = sorted(set(matches.values()) - set(said))
+    if unknown:
+        raise ValueError(f"matches: unknown answers {unknown}; allowed: {', '.join(said)}")
+    parts = []
+    for answer, words in said.items():
+        labels = [k for k, v in matches.items() if v == answer]
+        if labels:
+            parts.append(f"the reruns of {', '.join(labels)} {words}")
+    return "; ".join(parts)
+
+
+def unchanged_sentence(results: dict) -> str:
+    """Per setting (label -> result), how many trials' test episodes stayed the same to the
+    bit over the later half of training (`measures.unchanged_over_later_half`), and from
+    what step on (median over those trials); as a sentence."""
+    parts = []
+    for label, result in results.items():
+        still = measures.unchanged_over_later_half(result)
+        part = f"{label}, {int(still.sum())} of {len(still)}"
+        if still.any():
+            part += (f" (the same from a median of "
+                     f"{np.median(measures.unchanged_since(result)[still]):,.0f} steps on)")
+        parts.append(part)
+    return ("Trials whose test episodes were the same to the bit at every evaluation of the "
+            "later half of training: " + "; ".join(parts) + ".")

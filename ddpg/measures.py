@@ -160,3 +160,23 @@ def stays_pinned(result: ExperimentResult) -> tuple[int, int]:
     over = pinned_over_training(result)
     before, after = over[:, :-1], over[:, 1:]
     return int((before & after).sum()), int(before.sum())
+
+
+def unchanged_since(result: ExperimentResult) -> np.ndarray:
+    """Per trial, the step of the first evaluation from which every later one's test
+    returns (all its episodes, from the same starts each time) equal the last one's to the
+    bit: since then the policy has acted exactly the same on its test episodes, either
+    because its parameters did not move or because only saturated outputs did. The last
+    evaluation's step where the one before it differs."""
+    returns, steps = result.test_returns, np.asarray(result.eval_steps)
+    same = (returns == returns[:, -1:]).all(axis=-1)  # (trials, evaluations)
+    # The first index of the run of Trues that ends at the last evaluation.
+    first = same.shape[1] - np.argmin(same[:, ::-1], axis=1)
+    first[same.all(axis=1)] = 0
+    return steps[first]
+
+
+def unchanged_over_later_half(result: ExperimentResult, since: float = 0.5) -> np.ndarray:
+    """Per trial, whether its test episodes stayed the same to the bit from `since` of the
+    budget on (`unchanged_since`)."""
+    return unchanged_since(result) <= since * result.experiment.run.total_steps

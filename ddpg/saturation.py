@@ -168,7 +168,8 @@ def pinned_frozen_sentence(by_name: dict[str, dict[int, Saturation]]) -> str:
     text = ("Pinned on a fresh episode, and of those frozen (a zero gradient through the tanh "
             "on every step): " + "; ".join(counts) + ".")
     if any(s.pinned and not s.frozen for trials in by_name.values() for s in trials.values()):
-        text += (" A pinned actor that is not frozen still gets a nonzero gradient, so a zero "
-                 "gradient is not what holds it at the rail (one far below Adam's epsilon, "
-                 f"{ADAM_EPS:g}, would still move it little).")
+        text += (" A pinned actor that is not frozen has a nonzero gradient through its tanh, "
+                 "so its tanh alone does not hold it at the rail: what reaches its weights is "
+                 "that gradient times the critic's slope dQ/da, and a product far below "
+                 f"Adam's epsilon, {ADAM_EPS:g}, moves them little.")
     return text

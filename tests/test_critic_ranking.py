@@ -1,5 +1,7 @@
 """The critic_ranking analysis: its spec's validation, the critic asked on a grid of
 actions, dead units, and the sentence the book pastes."""
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -89,9 +91,76 @@ def test_rankings_and_the_sentence_read_the_stored_arrays():
     assert text.startswith(
         "On the states of their actor's fresh episode, the critics with no live unit left in "
         "a hidden layer where the action has entered (of 300 units): 1 of the 1 pinned on "
-        "it, and 0 of the 1 not pinned on it. Such a critic returns one number whatever the "
+        "it, and 0 of the 1 not pinned on it; the other 1 keep a median of 120 live units in "
+        "the layer where the action enters. Such a critic returns one number whatever the "
         "action")
-    assert dead_critics.dead_sentence(found[1:], (400, 300), 1, 0.03) == (
+    assert text.endswith("cannot reach it through them.")
+    assert dead_critics.dead_sentence(found[1:], (400, 300), 1) == (
         "On the states of their actor's fresh episode, the critics with no live unit left in "
         "a hidden layer where the action has entered (of 300 units): 0 of the 1 not pinned "
-        "on it.")
+        "on it; the other 1 keep a median of 120 live units in the layer where the action "
+        "enters.")
+    # A pinned actor whose critic still depends on the action: what that critic ranks.
+    held = dataclasses.replace(found[1], pinned=True)
+    assert dead_critics.dead_sentence([found[0], held], (400, 300), 1, 0.03).endswith(
+        "The critics of pinned actors that still depend on the action value their actor's "
+        "action above rest by a median of +0.125, where the true difference for an actor at "
+        "full force that never reaches the band is -0.03, and rank the rail it pushes "
+        "towards best of the grid on a median of 100% of the steps.")
+
+
+def test_a_rerun_matches_only_the_full_trials_it_reran_on_the_same_processor():
+    from ddpg.store import ExperimentResult
+
+    experiment = load_registry().resolve("sparse_k4_warmup10k", "full")
+    returns = np.arange(3 * 4 * 2, dtype=np.float32).reshape(3, 4, 2)
+    amd, intel = {"cpu": "AMD EPYC"}, {"cpu": "Intel(R) Xeon(R) Processor"}
+    groups = [{"trials": [0], "device": intel}, {"trials": [2, 5], "device": amd}]
+    result = ExperimentResult(experiment, {"eval_steps": np.arange(4) * 10, "test_returns": returns},
+                              {"trials": [0, 2, 5], "groups": groups}, None)
+    stored = {"trials": np.array([2, 5]), "eval_steps": np.arange(2) * 10,
+              "test_returns": returns[1:, :2].copy(), "manifest": {"device": amd}}
+    assert dead_critics.rerun_matches(stored, result) == "equal"
+    stored["test_returns"][1, 1, 0] += 1e-6
+    assert dead_critics.rerun_matches(stored, result) == "differ"
+    assert dead_critics.rerun_matches({**stored, "trials": np.array([0, 2])}, result) == "other machine"
+    assert dead_critics.rerun_matches({**stored, "trials": np.array([1])}, result) == "not shown"
+
+
+def test_the_rerun_phrase_names_each_answer():
+    assert dead_critics.rerun_phrase({"a": "equal", "b": "not shown"}) == (
+        "the reruns of a scored exactly what the full trials scored at every evaluation they "
+        "share, so they are those trials' first steps; the reruns of b were not compared: "
+        "the page does not show the full trials they rerun")
+    assert dead_critics.rerun_phrase({"c": "other machine"}).startswith(
+        "the reruns of c ran on another processor model")
+    with pytest.raises(ValueError, match="matches: unknown answers \\['maybe'\\]"):
+        dead_critics.rerun_phrase({"d": "maybe"})
+
+
+def test_unchanged_counts_the_trials_whose_test_returns_stop_changing_to_the_bit():
+    from ddpg import measures
+    from ddpg.store import ExperimentResult
+
+    experiment = load_registry().resolve("sparse_k4_warmup10k", "full")
+    total = experiment.run.total_steps
+    steps = np.array([0, total // 4, total // 2, 3 * total // 4, total])
+    returns = np.array([[[1, 1], [2, 2], [3, 3], [3, 3], [3, 3]],   # the same from 1/2 on
+                        [[1, 1], [2, 2], [3, 3], [4, 4], [3, 3]],   # changed at the end
+                        [[5, 5]] * 5,                                # never changed
+                        [[1, 2], [3, 3], [3, 3], [3, 4], [3, 3]]],  # one episode changed
+                       np.float32)
+    result = ExperimentResult(experiment, {"eval_steps": steps, "test_returns": returns}, {}, None)
+    np.testing.assert_array_equal(measures.unchanged_since(result),
+                                  [total // 2, total, 0, total])
+    assert measures.unchanged_over_later_half(result).tolist() == [True, False, True, False]
+    assert dead_critics.unchanged_sentence({"k4": result}) == (
+        "Trials whose test episodes were the same to the bit at every evaluation of the later "
+        f"half of training: k4, 2 of 4 (the same from a median of {total // 4:,} steps on).")
+
+
+def test_the_action_cost_is_the_sparse_rewards_own():
+    registry = load_registry()
+    assert dead_critics.sparse_action_cost(registry.resolve("sparse_k4_warmup10k", "full").task) == 0.03
+    with pytest.raises(ValueError, match="task.reward: .*got 'swingup'; allowed: 'sparse'"):
+        dead_critics.sparse_action_cost(registry.resolve("baseline", "full").task)

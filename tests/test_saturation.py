@@ -103,9 +103,10 @@ def test_the_sparse_sentence_says_when_a_pinned_actor_is_held_by_something_else(
     both = {"k4": {0: _s(0, 1.0, True), 1: _s(1, 0.4, True), 2: _s(2, 0.0, False)}}
     assert saturation.pinned_frozen_sentence(both) == (
         "Pinned on a fresh episode, and of those frozen (a zero gradient through the tanh on "
-        "every step): k4, 2 and 1 of 3. A pinned actor that is not frozen still gets a "
-        "nonzero gradient, so a zero gradient is not what holds it at the rail (one far "
-        "below Adam's epsilon, 1e-08, would still move it little).")
+        "every step): k4, 2 and 1 of 3. A pinned actor that is not frozen has a nonzero "
+        "gradient through its tanh, so its tanh alone does not hold it at the rail: what "
+        "reaches its weights is that gradient times the critic's slope dQ/da, and a product "
+        "far below Adam's epsilon, 1e-08, moves them little.")
     frozen = {"k4": {0: _s(0, 1.0, True), 2: _s(2, 1.0, False)}, "k1": {0: _s(0, 0.0, False)}}
     assert saturation.pinned_frozen_sentence(frozen) == (
         "Pinned on a fresh episode, and of those frozen (a zero gradient through the tanh on "
