@@ -86,9 +86,10 @@ def dead_sentence(found: list[Ranking], sizes, action_layer: int,
         if group:
             parts.append(f"{sum(dead(r) for r in group)} of the {len(group)} {words} on it")
     living = [r for r in found if not dead(r)]
-    kept = (f"; the other {len(living)} keep a median of "
-            f"{np.median([r.alive[action_layer] for r in living]):.0f} live units in the layer "
-            f"where the action enters" if living else "")
+    median_alive = np.median([r.alive[action_layer] for r in living]) if living else 0
+    kept = (f"; the other {len(living)} keep a median of {median_alive:.0f} live "
+            f"unit{'' if median_alive == 1 else 's'} in the layer where the action enters"
+            if living else "")
     text = (f"On the states of their actor's fresh episode, the critics with no live unit "
             f"left in a hidden layer where the action has entered (of "
             f"{', '.join(str(n) for n in sizes[action_layer:])} units): "
