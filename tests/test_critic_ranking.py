@@ -6,9 +6,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import yaml
 
-from ddpg import critic_ranking, dead_critics, networks
-from ddpg.experiments import load_registry
+from ddpg import analysis_run, critic_ranking, dead_critics, networks, runner
+from ddpg.experiments import ExperimentNotRun, load_analysis, load_registry
 from ddpg.networks import Network
 from ddpg.train import make_agent
 
@@ -164,3 +165,47 @@ def test_the_action_cost_is_the_sparse_rewards_own():
     assert dead_critics.sparse_action_cost(registry.resolve("sparse_k4_warmup10k", "full").task) == 0.03
     with pytest.raises(ValueError, match="task.reward: .*got 'swingup'; allowed: 'sparse'"):
         dead_critics.sparse_action_cost(registry.resolve("baseline", "full").task)
+
+
+def _tiny_registry(tmp_path, monkeypatch, batch_size=16):
+    """The declared registry with a tiny full profile and reference, and one critic_ranking
+    analysis of it: the whole analysis in about a minute of CPU."""
+    spec = yaml.safe_load(open(load_registry().path))
+    for profile in ("full", "pilot"):
+        spec["profiles"][profile].update(seeds=2, eval_every=1000, eval_episodes=1)
+    spec["experiments"]["baseline"].update(budget=3000, overrides={
+        "actor_hidden": [16, 16], "critic_hidden": [16, 16], "warmup_steps": 500,
+        "batch_size": batch_size})
+    spec["analyses"] = {"tiny_ranking": {"kind": "critic_ranking", "experiment": "baseline",
+                                         "steps": 2000, "trials": [0, 1], "actions": 5}}
+    path = tmp_path / f"experiments_{batch_size}.yaml"
+    path.write_text(yaml.safe_dump(spec))
+    monkeypatch.setenv("DDPG_RESULTS", str(tmp_path / "results"))
+    return load_registry(path)
+
+
+def test_the_analysis_reruns_the_full_trials_first_steps_and_is_stored(tmp_path, monkeypatch):
+    registry = _tiny_registry(tmp_path, monkeypatch)
+    spec = registry.resolve_analysis("tiny_ranking")
+    with pytest.raises(ExperimentNotRun, match="run it first: python -m ddpg analyse tiny_ranking"):
+        load_analysis("tiny_ranking", registry)
+    analysis_run.run(spec, show_progress=False)
+    stored = load_analysis("tiny_ranking", registry)
+    assert stored["manifest"]["config_hash"] == spec.config_hash
+    np.testing.assert_array_equal(stored["eval_steps"], [0, 1000, 2000])
+    np.testing.assert_array_equal(stored["grid"], [-1, -0.5, 0, 0.5, 1])
+    episode = spec.experiment.task.episode_length
+    assert stored["q_grid"].shape == (2, episode, 5)
+    assert stored["action"].shape == stored["q_actor"].shape == (2, episode)
+    assert stored["alive"].shape == (2, 2) and (stored["alive"] <= 16).all()
+    assert [r.trial for r in dead_critics.rankings(stored)] == [0, 1]
+    # The reruns are the full trials' first steps, to the bit, on this machine.
+    full = runner.run_experiment(registry.resolve("baseline", "full"), show_progress=False)
+    np.testing.assert_array_equal(full.eval_steps[:3], stored["eval_steps"])
+    np.testing.assert_array_equal(full.test_returns[:, :3], stored["test_returns"])
+    assert dead_critics.rerun_matches(stored, full) == "equal"
+    # The analysis knows its experiment's config: another batch size is another analysis.
+    other = _tiny_registry(tmp_path, monkeypatch, batch_size=32)
+    assert other.resolve_analysis("tiny_ranking").config_hash != spec.config_hash
+    with pytest.raises(ExperimentNotRun):
+        load_analysis("tiny_ranking", other)
