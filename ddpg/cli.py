@@ -235,9 +235,15 @@ def plan_command(args) -> int:
     size = devices if args.group is None else args.group
     rows = progress.suite_progress(names, args.profile, registry)
     model = manifest.cpu_model() if device.platform == "cpu" else None  # estimates: CPU only
+    # The other committed profiles' groups rate the experiments of their batch size and
+    # networks that this profile has not run yet (the bridge's batch-256 points, say).
+    known = tuple(row for profile, suite in progress.book_suites(registry).items()
+                  if profile != args.profile and model
+                  for row in progress.suite_progress(
+                      [name for name in suite if name in registry.names], profile, registry))
     groups = [dataclasses.replace(g, busy=store.trials_being_run(
         registry.resolve(g.name, args.profile), g.trials))
-        for g in plan.plan(rows, size, model, devices)]
+        for g in plan.plan(rows, size, model, devices, known)]
     where = f"this CPU ({model}, {devices} devices)" if model else f"this {device.device_kind}"
     print(f"{args.profile}: {len(groups)} group(s) of up to {size} trials to run on {where}")
     for i, group in enumerate(groups, 1):

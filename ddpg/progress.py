@@ -28,6 +28,7 @@ class Progress:
     steps: int            # environment steps per trial
     groups: tuple[dict, ...] = ()  # the stored groups' records (manifest "groups")
     bytes_stored: int = 0  # what the stored result's files take (manifest "files")
+    shape: tuple = ()     # what one of its steps costs to compute (`cost_shape`)
 
     @property
     def remaining_seed_steps(self) -> int:
@@ -59,17 +60,37 @@ def suite_progress(names, profile: str, registry: Registry | None = None) -> lis
     return rows
 
 
+# The agent fields that set what one environment step costs to compute: the update's
+# minibatch, the networks' widths, batch normalization, and whether a memory is sampled.
+# The rest (learning rates, noise, rewards, warm-ups) change what is learned, not the work
+# per step. Stored groups of batch 256 ran about four times slower per seed-step on this
+# project's CPUs than those of batch 32: a rate pooled over both estimates neither.
+COST_FIELDS = ("batch_size", "use_replay", "actor_hidden", "critic_hidden", "batch_norm",
+               "hidden", "num_actions")
+
+
+def cost_shape(experiment) -> tuple:
+    """What sets the compute of one of the experiment's steps: its algorithm, the physics
+    steps per action, and its agent's `COST_FIELDS` (those it has), as (field, value)
+    pairs. Experiments of one shape train at about one speed on one machine."""
+    agent = experiment.agent
+    return (("algorithm", experiment.algorithm),
+            ("control_timestep", experiment.task.control_timestep),
+            *((field, getattr(agent, field)) for field in COST_FIELDS if hasattr(agent, field)))
+
+
 def of_inspection(name: str, experiment, found: store.Inspection) -> Progress:
     """The `Progress` that one `store.inspect` of the experiment gives (the status table
     builds its rows from the same inspection, so the store is read once for both)."""
     stored = found.result
+    shape = cost_shape(experiment)
     if stored is None:
         return Progress(name, experiment.figure, found.state, 0, len(experiment.run.seeds),
-                        experiment.run.total_steps)
+                        experiment.run.total_steps, shape=shape)
     files = (stored.manifest.get("files") or {}).values()
     return Progress(name, experiment.figure, found.state, len(stored.trials),
                     len(experiment.run.seeds), experiment.run.total_steps,
-                    tuple(stored.groups), sum(int(f.get("bytes") or 0) for f in files))
+                    tuple(stored.groups), sum(int(f.get("bytes") or 0) for f in files), shape)
 
 
 @dataclasses.dataclass(frozen=True)

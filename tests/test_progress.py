@@ -6,6 +6,7 @@ import pytest
 
 from ddpg import plan, progress, runner, store
 from ddpg.progress import Progress, Rate
+from ddpg.registry import load_registry
 
 TINY_YAML = """
 profiles:
@@ -29,7 +30,8 @@ def test_a_partial_result_counts_its_trials_and_a_stale_one_none(tiny_registry, 
 
     tiny = tiny_registry(TINY_YAML)
     assert progress.suite_progress(["tiny"], "smoke", tiny) == [
-        Progress("tiny", "test", "not run", 0, 2, 600)]
+        Progress("tiny", "test", "not run", 0, 2, 600,
+                 shape=progress.cost_shape(tiny.resolve("tiny", "smoke")))]
     runner.run_experiment(tiny.resolve("tiny", "smoke"), trials=(1,), show_progress=False)
     (row,) = progress.suite_progress(["tiny"], "smoke", tiny)
     assert (row.state, row.trials_stored, row.remaining_seed_steps, row.complete) == (
@@ -270,10 +272,10 @@ def _cpu(model):
     return {"platform": "cpu", "device_kind": "cpu", "cpu": model, "cpu_count": "2"}
 
 
-def _planned_row(name, groups, declared=10, steps=1000):
+def _planned_row(name, groups, declared=10, steps=1000, shape=()):
     stored = sum(len(g["trials"]) for g in groups)
     return Progress(name, "x", "partial" if stored else "not run", stored, declared, steps,
-                    tuple(groups))
+                    tuple(groups), shape=shape)
 
 
 def test_the_missing_trials_are_cut_into_the_same_consecutive_groups_each_time():
@@ -302,11 +304,39 @@ def test_the_rate_is_the_experiments_own_on_this_cpu_else_the_suites_else_the_sl
     rate, source = plan.rate_for(own, rows, "here")
     assert rate.seed_steps_per_s == 2000.0 and source == "a's own groups on this CPU"
     rate, source = plan.rate_for(fresh, rows, "here")  # 4000 seed-steps in 5 s
-    assert rate.seed_steps_per_s == 800.0 and source == "the suite's groups on this CPU"
+    assert rate.seed_steps_per_s == 800.0 and source.startswith("the suite's groups on this CPU")
     # On a CPU that ran nothing: the slowest model's rate, never the fastest.
     rate, source = plan.rate_for(fresh, rows, "new")
     assert (rate.model, rate.seed_steps_per_s) == ("slow", 250.0) and "slowest" in source
     assert plan.rate_for(fresh, [fresh], "here") == (None, "no stored group")
+
+
+def test_an_experiment_not_run_yet_is_rated_by_those_of_its_shape_in_any_profile():
+    big, small = (("batch_size", 256),), (("batch_size", 32),)
+    fast = _planned_row("fast", [{"trials": [0, 1], "device": _cpu("here"), "wall_time_s": 1.0}],
+                        shape=small)
+    slow = _planned_row("slow", [{"trials": [0, 1], "device": _cpu("here"), "wall_time_s": 8.0}],
+                        steps=500, shape=big)
+    fresh = _planned_row("fresh", [], shape=big)
+    # Of its shape, in another profile (`known`): 1000 seed-steps in 8 s, not the pooled rate.
+    rate, source = plan.rate_for(fresh, [fast, fresh], "here", known=(slow,))
+    assert rate.seed_steps_per_s == 125.0 and "of its batch size and networks" in source
+    # None of its shape on this CPU: the suite's, and the words say it is pooled.
+    rate, source = plan.rate_for(fresh, [fast, fresh], "here")
+    assert rate.seed_steps_per_s == 2000.0 and "of every batch size" in source
+    assert plan.plan([fresh], 2, "here", 2, known=(slow,))[0].seconds == pytest.approx(
+        plan.group_seconds(2, 1000, Rate(125.0, 1, "cpu"), 2))
+
+
+def test_the_cost_shape_names_what_sets_the_work_per_step_and_nothing_else():
+    registry = load_registry()
+    shape = dict(progress.cost_shape(registry.resolve("baseline", "full")))
+    assert shape["batch_size"] == 32 and shape["algorithm"] == "ddpg"
+    # A reward or a warm-up changes what is learned, not the compute: one shape.
+    assert (progress.cost_shape(registry.resolve("sparse_k4_warmup50k", "full"))
+            == progress.cost_shape(registry.resolve("baseline", "full")))
+    assert dict(progress.cost_shape(registry.resolve("sb3_defaults", "full")))["batch_size"] == 256
+    assert dict(progress.cost_shape(registry.resolve("dqn", "full")))["algorithm"] == "dqn"
 
 
 def test_the_plan_keeps_the_suites_order_and_stops_at_the_first_group_that_does_not_fit():
