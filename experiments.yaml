@@ -275,6 +275,17 @@ analyses:
     steps: 100000
     trials: [0, 1, 2, 3]
     actions: 41
+  # The same trials with one change, a remedy: a leaky ReLU in the critic (slope 0.01 below
+  # zero), whose units cannot all stop passing gradient. Not the thesis: does the actor
+  # leave the rail once its critic cannot go flat in the action?
+  critic_ranking_sparse_k4_leaky:
+    kind: critic_ranking
+    title: The sparse reward's critics with a leaky ReLU
+    experiment: sparse_k4_warmup10k
+    overrides: {critic_activation: leaky_relu}
+    steps: 100000
+    trials: [0, 1, 2, 3]
+    actions: 41
   # The same question of the reference, whose critics learn: a control for the measure.
   critic_ranking_baseline:
     kind: critic_ranking

@@ -15,6 +15,7 @@ BATCH_NORM_MODES = ("off", "canonical", "ddpg_paper")
 NOISE_KINDS = ("ou", "none")
 WARMUP_POLICIES = ("initial", "uniform")
 TIME_LIMIT_MODES = ("terminal", "bootstrap")
+CRITIC_ACTIVATIONS = ("relu", "leaky_relu")
 # The allowed values of the fields that take a name (what `--help` lists).
 CHOICES = {"batch_norm": BATCH_NORM_MODES, "noise": NOISE_KINDS,
            "warmup_policy": WARMUP_POLICIES, "time_limit": TIME_LIMIT_MODES}
@@ -54,6 +55,10 @@ class DDPGConfig:
         default, which stable-baselines3 uses.
       critic_final_init: the critic's final layer is drawn from U(-x, x): 3e-4 as the
         author's code (the DDPG paper says 3e-3).
+      critic_activation: the critic's hidden non-linearity: ``relu`` (the thesis, the
+        author's code, the DDPG paper) or ``leaky_relu`` (slope `networks.LEAKY_SLOPE`
+        below zero: no unit can stop passing gradient, so no critic can go flat in the
+        action; not the thesis, a remedy the book tries).
       time_limit: what the last step of an episode (always a time limit here) means to the
         TD target: ``terminal`` (y = r, as the author's replay memory stored it; a constant
         reward shift then changes what is learned) or ``bootstrap`` (y = r + gamma Q', the
@@ -83,6 +88,7 @@ class DDPGConfig:
     critic_action_layer: int = 1
     actor_final_init: float = 3e-3
     critic_final_init: float = 3e-4
+    critic_activation: str = "relu"
     batch_norm: str = "off"
     time_limit: str = "terminal"
 
@@ -98,6 +104,7 @@ class DDPGConfig:
         _choice(self, "noise", NOISE_KINDS)
         _choice(self, "warmup_policy", WARMUP_POLICIES)
         _choice(self, "time_limit", TIME_LIMIT_MODES)
+        _choice(self, "critic_activation", CRITIC_ACTIVATIONS)
         _layers(self, "actor_hidden")
         _layers(self, "critic_hidden")
         if not 0 <= self.critic_action_layer < len(self.critic_hidden):
@@ -194,9 +201,24 @@ def with_overrides(config, overrides: Mapping[str, Any]):
     return dataclasses.replace(config, **parsed)
 
 
-def to_dict(config) -> dict:
+# Fields added after results were stored, each with the value that older code had built
+# in. At that value a field is left out of `to_dict` (what is hashed and stored), so every
+# result made before the field existed keeps its config hash and stays current; set to
+# anything else, it is in, and the config is another one.
+ADDED_FIELDS = {"critic_activation": "relu"}
+
+
+def all_fields(config) -> dict:
+    """Every field of a config, tuples as lists."""
     return {k: (list(v) if isinstance(v, tuple) else v)
             for k, v in dataclasses.asdict(config).items()}
+
+
+def to_dict(config) -> dict:
+    """The config as it is hashed and stored: `all_fields` less the `ADDED_FIELDS` at the
+    value they had before they were added (a config built from it is the same config)."""
+    return {k: v for k, v in all_fields(config).items()
+            if not (k in ADDED_FIELDS and v == ADDED_FIELDS[k])}
 
 
 # --- validation helpers -------------------------------------------------------------

@@ -6,7 +6,9 @@ A stored result keeps only what acts (`ddpg.outputs.NETWORKS`), so whether a pin
 actor follows a critic that ranks full force highest cannot be read from it. This
 analysis trains the named trials of the experiment's full-profile config for `steps`
 steps (a seed's run does not depend on the budget: its first `steps` steps are the full
-trial's, evaluations included, which the stored test returns let a reader check), then
+trial's, evaluations included, which the stored test returns let a reader check), or
+that config with agent fields changed (``overrides``: the same seeds with one thing
+different, a remedy tried), then
 runs each final actor for one episode of its task from a start no training run used
 (`ddpg.run_config.fresh_start_seed`), and on every state of it evaluates the critic, in
 inference mode, on a grid of actions over [-1, 1] and on the actor's own action.
@@ -28,7 +30,7 @@ from ddpg.hashing import config_hash
 
 # Bumped whenever the measurement changes what a stored result would hold.
 VERSION = 1
-SPEC_FIELDS = ("kind", "title", "experiment", "steps", "trials", "actions")
+SPEC_FIELDS = ("kind", "title", "experiment", "overrides", "steps", "trials", "actions")
 PROFILE = "full"  # the config whose first steps are rerun
 
 
@@ -39,6 +41,7 @@ class CriticRanking:
     name: str
     title: str
     experiment: Any   # ddpg.registry.Experiment, its run cut to `steps` and `trials`
+                      # (and its agent changed by the spec's `overrides`, if any)
     steps: int
     trials: tuple[int, ...]
     actions: int      # grid points over [-1, 1], odd so that rest (a = 0) is one
@@ -92,7 +95,18 @@ def resolve(name: str, spec: dict, where: str, registry) -> CriticRanking:
                               f"(0-{max(run.seeds)}), got {trials!r}")
     if not isinstance(actions, int) or isinstance(actions, bool) or actions < 3 or actions % 2 == 0:
         raise error("actions", f"must be an odd integer >= 3 (the grid holds a = 0), got {actions!r}")
-    cut = dataclasses.replace(experiment,
+    overrides = spec.get("overrides") or {}
+    allowed = [f.name for f in dataclasses.fields(DDPGConfig)]
+    if not isinstance(overrides, dict):
+        raise error("overrides", f"must map fields of the agent to values, got {overrides!r}")
+    for key in overrides:
+        if key not in allowed:
+            raise error("overrides", f"unknown agent field {key!r}; allowed: {', '.join(allowed)}")
+    try:
+        agent = dataclasses.replace(experiment.agent, **overrides)
+    except (TypeError, ValueError) as failure:
+        raise error("overrides", str(failure)) from None
+    cut = dataclasses.replace(experiment, agent=agent,
                               run=dataclasses.replace(run, total_steps=steps, seeds=tuple(trials)))
     return CriticRanking(name=name, title=str(spec.get("title", name)), experiment=cut,
                          steps=steps, trials=tuple(trials), actions=actions)
@@ -111,7 +125,8 @@ def critic_values(config: DDPGConfig, state, observations: np.ndarray,
     actor = networks.make_actor(config.actor_hidden, action_size, config.batch_norm,
                                 config.actor_final_init)
     critic = networks.make_critic(config.critic_hidden, config.batch_norm,
-                                  config.critic_final_init, config.critic_action_layer)
+                                  config.critic_final_init, config.critic_action_layer,
+                                  activation=config.critic_activation)
     obs = jnp.asarray(observations, jnp.float32)
     action, _ = actor.apply(state.actor.params, state.actor.state, obs, False)
     q_actor, _ = critic.apply(state.critic.params, state.critic.state, obs, action, False)
@@ -122,7 +137,7 @@ def critic_values(config: DDPGConfig, state, observations: np.ndarray,
                              False)
     layers = networks.make_critic(config.critic_hidden, config.batch_norm,
                                   config.critic_final_init, config.critic_action_layer,
-                                  hidden_outputs=True)
+                                  hidden_outputs=True, activation=config.critic_activation)
     hidden, _ = layers.apply(state.critic.params, state.critic.state, grid_obs, grid_actions,
                              False)
     alive = np.array([int((np.asarray(h) > 0).any(axis=0).sum()) for h in hidden])

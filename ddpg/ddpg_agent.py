@@ -36,7 +36,8 @@ def make_ddpg(config: DDPGConfig, observation_size: int, action_size: int = 1) -
     actor_net = networks.make_actor(config.actor_hidden, action_size, config.batch_norm,
                                     config.actor_final_init)
     critic_net = networks.make_critic(config.critic_hidden, config.batch_norm,
-                                      config.critic_final_init, config.critic_action_layer)
+                                      config.critic_final_init, config.critic_action_layer,
+                                      activation=config.critic_activation)
     actor_opt = optax.adam(config.actor_learning_rate)
     critic_opt = optax.adam(config.critic_learning_rate)
     example_obs = jnp.zeros((observation_size,), jnp.float32)

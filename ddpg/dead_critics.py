@@ -122,11 +122,15 @@ def rerun_matches(stored: dict, result) -> str:
     the same experiment scored at every evaluation they share (the reruns are those trials'
     first steps): "equal" or "differ"; "other machine" where a trial's group ran on another
     processor model than the analysis (float rounding differs between models, so runs part
-    after a few updates and are not comparable to the bit); "not shown" where `result` is
-    not the full profile's or lacks one of the trials."""
+    after a few updates and are not comparable to the bit); "changed" where the analysis
+    changed the agent (its ``overrides``); "not shown" where `result` is not the full
+    profile's or lacks one of the trials."""
     trials = [int(t) for t in stored["trials"]]
     if result.experiment.profile != "full" or not set(trials) <= set(result.trials):
         return "not shown"
+    analysis = stored.get("analysis")
+    if analysis is not None and analysis.experiment.agent != result.experiment.agent:
+        return "changed"
     mine = _cpu(stored["manifest"].get("device"))
     theirs = {_cpu(g.get("device")) for g in result.groups if set(g["trials"]) & set(trials)}
     if theirs != {mine}:
@@ -148,6 +152,8 @@ def rerun_phrase(matches: dict[str, str]) -> str:
         "other machine": "ran on another processor model than the full trials, whose float "
                          "rounding differs, so they part from them after a few updates: they "
                          "are the same config and seeds, not the same runs",
+        "changed": "were not compared: they change the agent of the full trials they start "
+                   "like",
         "not shown": "were not compared: the page does not show the full trials they rerun"}
     unknown = sorted(set(matches.values()) - set(said))
     if unknown:

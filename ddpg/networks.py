@@ -87,8 +87,16 @@ def make_actor(hidden=(400, 300), action_size=1, batch_norm="off", final_layer_i
     return hk.without_apply_rng(hk.transform_with_state(actor))
 
 
+# The leaky ReLU's slope below zero: the common default (PyTorch's, and jax.nn's), small
+# enough that a unit's output is nearly a ReLU's, and a unit whose input is negative on
+# every state still passes gradient.
+LEAKY_SLOPE = 0.01
+ACTIVATIONS = {"relu": jax.nn.relu,
+               "leaky_relu": lambda x: jax.nn.leaky_relu(x, negative_slope=LEAKY_SLOPE)}
+
+
 def make_critic(hidden=(400, 300), batch_norm="off", final_layer_init=3e-4, action_layer=1,
-                hidden_outputs=False):
+                hidden_outputs=False, activation="relu"):
     """Q(s, a | theta): the action joins the state features at hidden layer `action_layer`
     (1, the second layer, as in the thesis and the DDPG paper; 0 is the input, as in
     stable-baselines3 and TD3).
@@ -96,8 +104,12 @@ def make_critic(hidden=(400, 300), batch_norm="off", final_layer_init=3e-4, acti
     batch_norm ``canonical`` normalises every hidden pre-activation; ``ddpg_paper``
     normalises the state input and the layers before the action enters. With
     `hidden_outputs` the network returns its hidden layers' outputs (after the ReLU), a
-    tuple, instead of Q: the same parameters, to see which units are alive.
+    tuple, instead of Q: the same parameters, to see which units are alive. `activation`
+    is the hidden non-linearity, a key of `ACTIVATIONS`.
     """
+    if activation not in ACTIVATIONS:
+        raise ValueError(f"activation: unknown {activation!r}; allowed: {', '.join(ACTIVATIONS)}")
+    nonlinearity = ACTIVATIONS[activation]
 
     def critic(obs, action, is_training):
         x, layers = obs, []
@@ -109,7 +121,7 @@ def make_critic(hidden=(400, 300), batch_norm="off", final_layer_init=3e-4, acti
             x = _linear(size, f"hidden_{i}", x.shape[-1])(x)
             if batch_norm == "canonical" or (batch_norm == "ddpg_paper" and i < action_layer):
                 x = _batch_norm(f"bn_{i}")(x, is_training)
-            x = jax.nn.relu(x)
+            x = nonlinearity(x)
             layers.append(x)
         if hidden_outputs:
             return tuple(layers)

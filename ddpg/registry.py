@@ -232,7 +232,7 @@ class Registry:
             raise self._error(f"{where}: changes", "must map each change's name to its "
                                                    "overrides and/or task fields")
         cls = config_lib.config_class(stock["algorithm"])
-        defaults_agent = config_lib.to_dict(cls())
+        defaults_agent = config_lib.all_fields(cls())
         defaults_task = TaskConfig().to_dict()
         stock_over, stock_task = dict(stock.get("overrides") or {}), dict(stock.get("task") or {})
         thesis_over, thesis_task = dict(stock_over), dict(stock_task)
