@@ -79,3 +79,19 @@ def test_without_replay_a_batch_larger_than_the_capacity_is_fine():
 def test_bad_run_config(run, message):
     with pytest.raises(ValueError, match=message):
         run.validate(episode_length=100)
+
+
+def test_a_field_added_later_is_hashed_only_away_from_what_older_code_did():
+    from ddpg import config as config_lib
+    from ddpg.config import DDPGConfig
+
+    for field, old in config_lib.ADDED_FIELDS.items():
+        assert getattr(DDPGConfig(), field) == old
+        assert field not in config_lib.to_dict(DDPGConfig())
+        assert field in config_lib.all_fields(DDPGConfig())
+    leaky = DDPGConfig(critic_activation="leaky_relu")
+    assert config_lib.to_dict(leaky)["critic_activation"] == "leaky_relu"
+    # What is stored builds the same config again.
+    stored = {k: tuple(v) if isinstance(v, list) else v
+              for k, v in config_lib.to_dict(DDPGConfig()).items()}
+    assert DDPGConfig(**stored) == DDPGConfig()

@@ -35,9 +35,16 @@ def test_the_spec_cuts_the_full_config_and_refuses_bad_fields_by_name():
             ("steps", 15000, "steps: must be a multiple of the experiment's eval_every"),
             ("trials", [0, 10], r"trials: must be a list of distinct trials of the full profile \(0-9\)"),
             ("actions", 4, "actions: must be an odd integer >= 3"),
+            ("overrides", {"critic_width": 3}, "overrides: unknown agent field 'critic_width'"),
+            ("overrides", {"critic_activation": "tanh"},
+             "overrides: critic_activation: unknown 'tanh'; allowed: relu, leaky_relu"),
             ("colour", 1, "colour: unknown field")]:
         with pytest.raises(ValueError, match=f"analysis 'x': {message}"):
             _resolve(**{field: value})
+    # Overrides change the agent, and so the analysis; the rest stays the experiment's.
+    leaky = _resolve(overrides={"critic_activation": "leaky_relu"})
+    assert leaky.experiment.agent == dataclasses.replace(full.agent, critic_activation="leaky_relu")
+    assert leaky.experiment.task == full.task and leaky.config_hash != spec.config_hash
 
 
 def _state():
@@ -67,6 +74,10 @@ def test_the_critic_is_asked_at_the_actors_action_and_on_the_grid():
     _, q_actor, q_grid, alive = critic_ranking.critic_values(config, state, obs, grid)
     assert alive[1] == 0 and (np.ptp(q_grid, axis=1) == 0.0).all()
     np.testing.assert_array_equal(q_grid[:, 0], np.full(7, params["q"]["b"][0]))
+    # The same switched-off layer in a leaky critic still depends on the action.
+    leaky = dataclasses.replace(config, critic_activation="leaky_relu")
+    _, _, q_grid, alive = critic_ranking.critic_values(leaky, state, obs, grid)
+    assert alive[1] == 0 and np.ptp(q_grid, axis=1).min() > 0.0
 
 
 def _stored():
@@ -126,6 +137,13 @@ def test_a_rerun_matches_only_the_full_trials_it_reran_on_the_same_processor():
     assert dead_critics.rerun_matches(stored, result) == "differ"
     assert dead_critics.rerun_matches({**stored, "trials": np.array([0, 2])}, result) == "other machine"
     assert dead_critics.rerun_matches({**stored, "trials": np.array([1])}, result) == "not shown"
+    # An analysis that changed the agent is not compared with the trials it starts like.
+    changed = critic_ranking.resolve("x", {**SPEC, "overrides": {"critic_activation": "leaky_relu"}},
+                                     "experiments.yaml", load_registry())
+    assert dead_critics.rerun_matches({**stored, "analysis": changed}, result) == "changed"
+    same = critic_ranking.resolve("x", SPEC, "experiments.yaml", load_registry())
+    assert dead_critics.rerun_matches(
+        {**stored, "test_returns": returns[1:, :2], "analysis": same}, result) == "equal"
 
 
 def test_the_rerun_phrase_names_each_answer():
