@@ -7,6 +7,7 @@ actor's rail highest; with the book's table and sentence.
 from __future__ import annotations
 
 import dataclasses
+import types
 
 import numpy as np
 
@@ -24,6 +25,8 @@ class Ranking:
     flat: float             # share of steps whose Q is the same at every grid action
     preference: float       # median over steps of Q(s, pi(s)) - Q(s, 0)
     rail_best: float        # share of steps whose best grid action is the actor's own rail
+    exact_rail: float       # share of steps whose action is exactly +-1: tanh there passes
+                            # no gradient at all (its derivative, 1 - tanh^2, is 0 in float32)
 
 
 def rankings(stored: dict) -> list[Ranking]:
@@ -46,7 +49,8 @@ def rankings(stored: dict) -> list[Ranking]:
             alive=tuple(int(a) for a in stored["alive"][i]),
             flat=float(flat.mean()),
             preference=float(np.median(q_actor - q_grid[:, rest])),
-            rail_best=float(np.mean(best == rail))))
+            rail_best=float(np.mean(best == rail)),
+            exact_rail=float(np.mean(np.abs(action) == 1.0))))
     return out
 
 
@@ -57,7 +61,8 @@ def table_rows(found: list[Ranking], sizes) -> list[dict[str, str]]:
                  f"{a} of {n}" for a, n in zip(r.alive, sizes)),
              "steps with Q flat in a": f"{r.flat:.0%}",
              "median Q(s, pi(s)) - Q(s, 0)": f"{r.preference:+.4f}",
-             "steps with the actor's rail best": f"{r.rail_best:.0%}"} for r in found]
+             "steps with the actor's rail best": f"{r.rail_best:.0%}",
+             "steps with a exactly at a rail": f"{r.exact_rail:.0%}"} for r in found]
 
 
 def sparse_action_cost(task) -> float:
@@ -110,6 +115,70 @@ def dead_sentence(found: list[Ranking], sizes, action_layer: int,
                  f"for an actor at full force that never reaches the band is -{cost:g}, and "
                  f"rank the rail it pushes towards best of the grid on a median of "
                  f"{np.median([r.rail_best for r in held]):.0%} of the steps.")
+    return text
+
+
+def _as_result(stored: dict):
+    """A stored analysis's reruns as `measures` reads a result (test returns, evaluation
+    steps, and the run's budget: the analysis's steps)."""
+    return types.SimpleNamespace(test_returns=stored["test_returns"],
+                                 eval_steps=stored["eval_steps"],
+                                 experiment=stored["analysis"].experiment)
+
+
+def remedy_sentence(before: dict, after: dict, change: str) -> str:
+    """How the same trials fared, at the same step, with `change` (the stored analysis
+    `after`, whose overrides make it) and without it (`before`): pinned actors on the
+    fresh episode, the critics' active units where the action enters and their flat steps,
+    the last evaluation's median test return, and the trials whose test episodes stopped
+    changing over the later half of the run; then what holds the actors still pinned."""
+    runs = [(s["analysis"].trials, s["analysis"].steps) for s in (before, after)]
+    if runs[0] != runs[1]:
+        raise ValueError(f"after: the same trials and steps as before, got {runs[1]} "
+                         f"against {runs[0]}")
+    layer = after["analysis"].experiment.agent.critic_action_layer
+    size = after["analysis"].experiment.agent.critic_hidden[layer]
+
+    def facts(stored):
+        found = rankings(stored)
+        still = measures.unchanged_over_later_half(_as_result(stored))
+        return {"pinned": sum(r.pinned for r in found),
+                "active": float(np.median([r.alive[layer] for r in found])),
+                "flat": float(np.median([r.flat for r in found])),
+                "return": float(np.median(stored["test_returns"][:, -1].mean(axis=-1))),
+                "still": int(still.sum()), "found": found}
+
+    b, a = facts(before), facts(after)
+    n = len(a["found"])
+    text = (f"With {change}, the same {n} trials at the same step (without it in brackets): "
+            f"{a['pinned']} of them end pinned on the fresh episode ({b['pinned']}); a median "
+            f"of {a['active']:.0f} of the {size} units where the action enters have a "
+            f"positive output at some state and action ({b['active']:.0f}); the critics are "
+            f"flat in the action on a median of {a['flat']:.0%} of the steps "
+            f"({b['flat']:.0%}); the last evaluation's median test return is "
+            f"{a['return']:.1f} ({b['return']:.1f}); and {a['still']} of the {n} trials' "
+            f"test episodes were the same to the bit over the later half of the run "
+            f"({b['still']}).")
+    held = [r for r in a["found"] if r.pinned]
+    if not held:
+        return text + " No actor ends pinned."
+    def critics(count, verb):
+        return f"{count} {'has a critic that ' + verb + 's' if count == 1 else 'have critics that ' + verb}"
+
+    follow = sum(r.rail_best >= 0.5 for r in held)
+    against = [r for r in held if r.preference < 0]
+    text += (f" Of the {len(held)} still pinned, {critics(follow, 'rank')} the actor's rail "
+             f"best of the grid on most steps of the episode")
+    if against:
+        text += (f", and {critics(len(against), 'value')} rest above the actor's action (a "
+                 f"median of {np.median([r.preference for r in against]):+.4f}), a slope that "
+                 f"points off the rail")
+    exact = float(np.median([r.exact_rail for r in held]))
+    text += (f"; their actions are exactly at the rail, where tanh passes no gradient at "
+             f"all, on a median of {exact:.0%} of the steps.")
+    if exact >= measures.PINNED and all(r.flat == 0.0 for r in held):
+        text += (" A critic that cannot go flat does not free them, then: the actor's own "
+                 "tanh, saturated, holds it at the rail whatever its critic's slope.")
     return text
 
 

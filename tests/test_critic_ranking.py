@@ -93,12 +93,12 @@ def _stored():
 
 def test_rankings_and_the_sentence_read_the_stored_arrays():
     found = dead_critics.rankings(_stored())
-    assert found == [dead_critics.Ranking(3, True, (395, 0), 1.0, 0.0, 0.0),
-                     dead_critics.Ranking(5, False, (400, 120), 0.0, 0.125, 1.0)]
+    assert found == [dead_critics.Ranking(3, True, (395, 0), 1.0, 0.0, 0.0, 1.0),
+                     dead_critics.Ranking(5, False, (400, 120), 0.0, 0.125, 1.0, 0.0)]
     assert dead_critics.table_rows(found, (400, 300))[1] == {
         "trial": "5", "pinned": "no", "live units per hidden layer": "400 of 400 / 120 of 300",
         "steps with Q flat in a": "0%", "median Q(s, pi(s)) - Q(s, 0)": "+0.1250",
-        "steps with the actor's rail best": "100%"}
+        "steps with the actor's rail best": "100%", "steps with a exactly at a rail": "0%"}
     text = dead_critics.dead_sentence(found, (400, 300), 1, 0.03)
     assert text.startswith(
         "On the states of their actor's fresh episode, the critics with no live unit left in "
@@ -227,3 +227,44 @@ def test_the_analysis_reruns_the_full_trials_first_steps_and_is_stored(tmp_path,
     assert other.resolve_analysis("tiny_ranking").config_hash != spec.config_hash
     with pytest.raises(ExperimentNotRun):
         load_analysis("tiny_ranking", other)
+
+
+def test_the_remedy_sentence_sets_the_changed_critics_beside_the_same_trials_without_it():
+    registry = load_registry()
+    spec = {**SPEC, "trials": [3, 5]}
+    steps = np.array([0, 10000, 20000])
+    before = {**_stored(), "analysis": critic_ranking.resolve("x", spec, "e", registry),
+              "eval_steps": steps,
+              # Trial 3 the same from the start, trial 5 changing at the last evaluation.
+              "test_returns": np.array([[[-30.0, -30.0]] * 3, [[-9.0, -9.0]] * 2 + [[-8.0, -7.0]]])}
+    leaky = critic_ranking.resolve("y", {**spec, "overrides": {"critic_activation": "leaky_relu"}},
+                                   "e", registry)
+    rising = np.tile(np.array([-3.0, -2.5, -2.0, -1.5, -1.0]), (4, 1))  # best at a = 1
+    after = {**before, "analysis": leaky, "q_grid": np.stack([rising, rising]),
+             "alive": np.array([[395, 4], [400, 120]]),
+             "test_returns": np.array([[[-30.0, -29.0]] * 2 + [[-28.0, -28.0]],
+                                       [[-9.0, -9.0]] * 3])}
+    text = dead_critics.remedy_sentence(before, after, "a leaky critic")
+    assert text == (
+        "With a leaky critic, the same 2 trials at the same step (without it in brackets): 1 of "
+        "them end pinned on the fresh episode (1); a median of 62 of the 300 units where the "
+        "action enters have a positive output at some state and action (60); the critics are "
+        "flat in the action on a median of 0% of the steps (50%); the last evaluation's median "
+        "test return is -18.5 (-18.8); and 1 of the 2 trials' test episodes were the same to "
+        "the bit over the later half of the run (1). Of the 1 still pinned, 1 has a critic "
+        "that ranks the actor's rail best of the grid on most steps of the episode; their "
+        "actions are exactly at the rail, where tanh passes no gradient at all, on a median of "
+        "100% of the steps. A critic that cannot go flat does not free them, then: the actor's "
+        "own tanh, saturated, holds it at the rail whatever its critic's slope.")
+    # Critics that prefer rest are named; an actor off its rail by a hair is not frozen.
+    after["q_actor"] = np.array([[-2.5] * 4, [-1.75, -1.85, -1.9, -1.95]])
+    after["action"] = np.array([[0.999] * 4, [0.5, 0.3, 0.2, 0.1]])
+    assert dead_critics.remedy_sentence(before, after, "x").endswith(
+        "1 has a critic that ranks the actor's rail best of the grid on most steps of the "
+        "episode, and 1 has a critic that values rest above the actor's action (a median of "
+        "-0.5000), a slope that points off the rail; their actions are exactly at the rail, "
+        "where tanh passes no gradient at all, on a median of 0% of the steps.")
+    after["action"] = np.array([[0.0] * 4, [0.5, 0.3, 0.2, 0.1]])
+    assert dead_critics.remedy_sentence(before, after, "x").endswith(" No actor ends pinned.")
+    with pytest.raises(ValueError, match="after: the same trials and steps as before"):
+        dead_critics.remedy_sentence(before, {**after, "analysis": _resolve()}, "x")
