@@ -18,7 +18,8 @@ TIME_LIMIT_MODES = ("terminal", "bootstrap")
 CRITIC_ACTIVATIONS = ("relu", "leaky_relu")
 # The allowed values of the fields that take a name (what `--help` lists).
 CHOICES = {"batch_norm": BATCH_NORM_MODES, "noise": NOISE_KINDS,
-           "warmup_policy": WARMUP_POLICIES, "time_limit": TIME_LIMIT_MODES}
+           "warmup_policy": WARMUP_POLICIES, "time_limit": TIME_LIMIT_MODES,
+           "critic_activation": CRITIC_ACTIVATIONS}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -57,8 +58,8 @@ class DDPGConfig:
         author's code (the DDPG paper says 3e-3).
       critic_activation: the critic's hidden non-linearity: ``relu`` (the thesis, the
         author's code, the DDPG paper) or ``leaky_relu`` (slope `networks.LEAKY_SLOPE`
-        below zero: no unit can stop passing gradient, so no critic can go flat in the
-        action; not the thesis, a remedy the book tries).
+        below zero: no unit stops passing gradient, so dead units cannot make the critic
+        flat in the action; not the thesis, a remedy the book tries).
       time_limit: what the last step of an episode (always a time limit here) means to the
         TD target: ``terminal`` (y = r, as the author's replay memory stored it; a constant
         reward shift then changes what is learned) or ``bootstrap`` (y = r + gamma Q', the

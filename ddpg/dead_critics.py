@@ -162,8 +162,9 @@ def remedy_sentence(before: dict, after: dict, change: str) -> str:
     held = [r for r in a["found"] if r.pinned]
     if not held:
         return text + " No actor ends pinned."
+
     def critics(count, verb):
-        return f"{count} {'has a critic that ' + verb + 's' if count == 1 else 'have critics that ' + verb}"
+        return f"{count} has a critic that {verb}s" if count == 1 else f"{count} have critics that {verb}"
 
     follow = sum(r.rail_best >= 0.5 for r in held)
     against = [r for r in held if r.preference < 0]
