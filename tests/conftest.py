@@ -3,8 +3,9 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import pytest
+import yaml
 
-from ddpg.registry import load_registry
+from ddpg.registry import REPO_ROOT, load_registry
 
 
 def pytest_addoption(parser):
@@ -33,4 +34,15 @@ def tiny_registry(tmp_path, monkeypatch):
         monkeypatch.setenv("DDPG_RESULTS", str(tmp_path / "results"))
         monkeypatch.setenv("DDPG_COMPILATION_CACHE", str(tmp_path / "xla"))
         return load_registry(path)
+    return make
+
+
+@pytest.fixture
+def declared_registry(tiny_registry):
+    """Makes a registry from the declared experiments.yaml as `edit` (a function that
+    changes its parsed spec in place) leaves it, through `tiny_registry`."""
+    def make(edit):
+        spec = yaml.safe_load(open(REPO_ROOT / "experiments.yaml"))
+        edit(spec)
+        return tiny_registry(yaml.safe_dump(spec))
     return make

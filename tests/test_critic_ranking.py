@@ -6,7 +6,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-import yaml
 
 from ddpg import analysis_run, critic_ranking, dead_critics, networks, runner
 from ddpg.experiments import ExperimentNotRun, load_analysis, load_registry
@@ -185,25 +184,22 @@ def test_the_action_cost_is_the_sparse_rewards_own():
         dead_critics.sparse_action_cost(registry.resolve("baseline", "full").task)
 
 
-def _tiny_registry(tmp_path, monkeypatch, batch_size=16):
-    """The declared registry with a tiny full profile and reference, and one critic_ranking
-    analysis of it: the whole analysis in about a minute of CPU."""
-    spec = yaml.safe_load(open(load_registry().path))
-    for profile in ("full", "pilot"):
-        spec["profiles"][profile].update(seeds=2, eval_every=1000, eval_episodes=1)
-    spec["experiments"]["baseline"].update(budget=3000, overrides={
-        "actor_hidden": [16, 16], "critic_hidden": [16, 16], "warmup_steps": 500,
-        "batch_size": batch_size})
-    spec["analyses"] = {"tiny_ranking": {"kind": "critic_ranking", "experiment": "baseline",
-                                         "steps": 2000, "trials": [0, 1], "actions": 5}}
-    path = tmp_path / f"experiments_{batch_size}.yaml"
-    path.write_text(yaml.safe_dump(spec))
-    monkeypatch.setenv("DDPG_RESULTS", str(tmp_path / "results"))
-    return load_registry(path)
+def _tiny(batch_size=16):
+    """An edit of the declared registry: a tiny full profile and reference, and one
+    critic_ranking analysis of it (the whole analysis in about a minute of CPU)."""
+    def edit(spec):
+        for profile in ("full", "pilot"):
+            spec["profiles"][profile].update(seeds=2, eval_every=1000, eval_episodes=1)
+        spec["experiments"]["baseline"].update(budget=3000, overrides={
+            "actor_hidden": [16, 16], "critic_hidden": [16, 16], "warmup_steps": 500,
+            "batch_size": batch_size})
+        spec["analyses"] = {"tiny_ranking": {"kind": "critic_ranking", "experiment": "baseline",
+                                             "steps": 2000, "trials": [0, 1], "actions": 5}}
+    return edit
 
 
-def test_the_analysis_reruns_the_full_trials_first_steps_and_is_stored(tmp_path, monkeypatch):
-    registry = _tiny_registry(tmp_path, monkeypatch)
+def test_the_analysis_reruns_the_full_trials_first_steps_and_is_stored(declared_registry):
+    registry = declared_registry(_tiny())
     spec = registry.resolve_analysis("tiny_ranking")
     with pytest.raises(ExperimentNotRun, match="run it first: python -m ddpg analyse tiny_ranking"):
         load_analysis("tiny_ranking", registry)
@@ -223,7 +219,7 @@ def test_the_analysis_reruns_the_full_trials_first_steps_and_is_stored(tmp_path,
     np.testing.assert_array_equal(full.test_returns[:, :3], stored["test_returns"])
     assert dead_critics.rerun_matches(stored, full) == "equal"
     # The analysis knows its experiment's config: another batch size is another analysis.
-    other = _tiny_registry(tmp_path, monkeypatch, batch_size=32)
+    other = declared_registry(_tiny(batch_size=32))
     assert other.resolve_analysis("tiny_ranking").config_hash != spec.config_hash
     with pytest.raises(ExperimentNotRun):
         load_analysis("tiny_ranking", other)

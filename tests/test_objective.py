@@ -5,10 +5,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-import yaml
 
 from ddpg import analysis, analysis_run
-from ddpg.experiments import ExperimentNotRun, load_analysis, load_registry
+from ddpg.experiments import ExperimentNotRun, load_analysis
 from tasks import objective
 from tasks.cartpole_mjx import CartPoleMJX
 from tasks.config import TaskConfig
@@ -76,21 +75,19 @@ def test_classes_admit_only_their_own_sequences():
     assert not still_up.any()
 
 
-def _tiny_registry(tmp_path, monkeypatch, iterations=2):
-    spec = yaml.safe_load(open(load_registry().path))
-    spec["analyses"] = {"tiny": {
-        "kind": "reward_objective", "control_timesteps": [0.05], "episode_seconds": 2,
-        "discounts": [0.99], "rewards": [{"reward": "handcrafted"}],
-        "search": {"population": 8, "elites": 2, "iterations": iterations,
-                   "feasibility_iterations": 2}}}
-    path = tmp_path / "experiments.yaml"
-    path.write_text(yaml.safe_dump(spec))
-    monkeypatch.setenv("DDPG_RESULTS", str(tmp_path / "results"))
-    return load_registry(path)
+def _tiny(iterations=2):
+    """An edit of the declared registry: one tiny reward_objective analysis."""
+    def edit(spec):
+        spec["analyses"] = {"tiny": {
+            "kind": "reward_objective", "control_timesteps": [0.05], "episode_seconds": 2,
+            "discounts": [0.99], "rewards": [{"reward": "handcrafted"}],
+            "search": {"population": 8, "elites": 2, "iterations": iterations,
+                       "feasibility_iterations": 2}}}
+    return edit
 
 
-def test_analysis_is_stored_loaded_and_never_read_when_stale(tmp_path, monkeypatch):
-    registry = _tiny_registry(tmp_path, monkeypatch)
+def test_analysis_is_stored_loaded_and_never_read_when_stale(declared_registry):
+    registry = declared_registry(_tiny())
     spec = registry.resolve_analysis("tiny")
     with pytest.raises(ExperimentNotRun, match="run it first: python -m ddpg analyse tiny"):
         load_analysis("tiny", registry)
@@ -103,7 +100,7 @@ def test_analysis_is_stored_loaded_and_never_read_when_stale(tmp_path, monkeypat
     assert loaded["manifest"]["config_hash"] == spec.config_hash
     assert loaded["states_0"].shape == (1, 1, 2, 40, 4)
     # Another setting of the search is another result: the stored one is not read.
-    other = _tiny_registry(tmp_path, monkeypatch, iterations=3)
+    other = declared_registry(_tiny(iterations=3))
     with pytest.raises(ExperimentNotRun):
         load_analysis("tiny", other)
 
