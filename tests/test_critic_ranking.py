@@ -66,9 +66,12 @@ def test_the_critic_is_asked_at_the_actors_action_and_on_the_grid():
     assert np.ptp(q_grid, axis=1).min() > 0.0  # a fresh critic depends on the action
     assert 0 < alive[0] <= config.critic_hidden[0] and 0 < alive[1] <= config.critic_hidden[1]
     # Every unit of the layer where the action enters switched off: Q is its final bias.
+    # (-1e3 dwarfs every input of the layer, yet leaves float32 steps of about 6e-5 there,
+    # fine enough that the leaky critic's dependence on the action below is not rounded
+    # away: at -1e6 a step is 0.0625.)
     params = state.critic.params
     dead = dict(params, hidden_1=dict(params["hidden_1"],
-                                      b=jnp.full_like(params["hidden_1"]["b"], -1e6)))
+                                      b=jnp.full_like(params["hidden_1"]["b"], -1e3)))
     state = state._replace(critic=Network(dead, state.critic.state))
     _, q_actor, q_grid, alive = critic_ranking.critic_values(config, state, obs, grid)
     assert alive[1] == 0 and (np.ptp(q_grid, axis=1) == 0.0).all()
