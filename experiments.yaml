@@ -286,6 +286,17 @@ analyses:
     steps: 100000
     trials: [0, 1, 2, 3]
     actions: 41
+  # The leaky critic plus a second change: a cost on the actor's final pre-activation beyond
+  # |z| = 3 (tanh 0.995), so that its tanh cannot sink into the flat tails where no slope of
+  # the critic reaches it. Not the thesis: with both locks off, does the actor leave the rail?
+  critic_ranking_sparse_k4_leaky_wall:
+    kind: critic_ranking
+    title: The sparse reward's leaky critics with the actor kept off its tanh's tails
+    experiment: sparse_k4_warmup10k
+    overrides: {critic_activation: leaky_relu, actor_saturation_penalty: 1.0}
+    steps: 100000
+    trials: [0, 1, 2, 3]
+    actions: 41
   # The same question of the reference, whose critics learn: a control for the measure.
   critic_ranking_baseline:
     kind: critic_ranking

@@ -60,6 +60,12 @@ class DDPGConfig:
         author's code, the DDPG paper) or ``leaky_relu`` (slope `networks.LEAKY_SLOPE`
         below zero: no unit stops passing gradient, so dead units cannot make the critic
         flat in the action; not the thesis, a remedy the book tries).
+      actor_saturation_penalty: weight c of a cost on the policy's final pre-activation z
+        beyond the tanh's working range, c * mean(sum(max(|z| - m, 0)^2)) with m =
+        `losses.SATURATION_MARGIN` (tanh(m) = 0.995), added to the actor's loss. 0 (the
+        thesis) adds nothing; above 0 the actor cannot sink deep into the tanh's flat tails,
+        where no gradient of the critic reaches it, while every action up to 0.995 in size
+        stays free of cost. Not the thesis: a remedy the book tries.
       time_limit: what the last step of an episode (always a time limit here) means to the
         TD target: ``terminal`` (y = r, as the author's replay memory stored it; a constant
         reward shift then changes what is learned) or ``bootstrap`` (y = r + gamma Q', the
@@ -90,6 +96,7 @@ class DDPGConfig:
     actor_final_init: float = 3e-3
     critic_final_init: float = 3e-4
     critic_activation: str = "relu"
+    actor_saturation_penalty: float = 0.0
     batch_norm: str = "off"
     time_limit: str = "terminal"
 
@@ -98,7 +105,7 @@ class DDPGConfig:
         _positive(self, "batch_size", "actor_learning_rate", "critic_learning_rate",
                   "replay_capacity", "noise_dt", "actor_final_init", "critic_final_init")
         _non_negative(self, "actor_weight_decay", "critic_weight_decay", "noise_sigma",
-                      "noise_theta", "warmup_steps")
+                      "noise_theta", "warmup_steps", "actor_saturation_penalty")
         _in_unit_interval(self, "target_update_rate", open_left=True)
         _in_unit_interval(self, "discount")
         _choice(self, "batch_norm", BATCH_NORM_MODES)
@@ -206,7 +213,7 @@ def with_overrides(config, overrides: Mapping[str, Any]):
 # in. At that value a field is left out of `to_dict` (what is hashed and stored), so every
 # result made before the field existed keeps its config hash and stays current; set to
 # anything else, it is in, and the config is another one.
-ADDED_FIELDS = {"critic_activation": "relu"}
+ADDED_FIELDS = {"critic_activation": "relu", "actor_saturation_penalty": 0.0}
 
 
 def all_fields(config) -> dict:

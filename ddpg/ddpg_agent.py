@@ -35,6 +35,11 @@ class DDPGState(NamedTuple):
 def make_ddpg(config: DDPGConfig, observation_size: int, action_size: int = 1) -> Agent:
     actor_net = networks.make_actor(config.actor_hidden, action_size, config.batch_norm,
                                     config.actor_final_init)
+    # The same parameters, the final pre-activation z instead of tanh(z): only built where
+    # the saturation penalty needs z, so that the thesis's update is traced as before.
+    penalised = config.actor_saturation_penalty > 0
+    actor_pre = networks.make_actor(config.actor_hidden, action_size, config.batch_norm,
+                                    config.actor_final_init, squash=False) if penalised else None
     critic_net = networks.make_critic(config.critic_hidden, config.batch_norm,
                                       config.critic_final_init, config.critic_action_layer,
                                       activation=config.critic_activation)
@@ -110,10 +115,17 @@ def make_ddpg(config: DDPGConfig, observation_size: int, action_size: int = 1) -
 
         # Line 11: gradient ascent on Q(s, pi(s)) with respect to the actor.
         def actor_loss(params):
-            a, bn_state = actor_net.apply(params, state.actor.state, batch.obs, True)
+            if penalised:
+                z, bn_state = actor_pre.apply(params, state.actor.state, batch.obs, True)
+                a = jnp.tanh(z)
+            else:
+                a, bn_state = actor_net.apply(params, state.actor.state, batch.obs, True)
             q, _ = critic_net.apply(critic.params, critic.state, batch.obs, a, True)
             loss = losses.deterministic_policy_loss(q)
-            return loss + losses.l2_penalty(params, config.actor_weight_decay), (loss, bn_state)
+            total = loss + losses.l2_penalty(params, config.actor_weight_decay)
+            if penalised:
+                total = total + losses.saturation_penalty(z, config.actor_saturation_penalty)
+            return total, (loss, bn_state)
 
         grads, (pi_loss, a_bn) = jax.grad(actor_loss, has_aux=True)(state.actor.params)
         updates, a_opt = actor_opt.update(grads, state.actor_opt, state.actor.params)

@@ -45,3 +45,18 @@ def l2_penalty(params, weight_decay: float):
     if weight_decay == 0:
         return jnp.zeros(())
     return 0.5 * weight_decay * sum(jnp.sum(p**2) for p in jax.tree_util.tree_leaves(params))
+
+
+# Where the policy's tanh stops passing gradient in practice: tanh'(3) = 0.0099, so within
+# |z| <= 3 at least 1% of the critic's slope reaches the actor, and tanh(3) = 0.995 leaves
+# every action but the last half percent of the range reachable at no cost.
+SATURATION_MARGIN = 3.0
+
+
+def saturation_penalty(z, weight: float, margin: float = SATURATION_MARGIN):
+    """c * mean over the batch of sum over action dimensions of max(|z| - m, 0)^2, for the
+    policy's final pre-activations z (batch, action_size): zero inside the tanh's working
+    range, and a slope 2c(|z| - m) back towards it outside, where tanh'(z) has all but
+    vanished. Not the thesis: a remedy for actors held at a rail by their own tanh."""
+    excess = jnp.maximum(jnp.abs(z) - margin, 0.0)
+    return weight * jnp.mean(jnp.sum(excess ** 2, axis=-1))

@@ -109,6 +109,35 @@ def test_actor_step_follows_the_critics_action_gradient():
     assert float(mean_q(new.actor.params)) > float(mean_q(state.actor.params))
 
 
+def test_saturation_penalty_by_hand():
+    z = jnp.array([[0.5, 4.0], [-5.0, 3.0]])
+    # Excess beyond the margin 3: [[0, 1], [2, 0]]; per row 1 and 4; mean 2.5; weight 2.
+    assert float(losses.saturation_penalty(z, 2.0)) == pytest.approx(5.0)
+    assert float(losses.saturation_penalty(z, 2.0, margin=5.0)) == 0.0
+    assert losses.SATURATION_MARGIN == 3.0 and float(jnp.tanh(3.0)) == pytest.approx(0.995, abs=1e-3)
+
+
+@pytest.mark.parametrize("penalty", [0.0, 1.0])
+def test_saturated_actor_gets_no_gradient_unless_its_saturation_is_penalised(penalty):
+    """An actor whose tanh sits at exactly 1.0 in float32 gets an exact zero gradient from
+    any critic: Adam then leaves its final layer where it is. The saturation penalty pulls
+    the pre-activation back towards the tanh's working range."""
+    config = DDPGConfig(**SMALL, critic_weight_decay=0.0, actor_saturation_penalty=penalty)
+    agent, state, _ = _ddpg_state_with_memory(config)
+    params = dict(state.actor.params)
+    params["action"] = {**params["action"], "b": jnp.full_like(params["action"]["b"], 30.0)}
+    state = state._replace(actor=state.actor._replace(params=params))
+    batch = _batch(4, seed=3)
+    assert np.all(np.asarray(agent.greedy(state, batch.obs[0])) == 1.0)
+    new, _ = agent.update(state, batch)
+    before, after = params["action"], new.actor.params["action"]
+    if penalty == 0.0:
+        np.testing.assert_array_equal(after["b"], before["b"])
+        np.testing.assert_array_equal(after["w"], before["w"])
+    else:
+        assert float(after["b"][0]) < float(before["b"][0])
+
+
 def test_replay_ring_buffer_and_uniform_sampling():
     example = replay.Transition(jnp.zeros(2), jnp.zeros(1), jnp.zeros(()), jnp.zeros(2),
                                 jnp.zeros((), bool))

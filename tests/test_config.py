@@ -91,6 +91,8 @@ def test_a_field_added_later_is_hashed_only_away_from_what_older_code_did():
         assert field in config_lib.all_fields(DDPGConfig())
     leaky = DDPGConfig(critic_activation="leaky_relu")
     assert config_lib.to_dict(leaky)["critic_activation"] == "leaky_relu"
+    walled = DDPGConfig(actor_saturation_penalty=1.0)
+    assert config_lib.to_dict(walled)["actor_saturation_penalty"] == 1.0
     # What is stored builds the same config again.
     stored = {k: tuple(v) if isinstance(v, list) else v
               for k, v in config_lib.to_dict(DDPGConfig()).items()}
