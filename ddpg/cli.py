@@ -204,9 +204,11 @@ def status_command(args) -> int:
     print(jobs.format_table(rows))
     # What the rows shown add up to, per profile (each row carries its Progress, so the
     # store is read once): select a suite to plan it.
+    # The other profiles' rows rate the experiments of their shape that this one has not run.
     for profile in dict.fromkeys(r["profile"] for r in rows):
-        print(progress.summary_line([r["tally"] for r in rows if r["profile"] == profile],
-                                    profile))
+        print(progress.summary_line(
+            [r["tally"] for r in rows if r["profile"] == profile], profile,
+            tuple(r["tally"] for r in rows if r["profile"] != profile)))
     # Smoke results are rebuilt wherever the book is built, never committed: not counted.
     committed = {p: [r["tally"] for r in rows if r["profile"] == p]
                  for p in dict.fromkeys(r["profile"] for r in rows) if p != FALLBACK_PROFILE}
@@ -268,7 +270,7 @@ def plan_command(args) -> int:
         jobs.submit([group.name], args.profile, "inline", None, registry,
                     store.format_trials(group.trials))
     print(progress.summary_line(progress.suite_progress(names, args.profile, registry),
-                                args.profile))
+                                args.profile, known))
     return 0
 
 

@@ -59,30 +59,6 @@ def group_seconds(trials: int, steps: int, rate: Rate, devices: int) -> float:
     return math.ceil(trials / devices) * steps / per_device
 
 
-def rate_for(row: Progress, rows: list[Progress], model: str,
-             known: tuple[Progress, ...] = ()) -> tuple[Rate | None, str]:
-    """The rate to estimate `row`'s groups at, and where it comes from: the experiment's
-    own stored groups on this CPU model; else those of the experiments of its compute
-    shape (`progress.cost_shape`) among the suite's and `known` (other profiles' rows) on
-    this model; else all of the suite's on this model; else the slowest model that ran
-    the suite (never a hopeful guess); else none."""
-    own = progress.measured_rate([row], "cpu", model)
-    if own is not None:
-        return own, f"{row.name}'s own groups on this CPU"
-    if row.shape:
-        alike = [r for r in (*rows, *known) if r.shape == row.shape]
-        same = progress.measured_rate(alike, "cpu", model)
-        if same is not None:
-            return same, "the groups of experiments of its batch size and networks on this CPU"
-    suite = progress.measured_rate(rows, "cpu", model)
-    if suite is not None:
-        return suite, "the suite's groups on this CPU, of every batch size and network"
-    others = progress.measured_rates(rows)
-    if others:
-        return others[-1], f"the suite's groups on the slowest CPU that ran them ({others[-1].model})"
-    return None, "no stored group"
-
-
 def plan(rows: list[Progress], size: int, model: str | None, devices: int,
          known: tuple[Progress, ...] = ()) -> list[Group]:
     """Every missing trial of `rows`, in their order, as groups of `size` trials, with
@@ -91,7 +67,7 @@ def plan(rows: list[Progress], size: int, model: str | None, devices: int,
     `known`: other profiles' rows, whose groups rate experiments of their shape."""
     groups = []
     for row in rows:
-        rate, source = rate_for(row, rows, model, known) if model else (None, "estimates are for the CPU only")
+        rate, source = progress.rate_for(row, rows, model, known) if model else (None, "estimates are for the CPU only")
         for trials in chunks(missing_trials(row), size):
             seconds = None if rate is None else group_seconds(len(trials), row.steps, rate, devices)
             groups.append(Group(row.name, trials, row.steps, seconds, rate, source))

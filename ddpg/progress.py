@@ -217,10 +217,47 @@ def remaining_seed_steps(rows: list[Progress]) -> int:
     return sum(r.remaining_seed_steps for r in rows)
 
 
-def summary_line(rows: list[Progress], profile: str) -> str:
+def rate_for(row: Progress, rows: list[Progress], model: str,
+             known: tuple[Progress, ...] = ()) -> tuple[Rate | None, str]:
+    """The rate to estimate `row`'s groups at, and where it comes from: the experiment's
+    own stored groups on this CPU model; else those of the experiments of its compute
+    shape (`progress.cost_shape`) among the suite's and `known` (other profiles' rows) on
+    this model; else all of the suite's on this model; else the slowest model that ran
+    the suite (never a hopeful guess); else none."""
+    own = measured_rate([row], "cpu", model)
+    if own is not None:
+        return own, f"{row.name}'s own groups on this CPU"
+    if row.shape:
+        alike = [r for r in (*rows, *known) if r.shape == row.shape]
+        same = measured_rate(alike, "cpu", model)
+        if same is not None:
+            return same, "the groups of experiments of its batch size and networks on this CPU"
+    suite = measured_rate(rows, "cpu", model)
+    if suite is not None:
+        return suite, "the suite's groups on this CPU, of every batch size and network"
+    others = measured_rates(rows)
+    if others:
+        return others[-1], f"the suite's groups on the slowest CPU that ran them ({others[-1].model})"
+    return None, "no stored group"
+
+
+def hours_left(rows: list[Progress], model: str, known: tuple[Progress, ...] = ()) -> float:
+    """The hours that `rows` still have to train on a CPU of `model`: each experiment's
+    remaining seed-steps at its own `rate_for`, summed. One rate pooled over every row
+    would price a batch-32 experiment at the speed of batch-256 ones."""
+    seconds = 0.0
+    for row in rows:
+        if row.remaining_seed_steps:
+            rate, _ = rate_for(row, rows, model, known)
+            seconds += row.remaining_seed_steps / rate.seed_steps_per_s
+    return seconds / 3600
+
+
+def summary_line(rows: list[Progress], profile: str, known: tuple[Progress, ...] = ()) -> str:
     """One line: trials stored of those declared, and the seed-steps that remain, with the
-    hours they take at the rate measured over these rows on each CPU model that ran them
-    (where one is stored), fastest first."""
+    hours they take on each CPU model that ran these rows, fastest first (`hours_left`:
+    each experiment at the rate of its own groups, else of its compute shape's among these
+    rows and `known`, other profiles' rows, else of the suite's there)."""
     stored = sum(r.trials_stored for r in rows)
     declared = sum(r.trials_declared for r in rows)
     remaining = remaining_seed_steps(rows)
@@ -229,7 +266,8 @@ def summary_line(rows: list[Progress], profile: str) -> str:
             f"trials stored, {remaining:,} seed-steps to train")
     rates = measured_rates(rows)
     if rates and remaining:
-        line += " (about " + "; ".join(
-            f"{r.hours_for(remaining):.1f} h at the {r.seed_steps_per_s:,.0f} seed-steps/s that "
-            f"{r.groups} stored group(s) ran at on the CPU {r.model}" for r in rates) + ")"
+        line += (" (about " + "; ".join(f"{hours_left(rows, r.model, known):.1f} h on the CPU "
+                                       f"{r.model}" for r in rates)
+                 + ", each experiment at the speed of its own stored groups there, else of "
+                   "those of its batch size and networks, else of the suite's)")
     return line

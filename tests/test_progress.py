@@ -91,7 +91,8 @@ def test_the_summary_line_adds_up_the_rows_it_is_given():
     assert progress.remaining_seed_steps(rows) == 18_000
     assert progress.summary_line(rows, "full") == (
         "full: 1 of 3 experiments complete, 12 of 30 trials stored, 18,000 seed-steps to "
-        "train (about 5.0 h at the 1 seed-steps/s that 6 stored group(s) ran at on the CPU x)")
+        "train (about 5.0 h on the CPU x, each experiment at the speed of its own stored groups "
+        "there, else of those of its batch size and networks, else of the suite's)")
     assert progress.summary_line(rows[:1], "full") == (
         "full: 1 of 1 experiments complete, 10 of 10 trials stored, 0 seed-steps to train")
 
@@ -110,9 +111,9 @@ def test_each_cpu_model_gets_its_own_rate_fastest_first():
     assert [r.model for r in progress.measured_rates(rows, "gpu")] == ["NVIDIA H100"]
     # 6 trials of 900k and 10 of 500 to go: 5,405,000 seed-steps, 0.75 h or 3.0 h.
     assert progress.summary_line(rows, "full").endswith(
-        "5,405,000 seed-steps to train (about 0.8 h at the 2,000 seed-steps/s that 1 stored "
-        "group(s) ran at on the CPU x; 3.0 h at the 500 seed-steps/s that 1 stored group(s) "
-        "ran at on the CPU slow)")
+        "5,405,000 seed-steps to train (about 0.8 h on the CPU x; 3.0 h on the CPU slow, each "
+        "experiment at the speed of its own stored groups there, else of those of its batch "
+        "size and networks, else of the suite's)")
 
 
 def test_the_evaluation_chapter_shows_every_experiment_of_the_full_profile():
@@ -301,14 +302,14 @@ def test_the_rate_is_the_experiments_own_on_this_cpu_else_the_suites_else_the_sl
     other = _planned_row("b", [{"trials": [0, 1], "device": _cpu("here"), "wall_time_s": 4.0}])
     fresh = _planned_row("c", [])
     rows = [own, other, fresh]
-    rate, source = plan.rate_for(own, rows, "here")
+    rate, source = progress.rate_for(own, rows, "here")
     assert rate.seed_steps_per_s == 2000.0 and source == "a's own groups on this CPU"
-    rate, source = plan.rate_for(fresh, rows, "here")  # 4000 seed-steps in 5 s
+    rate, source = progress.rate_for(fresh, rows, "here")  # 4000 seed-steps in 5 s
     assert rate.seed_steps_per_s == 800.0 and source.startswith("the suite's groups on this CPU")
     # On a CPU that ran nothing: the slowest model's rate, never the fastest.
-    rate, source = plan.rate_for(fresh, rows, "new")
+    rate, source = progress.rate_for(fresh, rows, "new")
     assert (rate.model, rate.seed_steps_per_s) == ("slow", 250.0) and "slowest" in source
-    assert plan.rate_for(fresh, [fresh], "here") == (None, "no stored group")
+    assert progress.rate_for(fresh, [fresh], "here") == (None, "no stored group")
 
 
 def test_an_experiment_not_run_yet_is_rated_by_those_of_its_shape_in_any_profile():
@@ -319,13 +320,30 @@ def test_an_experiment_not_run_yet_is_rated_by_those_of_its_shape_in_any_profile
                         steps=500, shape=big)
     fresh = _planned_row("fresh", [], shape=big)
     # Of its shape, in another profile (`known`): 1000 seed-steps in 8 s, not the pooled rate.
-    rate, source = plan.rate_for(fresh, [fast, fresh], "here", known=(slow,))
+    rate, source = progress.rate_for(fresh, [fast, fresh], "here", known=(slow,))
     assert rate.seed_steps_per_s == 125.0 and "of its batch size and networks" in source
     # None of its shape on this CPU: the suite's, and the words say it is pooled.
-    rate, source = plan.rate_for(fresh, [fast, fresh], "here")
+    rate, source = progress.rate_for(fresh, [fast, fresh], "here")
     assert rate.seed_steps_per_s == 2000.0 and "of every batch size" in source
     assert plan.plan([fresh], 2, "here", 2, known=(slow,))[0].seconds == pytest.approx(
         plan.group_seconds(2, 1000, Rate(125.0, 1, "cpu"), 2))
+
+
+def test_the_summary_line_prices_each_experiment_at_the_speed_of_its_shape():
+    big, small = (("batch_size", 256),), (("batch_size", 32),)
+    fast = _planned_row("fast", [{"trials": [0, 1], "device": _cpu("here"), "wall_time_s": 1.0}],
+                        shape=small)
+    slow = _planned_row("slow", [{"trials": [0, 1], "device": _cpu("here"), "wall_time_s": 8.0}],
+                        steps=500, shape=big)
+    fresh = _planned_row("fresh", [], steps=1_000_000, shape=big)
+    left = fresh.remaining_seed_steps + fast.remaining_seed_steps
+    assert left > 0
+    # Pooled, fresh would go at 2000 seed-steps/s; of its shape (known), at 125.
+    expected = (fast.remaining_seed_steps / 2000.0 + fresh.remaining_seed_steps / 125.0) / 3600
+    assert progress.hours_left([fast, fresh], "here", (slow,)) == pytest.approx(expected)
+    assert progress.hours_left([fast, fresh], "here") == pytest.approx(left / 2000.0 / 3600)
+    assert f"{expected:.1f}" == "22.2"
+    assert "(about 22.2 h on the CPU here," in progress.summary_line([fast, fresh], "full", (slow,))
 
 
 def test_the_cost_shape_names_what_sets_the_work_per_step_and_nothing_else():
