@@ -161,7 +161,7 @@ def remedy_sentence(before: dict, after: dict, change: str) -> str:
             f"({b['still']}).")
     held = [r for r in a["found"] if r.pinned]
     if not held:
-        return text + " No actor ends pinned."
+        return text + " No actor ends pinned." + _goal_clause(after, n)
 
     def critics(count, verb):
         return f"{count} has a critic that {verb}s" if count == 1 else f"{count} have critics that {verb}"
@@ -181,6 +181,21 @@ def remedy_sentence(before: dict, after: dict, change: str) -> str:
         text += (" A critic that cannot go flat does not free them, then: the actor's own "
                  "tanh, saturated, holds it at the rail whatever its critic's slope.")
     return text
+
+
+def _goal_clause(stored: dict, n: int) -> str:
+    """Whether freed actors earn more than an actor at rest, which scores exactly 0 on the
+    sparse reward from the hanging start (no action cost, never in the upright band):
+    only the goal pays for the action cost. Empty for other rewards."""
+    if stored["analysis"].experiment.task.reward != "sparse":
+        return ""
+    above = int((stored["test_returns"][:, -1].mean(axis=-1) > 0).sum())
+    if above == 0:
+        return (f" Yet none of the {n} scores above the 0 of an actor at rest: off the rail, "
+                f"they have not found the goal in these {stored['analysis'].steps:,} steps.")
+    verb, their = ("scores", "its") if above == 1 else ("score", "their")
+    return (f" {above} of the {n} {verb} above the 0 of an actor at rest, earning more at the "
+            f"goal than {their} actions cost.")
 
 
 def _cpu(device: dict | None) -> str | None:

@@ -264,6 +264,13 @@ def test_the_remedy_sentence_sets_the_changed_critics_beside_the_same_trials_wit
         "-0.5000), a slope that points off the rail; their actions are exactly at the rail, "
         "where tanh passes no gradient at all, on a median of 0% of the steps.")
     after["action"] = np.array([[0.0] * 4, [0.5, 0.3, 0.2, 0.1]])
-    assert dead_critics.remedy_sentence(before, after, "x").endswith(" No actor ends pinned.")
+    # Freed actors are weighed against an actor at rest, which scores 0 on the sparse reward.
+    assert dead_critics.remedy_sentence(before, after, "x").endswith(
+        " No actor ends pinned. Yet none of the 2 scores above the 0 of an actor at rest: off "
+        "the rail, they have not found the goal in these 20,000 steps.")
+    after["test_returns"] = np.array([[[-30.0, -29.0]] * 2 + [[1.0, 2.0]], [[-9.0, -9.0]] * 3])
+    assert dead_critics.remedy_sentence(before, after, "x").endswith(
+        " No actor ends pinned. 1 of the 2 scores above the 0 of an actor at rest, earning more "
+        "at the goal than its actions cost.")
     with pytest.raises(ValueError, match="after: the same trials and steps as before"):
         dead_critics.remedy_sentence(before, {**after, "analysis": _resolve()}, "x")
