@@ -297,6 +297,16 @@ analyses:
     steps: 100000
     trials: [0, 1, 2, 3]
     actions: 41
+  # The actor kept off its tanh's tails with the thesis's ReLU critic: which of the two
+  # changes above does the freeing (the four reruns make a two-by-two design).
+  critic_ranking_sparse_k4_wall:
+    kind: critic_ranking
+    title: The sparse reward's critics with the actor kept off its tanh's tails
+    experiment: sparse_k4_warmup10k
+    overrides: {actor_saturation_penalty: 1.0}
+    steps: 100000
+    trials: [0, 1, 2, 3]
+    actions: 41
   # The same question of the reference, whose critics learn: a control for the measure.
   critic_ranking_baseline:
     kind: critic_ranking
