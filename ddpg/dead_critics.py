@@ -183,6 +183,33 @@ def remedy_sentence(before: dict, after: dict, change: str) -> str:
     return text
 
 
+def remedy_rows(analyses: dict[str, dict]) -> list[dict[str, str]]:
+    """One row per stored analysis of the same trials and steps (the remedies tried, and
+    none): the critic's non-linearity and the actor's saturation cost it ran with, then
+    over its trials the pinned actors, the medians of the steps with the critic flat in
+    the action and with the action exactly at a rail, the median last test return, and the
+    trials whose return is above 0 (on the sparse reward, an actor at rest's)."""
+    runs = {(tuple(int(t) for t in s["analysis"].trials), s["analysis"].steps)
+            for s in analyses.values()}
+    if len(runs) != 1:
+        raise ValueError(f"analyses: the same trials and steps in every one, got "
+                         f"{sorted(runs)}")
+    rows = []
+    for name, stored in analyses.items():
+        agent = stored["analysis"].experiment.agent
+        found = rankings(stored)
+        last = stored["test_returns"][:, -1].mean(axis=-1)
+        rows.append({"analysis": name, "critic": agent.critic_activation,
+                     "actor's saturation cost": f"{agent.actor_saturation_penalty:g}",
+                     "pinned": f"{sum(r.pinned for r in found)} of {len(found)}",
+                     "steps with Q flat in a (median)": f"{np.median([r.flat for r in found]):.0%}",
+                     "steps with a exactly at a rail (median)":
+                         f"{np.median([r.exact_rail for r in found]):.0%}",
+                     "last test return (median)": f"{np.median(last):.1f}",
+                     "trials above 0": f"{int((last > 0).sum())} of {len(found)}"})
+    return rows
+
+
 def _goal_clause(stored: dict, n: int) -> str:
     """Whether freed actors earn more than an actor at rest, which scores exactly 0 on the
     sparse reward from the hanging start (no action cost, never in the upright band):

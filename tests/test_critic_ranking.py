@@ -274,3 +274,23 @@ def test_the_remedy_sentence_sets_the_changed_critics_beside_the_same_trials_wit
         "at the goal than its actions cost.")
     with pytest.raises(ValueError, match="after: the same trials and steps as before"):
         dead_critics.remedy_sentence(before, {**after, "analysis": _resolve()}, "x")
+
+
+def test_the_remedies_table_has_one_row_per_analysis_of_the_same_trials():
+    registry = load_registry()
+    spec = {**SPEC, "trials": [3, 5]}
+    before = {**_stored(), "analysis": critic_ranking.resolve("x", spec, "e", registry),
+              "test_returns": np.array([[[-30.0, -30.0]] * 3, [[-9.0, -7.0]] * 3])}
+    walled = critic_ranking.resolve(
+        "y", {**spec, "overrides": {"critic_activation": "leaky_relu",
+                                    "actor_saturation_penalty": 1.0}}, "e", registry)
+    after = {**before, "analysis": walled, "action": np.array([[0.0] * 4, [0.5] * 4]),
+             "test_returns": np.array([[[-3.0, -1.0]] * 3, [[1.0, 3.0]] * 3])}
+    rows = dead_critics.remedy_rows({"none": before, "both": after})
+    assert [(r["analysis"], r["critic"], r["actor's saturation cost"]) for r in rows] == [
+        ("none", "relu", "0"), ("both", "leaky_relu", "1")]
+    assert [r["last test return (median)"] for r in rows] == ["-19.0", "0.0"]
+    assert [r["trials above 0"] for r in rows] == ["0 of 2", "1 of 2"]
+    assert rows[1]["steps with a exactly at a rail (median)"] == "0%"
+    with pytest.raises(ValueError, match="analyses: the same trials and steps in every one"):
+        dead_critics.remedy_rows({"none": before, "other": {**after, "analysis": _resolve()}})
