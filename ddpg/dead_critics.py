@@ -210,6 +210,51 @@ def remedy_rows(analyses: dict[str, dict]) -> list[dict[str, str]]:
     return rows
 
 
+def _cell_facts(stored: dict) -> dict:
+    found = rankings(stored)
+    last = stored["test_returns"][:, -1].mean(axis=-1)
+    return {"pinned": sum(r.pinned for r in found),
+            "flat": float(np.median([r.flat for r in found])),
+            "still": int(measures.unchanged_over_later_half(_as_result(stored)).sum()),
+            "above": int((last > 0).sum()), "n": len(found)}
+
+
+def two_by_two_sentence(none: dict, leaky: dict, wall: dict, both: dict) -> str:
+    """The four reruns of the same trials (the thesis's critic, a leaky critic, the
+    saturation cost, both), in words: per cell the pinned actors, the critics' median flat
+    steps, the trials frozen over the later half and those above 0 (rest, on the sparse
+    reward); then which change removed which lock, each said only where the counts show
+    it with either value of the other change."""
+    remedy_rows({"none": none, "leaky": leaky, "wall": wall, "both": both})  # same runs
+    f = {name: _cell_facts(s) for name, s in
+         (("none", none), ("leaky", leaky), ("wall", wall), ("both", both))}
+    n, steps = f["none"]["n"], none["analysis"].steps
+
+    def four(key, form="{}"):
+        values = [form.format(f[c][key]) for c in ("none", "leaky", "wall", "both")]
+        return f"{values[0]}, {values[1]}, {values[2]} and {values[3]}"
+
+    text = (f"Over the four reruns of the same {n} trials (the thesis's critic, a leaky one, "
+            f"the thesis's critic with the saturation cost, and both changes): "
+            f"{four('pinned')} of them end pinned; their critics are flat in the action on a "
+            f"median of {four('flat', '{:.0%}')} of the steps; {four('still')} trials' test "
+            f"episodes were the same to the bit over the later half of the run; and "
+            f"{four('above')} score above 0, what an actor at rest scores.")
+    found = []
+    if f["wall"]["pinned"] < f["none"]["pinned"] and f["both"]["pinned"] < f["leaky"]["pinned"]:
+        found.append("the saturation cost leaves fewer actors pinned, with either critic")
+    if f["leaky"]["flat"] < f["none"]["flat"] and f["both"]["flat"] < f["wall"]["flat"]:
+        found.append("the leaky critic goes flat less often, with either actor")
+    if found:
+        text += " So " + ", and ".join(found) + "."
+    if f["both"]["still"] == 0 and min(f[c]["still"] for c in ("none", "leaky", "wall")) > 0:
+        text += " Only with both changes does every trial keep changing."
+    if max(c["above"] for c in f.values()) == 0:
+        text += (f" None of them has found the goal in these {steps:,} steps, freed or not: "
+                 f"whether a freed actor finds it over a full run is an experiment of its own.")
+    return text
+
+
 def _goal_clause(stored: dict, n: int) -> str:
     """Whether freed actors earn more than an actor at rest, which scores exactly 0 on the
     sparse reward from the hanging start (no action cost, never in the upright band):

@@ -294,3 +294,44 @@ def test_the_remedies_table_has_one_row_per_analysis_of_the_same_trials():
     assert rows[1]["steps with a exactly at a rail (median)"] == "0%"
     with pytest.raises(ValueError, match="analyses: the same trials and steps in every one"):
         dead_critics.remedy_rows({"none": before, "other": {**after, "analysis": _resolve()}})
+
+
+def test_the_two_by_two_sentence_names_each_change_by_what_it_did_with_either_other():
+    registry = load_registry()
+    spec = {**SPEC, "trials": [3, 5]}
+    steps = np.array([0, 10000, 20000])
+    frozen = np.array([[[-30.0, -30.0]] * 3, [[-9.0, -9.0]] * 3])
+    moving = np.array([[[-30.0, -29.0], [-28.0, -27.0], [-26.0, -25.0]],
+                       [[-9.0, -8.0], [-7.0, -6.0], [-5.0, -4.0]]])
+
+    def cell(overrides, pinned, flat, returns):
+        analysis = critic_ranking.resolve("c", {**spec, "overrides": overrides} if overrides
+                                          else spec, "e", registry)
+        stored = _stored()
+        rising = np.tile(np.array([-3.0, -2.5, -2.0, -1.5, -1.0]), (4, 1))
+        stored["q_grid"] = np.stack([np.full((4, 5), -2.0) if flat else rising, rising])
+        stored["action"] = np.array([[1.0 if pinned else 0.1] * 4, [0.5, 0.3, 0.2, 0.1]])
+        return {**stored, "analysis": analysis, "eval_steps": steps, "test_returns": returns}
+
+    leaky, wall = {"critic_activation": "leaky_relu"}, {"actor_saturation_penalty": 1.0}
+    none = cell({}, True, True, frozen)
+    text = dead_critics.two_by_two_sentence(
+        none, cell(leaky, True, False, frozen), cell(wall, False, True, frozen),
+        cell({**leaky, **wall}, False, False, moving))
+    assert text == (
+        "Over the four reruns of the same 2 trials (the thesis's critic, a leaky one, the "
+        "thesis's critic with the saturation cost, and both changes): 1, 1, 0 and 0 of them "
+        "end pinned; their critics are flat in the action on a median of 50%, 0%, 50% and 0% "
+        "of the steps; 2, 2, 2 and 0 trials' test episodes were the same to the bit over the "
+        "later half of the run; and 0, 0, 0 and 0 score above 0, what an actor at rest "
+        "scores. So the saturation cost leaves fewer actors pinned, with either critic, and "
+        "the leaky critic goes flat less often, with either actor. Only with both changes "
+        "does every trial keep changing. None of them has found the goal in these 20,000 "
+        "steps, freed or not: whether a freed actor finds it over a full run is an "
+        "experiment of its own.")
+    # A change that helps with one value of the other only is not credited.
+    same = dead_critics.two_by_two_sentence(none, cell(leaky, True, False, frozen),
+                                            cell(wall, True, True, frozen),
+                                            cell({**leaky, **wall}, False, False, frozen))
+    assert "So the leaky critic goes flat less often, with either actor." in same
+    assert "saturation cost leaves" not in same and "Only with both" not in same
