@@ -249,6 +249,9 @@ def hours_left(rows: list[Progress], model: str, known: tuple[Progress, ...] = (
     for row in rows:
         if row.remaining_seed_steps:
             rate, _ = rate_for(row, rows, model, known)
+            if rate is None:
+                raise ValueError(f"rows: no stored group on any CPU, so {row.name}'s "
+                                 f"remaining time has no rate to be priced at")
             seconds += row.remaining_seed_steps / rate.seed_steps_per_s
     return seconds / 3600
 

@@ -344,6 +344,8 @@ def test_the_summary_line_prices_each_experiment_at_the_speed_of_its_shape():
     assert progress.hours_left([fast, fresh], "here") == pytest.approx(left / 2000.0 / 3600)
     assert f"{expected:.1f}" == "22.2"
     assert "(about 22.2 h on the CPU here," in progress.summary_line([fast, fresh], "full", (slow,))
+    with pytest.raises(ValueError, match="rows: no stored group on any CPU, so fresh's"):
+        progress.hours_left([fresh], "here")
 
 
 def test_the_cost_shape_names_what_sets_the_work_per_step_and_nothing_else():
