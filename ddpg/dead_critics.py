@@ -188,7 +188,8 @@ def remedy_rows(analyses: dict[str, dict]) -> list[dict[str, str]]:
     none): the critic's non-linearity and the actor's saturation cost it ran with, then
     over its trials the pinned actors, the medians of the steps with the critic flat in
     the action and with the action exactly at a rail, the median last test return, and the
-    trials whose return is above 0 (on the sparse reward, an actor at rest's)."""
+    trials whose return is above 0 (on the sparse reward, an actor at rest's) at the last
+    evaluation and at any."""
     runs = {(tuple(int(t) for t in s["analysis"].trials), s["analysis"].steps)
             for s in analyses.values()}
     if len(runs) != 1:
@@ -198,7 +199,8 @@ def remedy_rows(analyses: dict[str, dict]) -> list[dict[str, str]]:
     for name, stored in analyses.items():
         agent = stored["analysis"].experiment.agent
         found = rankings(stored)
-        last = stored["test_returns"][:, -1].mean(axis=-1)
+        means = stored["test_returns"].mean(axis=-1)
+        last = means[:, -1]
         rows.append({"analysis": name, "critic": agent.critic_activation,
                      "actor's saturation cost": f"{agent.actor_saturation_penalty:g}",
                      "pinned": f"{sum(r.pinned for r in found)} of {len(found)}",
@@ -206,17 +208,25 @@ def remedy_rows(analyses: dict[str, dict]) -> list[dict[str, str]]:
                      "steps with a exactly at a rail (median)":
                          f"{np.median([r.exact_rail for r in found]):.0%}",
                      "last test return (median)": f"{np.median(last):.1f}",
-                     "trials above 0": f"{int((last > 0).sum())} of {len(found)}"})
+                     "trials above 0": f"{int((last > 0).sum())} of {len(found)}",
+                     "trials above 0 at some evaluation":
+                         f"{int((means > 0).any(axis=1).sum())} of {len(found)}"})
     return rows
+
+
+def _above_zero(stored: dict) -> tuple[int, int]:
+    """Trials whose mean test return is above 0 at the last evaluation, and at any."""
+    means = stored["test_returns"].mean(axis=-1)
+    return int((means[:, -1] > 0).sum()), int((means > 0).any(axis=1).sum())
 
 
 def _cell_facts(stored: dict) -> dict:
     found = rankings(stored)
-    last = stored["test_returns"][:, -1].mean(axis=-1)
+    above, ever = _above_zero(stored)
     return {"pinned": sum(r.pinned for r in found),
             "flat": float(np.median([r.flat for r in found])),
             "still": int(measures.unchanged_over_later_half(_as_result(stored)).sum()),
-            "above": int((last > 0).sum()), "n": len(found)}
+            "above": above, "ever": ever, "n": len(found)}
 
 
 def two_by_two_sentence(none: dict, leaky: dict, wall: dict, both: dict) -> str:
@@ -239,7 +249,8 @@ def two_by_two_sentence(none: dict, leaky: dict, wall: dict, both: dict) -> str:
             f"{four('pinned')} of them end pinned; their critics are flat in the action on a "
             f"median of {four('flat', '{:.0%}')} of the steps; {four('still')} trials' test "
             f"episodes were the same to the bit over the later half of the run; and "
-            f"{four('above')} score above 0, what an actor at rest scores.")
+            f"{four('above')} score above 0, what an actor at rest scores, at the last "
+            f"evaluation ({four('ever')} at some evaluation).")
     found = []
     if f["wall"]["pinned"] < f["none"]["pinned"] and f["both"]["pinned"] < f["leaky"]["pinned"]:
         found.append("the saturation cost leaves fewer actors pinned, with either critic")
@@ -250,8 +261,12 @@ def two_by_two_sentence(none: dict, leaky: dict, wall: dict, both: dict) -> str:
     if f["both"]["still"] == 0 and min(f[c]["still"] for c in ("none", "leaky", "wall")) > 0:
         text += " Only with both changes does every trial keep changing."
     if max(c["above"] for c in f.values()) == 0:
-        text += (f" None of them has found the goal in these {steps:,} steps, freed or not: "
-                 f"whether a freed actor finds it over a full run is an experiment of its own.")
+        ever = sum(c["ever"] for c in f.values())
+        text += (f" None of them scores above 0 at the last evaluation, after {steps:,} steps, "
+                 f"freed or not" + (f"; {ever} of the {4 * n} runs did at an earlier one and "
+                                    f"fell back" if ever else "")
+                 + ": whether a freed actor holds the goal over a full run is an experiment of "
+                   "its own.")
     return text
 
 
@@ -261,10 +276,14 @@ def _goal_clause(stored: dict, n: int) -> str:
     only the goal pays for the action cost. Empty for other rewards."""
     if stored["analysis"].experiment.task.reward != "sparse":
         return ""
-    above = int((stored["test_returns"][:, -1].mean(axis=-1) > 0).sum())
+    above, ever = _above_zero(stored)
+    if above == 0 and ever == 0:
+        return (f" Yet none of the {n} scores above the 0 of an actor at rest at any "
+                f"evaluation: off the rail, they have not found the goal in these "
+                f"{stored['analysis'].steps:,} steps.")
     if above == 0:
-        return (f" Yet none of the {n} scores above the 0 of an actor at rest: off the rail, "
-                f"they have not found the goal in these {stored['analysis'].steps:,} steps.")
+        return (f" Yet none of the {n} scores above the 0 of an actor at rest at the last "
+                f"evaluation; {ever} did at an earlier one and fell back.")
     verb, their = ("scores", "its") if above == 1 else ("score", "their")
     return (f" {above} of the {n} {verb} above the 0 of an actor at rest, earning more at the "
             f"goal than {their} actions cost.")

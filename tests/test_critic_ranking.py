@@ -266,8 +266,13 @@ def test_the_remedy_sentence_sets_the_changed_critics_beside_the_same_trials_wit
     after["action"] = np.array([[0.0] * 4, [0.5, 0.3, 0.2, 0.1]])
     # Freed actors are weighed against an actor at rest, which scores 0 on the sparse reward.
     assert dead_critics.remedy_sentence(before, after, "x").endswith(
-        " No actor ends pinned. Yet none of the 2 scores above the 0 of an actor at rest: off "
-        "the rail, they have not found the goal in these 20,000 steps.")
+        " No actor ends pinned. Yet none of the 2 scores above the 0 of an actor at rest at any "
+        "evaluation: off the rail, they have not found the goal in these 20,000 steps.")
+    after["test_returns"] = np.array([[[-30.0, -29.0], [1.0, 2.0], [-28.0, -28.0]],
+                                      [[-9.0, -9.0]] * 3])
+    assert dead_critics.remedy_sentence(before, after, "x").endswith(
+        " No actor ends pinned. Yet none of the 2 scores above the 0 of an actor at rest at the "
+        "last evaluation; 1 did at an earlier one and fell back.")
     after["test_returns"] = np.array([[[-30.0, -29.0]] * 2 + [[1.0, 2.0]], [[-9.0, -9.0]] * 3])
     assert dead_critics.remedy_sentence(before, after, "x").endswith(
         " No actor ends pinned. 1 of the 2 scores above the 0 of an actor at rest, earning more "
@@ -291,6 +296,7 @@ def test_the_remedies_table_has_one_row_per_analysis_of_the_same_trials():
         ("none", "relu", "0"), ("both", "leaky_relu", "1")]
     assert [r["last test return (median)"] for r in rows] == ["-19.0", "0.0"]
     assert [r["trials above 0"] for r in rows] == ["0 of 2", "1 of 2"]
+    assert [r["trials above 0 at some evaluation"] for r in rows] == ["0 of 2", "1 of 2"]
     assert rows[1]["steps with a exactly at a rail (median)"] == "0%"
     with pytest.raises(ValueError, match="analyses: the same trials and steps in every one"):
         dead_critics.remedy_rows({"none": before, "other": {**after, "analysis": _resolve()}})
@@ -302,7 +308,7 @@ def test_the_two_by_two_sentence_names_each_change_by_what_it_did_with_either_ot
     steps = np.array([0, 10000, 20000])
     frozen = np.array([[[-30.0, -30.0]] * 3, [[-9.0, -9.0]] * 3])
     moving = np.array([[[-30.0, -29.0], [-28.0, -27.0], [-26.0, -25.0]],
-                       [[-9.0, -8.0], [-7.0, -6.0], [-5.0, -4.0]]])
+                       [[-9.0, -8.0], [3.0, 4.0], [-5.0, -4.0]]])
 
     def cell(overrides, pinned, flat, returns):
         analysis = critic_ranking.resolve("c", {**spec, "overrides": overrides} if overrides
@@ -324,11 +330,12 @@ def test_the_two_by_two_sentence_names_each_change_by_what_it_did_with_either_ot
         "end pinned; their critics are flat in the action on a median of 50%, 0%, 50% and 0% "
         "of the steps; 2, 2, 2 and 0 trials' test episodes were the same to the bit over the "
         "later half of the run; and 0, 0, 0 and 0 score above 0, what an actor at rest "
-        "scores. So the saturation cost leaves fewer actors pinned, with either critic, and "
-        "the leaky critic goes flat less often, with either actor. Only with both changes "
-        "does every trial keep changing. None of them has found the goal in these 20,000 "
-        "steps, freed or not: whether a freed actor finds it over a full run is an "
-        "experiment of its own.")
+        "scores, at the last evaluation (0, 0, 0 and 1 at some evaluation). So the saturation "
+        "cost leaves fewer actors pinned, with either critic, and the leaky critic goes flat "
+        "less often, with either actor. Only with both changes does every trial keep "
+        "changing. None of them scores above 0 at the last evaluation, after 20,000 steps, "
+        "freed or not; 1 of the 8 runs did at an earlier one and fell back: whether a freed "
+        "actor holds the goal over a full run is an experiment of its own.")
     # A change that helps with one value of the other only is not credited.
     same = dead_critics.two_by_two_sentence(none, cell(leaky, True, False, frozen),
                                             cell(wall, True, True, frozen),
