@@ -190,11 +190,7 @@ def remedy_rows(analyses: dict[str, dict]) -> list[dict[str, str]]:
     the action and with the action exactly at a rail, the median last test return, and the
     trials whose return is above 0 (on the sparse reward, an actor at rest's) at the last
     evaluation and at any."""
-    runs = {(tuple(int(t) for t in s["analysis"].trials), s["analysis"].steps)
-            for s in analyses.values()}
-    if len(runs) != 1:
-        raise ValueError(f"analyses: the same trials and steps in every one, got "
-                         f"{sorted(runs)}")
+    _check_same_runs(analyses)
     rows = []
     for name, stored in analyses.items():
         agent = stored["analysis"].experiment.agent
@@ -212,6 +208,14 @@ def remedy_rows(analyses: dict[str, dict]) -> list[dict[str, str]]:
                      "trials above 0 at some evaluation":
                          f"{int((means > 0).any(axis=1).sum())} of {len(found)}"})
     return rows
+
+
+def _check_same_runs(analyses: dict[str, dict]) -> None:
+    runs = {(tuple(int(t) for t in s["analysis"].trials), s["analysis"].steps)
+            for s in analyses.values()}
+    if len(runs) != 1:
+        raise ValueError(f"analyses: the same trials and steps in every one, got "
+                         f"{sorted(runs)}")
 
 
 def _above_zero(stored: dict) -> tuple[int, int]:
@@ -235,7 +239,7 @@ def two_by_two_sentence(none: dict, leaky: dict, wall: dict, both: dict) -> str:
     steps, the trials frozen over the later half and those above 0 (rest, on the sparse
     reward); then which change removed which lock, each said only where the counts show
     it with either value of the other change."""
-    remedy_rows({"none": none, "leaky": leaky, "wall": wall, "both": both})  # same runs
+    _check_same_runs({"none": none, "leaky": leaky, "wall": wall, "both": both})
     f = {name: _cell_facts(s) for name, s in
          (("none", none), ("leaky", leaky), ("wall", wall), ("both", both))}
     n, steps = f["none"]["n"], none["analysis"].steps

@@ -312,13 +312,19 @@ def test_the_rate_is_the_experiments_own_on_this_cpu_else_the_suites_else_the_sl
     assert progress.rate_for(fresh, [fresh], "here") == (None, "no stored group")
 
 
-def test_an_experiment_not_run_yet_is_rated_by_those_of_its_shape_in_any_profile():
+def _two_shapes(fresh_steps=1000):
+    """A batch-32 experiment at 2000 seed-steps/s, a batch-256 one at 125 (1000 seed-steps
+    in 8 s), and a batch-256 one not run yet, of `fresh_steps` steps per trial."""
     big, small = (("batch_size", 256),), (("batch_size", 32),)
     fast = _planned_row("fast", [{"trials": [0, 1], "device": _cpu("here"), "wall_time_s": 1.0}],
                         shape=small)
     slow = _planned_row("slow", [{"trials": [0, 1], "device": _cpu("here"), "wall_time_s": 8.0}],
                         steps=500, shape=big)
-    fresh = _planned_row("fresh", [], shape=big)
+    return fast, slow, _planned_row("fresh", [], steps=fresh_steps, shape=big)
+
+
+def test_an_experiment_not_run_yet_is_rated_by_those_of_its_shape_in_any_profile():
+    fast, slow, fresh = _two_shapes()
     # Of its shape, in another profile (`known`): 1000 seed-steps in 8 s, not the pooled rate.
     rate, source = progress.rate_for(fresh, [fast, fresh], "here", known=(slow,))
     assert rate.seed_steps_per_s == 125.0 and "of its batch size and networks" in source
@@ -330,19 +336,12 @@ def test_an_experiment_not_run_yet_is_rated_by_those_of_its_shape_in_any_profile
 
 
 def test_the_summary_line_prices_each_experiment_at_the_speed_of_its_shape():
-    big, small = (("batch_size", 256),), (("batch_size", 32),)
-    fast = _planned_row("fast", [{"trials": [0, 1], "device": _cpu("here"), "wall_time_s": 1.0}],
-                        shape=small)
-    slow = _planned_row("slow", [{"trials": [0, 1], "device": _cpu("here"), "wall_time_s": 8.0}],
-                        steps=500, shape=big)
-    fresh = _planned_row("fresh", [], steps=1_000_000, shape=big)
+    fast, slow, fresh = _two_shapes(fresh_steps=1_000_000)
     left = fresh.remaining_seed_steps + fast.remaining_seed_steps
-    assert left > 0
     # Pooled, fresh would go at 2000 seed-steps/s; of its shape (known), at 125.
     expected = (fast.remaining_seed_steps / 2000.0 + fresh.remaining_seed_steps / 125.0) / 3600
     assert progress.hours_left([fast, fresh], "here", (slow,)) == pytest.approx(expected)
     assert progress.hours_left([fast, fresh], "here") == pytest.approx(left / 2000.0 / 3600)
-    assert f"{expected:.1f}" == "22.2"
     assert "(about 22.2 h on the CPU here," in progress.summary_line([fast, fresh], "full", (slow,))
     with pytest.raises(ValueError, match="rows: no stored group on any CPU, so fresh's"):
         progress.hours_left([fresh], "here")
