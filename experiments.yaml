@@ -50,7 +50,8 @@ setting:
     deviation is the setting; every other field is Table 4.1 and the author's code.
   experiments: [baseline, batch_norm_canonical, batch_norm_ddpg_paper, no_target_network,
                 no_replay, sparse_k1_warmup10k, sparse_k4_warmup10k, sparse_k4_warmup50k,
-                sparse_k4_warmup100k, reward_shift, noise_sb3_reading, dqn]
+                sparse_k4_warmup100k, reward_shift, noise_sb3_reading, dqn,
+                sparse_k4_warmup10k_freed]
 
 experiments:
   baseline:
@@ -194,6 +195,18 @@ experiments:
     title: DQN on five discrete forces, on the chosen task setting
     algorithm: dqn
     overrides: {num_actions: 5}
+    budget: 1000000
+
+  # Not the thesis: Figure 5.7's experiment with both remedies of the critic_ranking reruns
+  # (a leaky critic, and a cost on the actor's pre-activation beyond |z| = 3), over the
+  # whole budget. Its trials share their seeds with sparse_k4_warmup10k's, so their first
+  # 100k steps are those of critic_ranking_sparse_k4_leaky_wall. Do freed actors hold the goal?
+  sparse_k4_warmup10k_freed:
+    figure: "remedy for 5.7"
+    title: "Sparse reward, k = 4, warm-up 10,000, with a leaky critic and the actor kept off its tanh's tails"
+    algorithm: ddpg
+    overrides: {warmup_steps: 10000, critic_activation: leaky_relu, actor_saturation_penalty: 1.0}
+    task: {reward: sparse, reward_params: {magnitude: 4.0, threshold: 0.01}}
     budget: 1000000
 
   sb3_defaults:

@@ -16,13 +16,13 @@ from ddpg.experiments import ExperimentResult, load_registry, run_or_load
 
 # What the evaluation chapter shows: every experiment of the thesis's evaluation, the
 # thesis's setting taken literally, DQN beside DDPG and the cross-check with stock
-# settings. Listed in the order `plan` produces them: the thesis's figures first, the
-# comparisons that explain them after.
+# settings, and one remedy of a thesis figure that is not the thesis. Listed in the order
+# `plan` produces them: the thesis's figures first, the comparisons that explain them after.
 EVALUATION_EXPERIMENTS = (
     "baseline", "batch_norm_canonical", "batch_norm_ddpg_paper", "no_target_network",
     "no_replay", "sparse_k1_warmup10k", "sparse_k4_warmup10k", "sparse_k4_warmup50k",
     "sparse_k4_warmup100k", "reward_shift", "noise_sb3_reading", "baseline_literal", "dqn",
-    "sb3_defaults")
+    "sb3_defaults", "sparse_k4_warmup10k_freed")
 
 PROFILE_ENV = "DDPG_BOOK_PROFILE"
 DEFAULT_PROFILE = "full"
