@@ -18,17 +18,17 @@ from ddpg.measures import (FULL_FORCE, PINNED, UPRIGHT, action_change, balances,
                            full_force_share, late_balance_share, late_balanced_counts, pinned,
                            pinned_over_training, stays_pinned, swings_up, trial_returns,
                            upright_band, upright_band_steps)
-from ddpg.plots import (final_episodes_figure, pinned_figure, plot_returns, returns_figure,
-                        trajectories_figure)
+from ddpg.plots import (final_episodes_figure, paired_trials_figure, pinned_figure, plot_returns,
+                        returns_figure, trajectories_figure)
 
 __all__ = [
     "CLAIMS", "Claim", "DEFAULT_PROFILE", "EVALUATION_EXPERIMENTS", "FALLBACK_PROFILE",
     "FULL_FORCE", "PINNED", "PROFILE_ENV", "Shown", "UPRIGHT", "action_change",
     "algorithm_html", "balances", "book_profile", "claim_experiments", "differing_verdicts",
     "final_episodes_figure", "final_outcomes", "full_force_share", "late_balance_share",
-    "late_balanced_counts", "later_half_holds", "outcome_sentence", "pinned",
-    "pinned_figure", "pinned_over_training", "pinned_sentence", "pinned_threshold_sentence",
-    "plot_returns",
+    "late_balanced_counts", "later_half_holds", "outcome_sentence", "paired_trials_figure",
+    "pinned", "pinned_figure", "pinned_over_training", "pinned_sentence",
+    "pinned_threshold_sentence", "plot_returns",
     "profile_notice", "reproduction_rows", "results", "returns_figure", "source_of",
     "stays_pinned", "stays_pinned_cases", "stays_pinned_phrase", "swings_up", "trajectories_figure",
     "trial_returns", "upright_band", "upright_band_steps", "verdict_tally", "whole"]

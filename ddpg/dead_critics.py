@@ -304,9 +304,11 @@ def rerun_matches(stored: dict, result) -> str:
     processor model than the analysis (float rounding differs between models, so runs part
     after a few updates and are not comparable to the bit); "changed" where the analysis
     changed the agent (its ``overrides``); "not shown" where `result` is not the full
-    profile's or lacks one of the trials."""
-    trials = [int(t) for t in stored["trials"]]
-    if result.experiment.profile != "full" or not set(trials) <= set(result.trials):
+    profile's or holds none of the trials. Only the trials both hold are compared (a full
+    result still being produced may hold some of them)."""
+    rerun = [int(t) for t in stored["trials"]]
+    trials = [t for t in rerun if t in set(result.trials)]
+    if result.experiment.profile != "full" or not trials:
         return "not shown"
     analysis = stored.get("analysis")
     if analysis is not None and analysis.experiment.agent != result.experiment.agent:
@@ -316,9 +318,11 @@ def rerun_matches(stored: dict, result) -> str:
     if theirs != {mine}:
         return "other machine"
     rows = [result.trials.index(t) for t in trials]
+    mine_rows = [rerun.index(t) for t in trials]
     shared = len(stored["eval_steps"])
     equal = (np.array_equal(result.eval_steps[:shared], stored["eval_steps"])
-             and np.array_equal(result.test_returns[rows, :shared], stored["test_returns"]))
+             and np.array_equal(result.test_returns[rows, :shared],
+                                stored["test_returns"][mine_rows]))
     return "equal" if equal else "differ"
 
 

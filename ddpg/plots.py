@@ -117,3 +117,35 @@ def trajectories_figure(shown: Shown, trial: int | None = None, points: int = 4)
     axes[0].legend(fontsize=7, loc="lower left")
     fig.tight_layout()
     return fig
+
+
+def paired_trials_figure(named: list[tuple[str, Shown]], trials, rest: float | None = None):
+    """One panel per result (title, Shown), each with a line per named trial: the same
+    trial (seed) in the same colour in every panel, so that a run can be followed from one
+    agent to the other (a panel whose result lacks a trial leaves it out); the warm-up
+    shaded and, where given, the return of an actor at rest dotted."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(named), figsize=(5 * len(named), 3.4), sharey=True,
+                             squeeze=False)
+    colours = plt.get_cmap("tab10")
+    for ax, (title, shown) in zip(axes[0], named):
+        result = shown.result
+        returns = trial_returns(result)
+        for i, trial in enumerate(trials):
+            if trial not in result.trials:  # a result not yet holding every trial
+                continue
+            ax.plot(result.eval_steps, returns[result.trials.index(trial)],
+                    color=colours(i % 10), lw=1, label=f"trial {trial}")
+        warmup = getattr(result.experiment.agent, "warmup_steps", 0)
+        if warmup:
+            ax.axvspan(0, min(warmup, result.eval_steps[-1]), color="0.85", zorder=0)
+        if rest is not None:
+            ax.axhline(rest, color="black", ls=":", lw=1)
+        ax.set_title(title, fontsize=9)
+        ax.set_xlabel("environment steps")
+        ax.set_xlim(0, result.eval_steps[-1])
+    axes[0, 0].set_ylabel("test return")
+    axes[0, -1].legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    return fig

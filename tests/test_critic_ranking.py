@@ -139,6 +139,13 @@ def test_a_rerun_matches_only_the_full_trials_it_reran_on_the_same_processor():
     assert dead_critics.rerun_matches(stored, result) == "differ"
     assert dead_critics.rerun_matches({**stored, "trials": np.array([0, 2])}, result) == "other machine"
     assert dead_critics.rerun_matches({**stored, "trials": np.array([1])}, result) == "not shown"
+    # A full result still being produced: the trials it holds are compared, and only those.
+    ahead = np.concatenate([returns[1:2, :2], np.zeros((1, 2, 2), np.float32)])
+    assert dead_critics.rerun_matches(
+        {**stored, "trials": np.array([2, 7]), "test_returns": ahead}, result) == "equal"
+    ahead[0, 0, 0] += 1.0
+    assert dead_critics.rerun_matches(
+        {**stored, "trials": np.array([2, 7]), "test_returns": ahead}, result) == "differ"
     # An analysis that changed the agent is not compared with the trials it starts like.
     changed = critic_ranking.resolve("x", {**SPEC, "overrides": {"critic_activation": "leaky_relu"}},
                                      "experiments.yaml", load_registry())

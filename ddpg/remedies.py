@@ -1,0 +1,104 @@
+"""A remedy over a whole run: the same trials of a sparse-reward experiment with and without
+a change to the agent, compared trial by trial at the end of the budget.
+
+Trials of one profile share their seeds across experiments, so trial 3 of the remedied
+experiment starts where trial 3 of the thesis's does and the two differ by the change
+alone. On the sparse reward an actor at rest (a = 0) from the hanging start never enters
+the upright band and pays no action cost: it scores exactly 0. A return above 0 is then an
+actor that earns more at the goal than its actions cost, which is what "reaching the goal"
+means here.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ddpg.book_results import Shown
+from ddpg.measures import (final_outcomes, pinned, trial_returns, unchanged_over_later_half,
+                           upright_band_steps)
+
+REST_RETURN = 0.0  # an actor at rest on the sparse reward, from the hanging start
+
+
+def shared_trials(before: Shown, after: Shown) -> tuple[int, ...]:
+    """The trials both results store, in order: runs from the same seeds. Empty when the
+    two come from different profiles (another profile's seeds, steps or evaluations)."""
+    if before.profile != after.profile:
+        return ()
+    return tuple(t for t in before.result.trials if t in set(after.result.trials))
+
+
+def later_half_above_rest(result, since: float = 0.5) -> np.ndarray:
+    """Per trial, the share of its evaluations from `since` of the budget on whose mean
+    test return is above an actor at rest's (the last evaluation always counts)."""
+    steps = np.asarray(result.eval_steps)
+    late = steps >= since * result.experiment.run.total_steps
+    late[-1] = True
+    return (trial_returns(result)[:, late] > REST_RETURN).mean(axis=1)
+
+
+def trial_facts(result, trials) -> dict:
+    """Of the named trials of `result`: pinned on the last test episode, above rest at the
+    last evaluation, at any, and at every evaluation of the later half; swung up and
+    balanced at the end; the last episode's median steps in the upright band; the median
+    last test return; and the trials whose test episodes stayed the same to the bit over
+    the later half."""
+    rows = [result.trials.index(t) for t in trials]
+    returns = trial_returns(result)[rows]
+    late = later_half_above_rest(result)[rows]
+    outcomes = final_outcomes(result)
+    return {"pinned": int(pinned(result)[rows].sum()),
+            "above": int((returns[:, -1] > REST_RETURN).sum()),
+            "ever": int((returns > REST_RETURN).any(axis=1).sum()),
+            "holds": int((late == 1.0).sum()),
+            "swung": int(outcomes["swings_up"][rows].sum()),
+            "balanced": int(outcomes["balances"][rows].sum()),
+            "band": float(np.median(upright_band_steps(result)[rows])),
+            "return": float(np.median(returns[:, -1])),
+            "still": int(unchanged_over_later_half(result)[rows].sum())}
+
+
+def _check_sparse(before: Shown, after: Shown) -> None:
+    for label, shown in (("before", before), ("after", after)):
+        reward = shown.result.experiment.task.reward
+        if reward != "sparse":
+            raise ValueError(f"{label}: a result of the sparse reward, whose actor at rest "
+                             f"scores {REST_RETURN:g}; got reward {reward!r}")
+    if before.result.experiment.task != after.result.experiment.task:
+        raise ValueError("after: the same task as before (the remedy changes the agent alone)")
+
+
+def whole_run_sentence(before: Shown, after: Shown, change: str) -> str:
+    """How the trials that both results store fared over the whole budget with `change`
+    (`after`) and without it (`before`, in brackets), and what that says of the goal."""
+    _check_sparse(before, after)
+    trials = shared_trials(before, after)
+    if not trials:
+        return (f"The comparison waits for results of one profile: without {change} the page "
+                f"shows the {before.profile} profile's, with it the {after.profile} profile's.")
+    a, b = trial_facts(after.result, trials), trial_facts(before.result, trials)
+    n, steps = len(trials), after.result.experiment.run.total_steps
+    length = after.result.test_trajectories.shape[2]  # the stored test episode's steps
+    text = (f"Over the whole budget of {steps:,} steps, the {n} trials that both store (the same "
+            f"seeds), with {change} (without it in brackets): {a['pinned']} end pinned "
+            f"({b['pinned']}); {a['above']} score above {REST_RETURN:g}, what an actor at rest "
+            f"scores, at the last evaluation ({b['above']}), {a['ever']} at some evaluation "
+            f"({b['ever']}) and {a['holds']} at every evaluation of the later half "
+            f"({b['holds']}); {a['swung']} swing the pole up in the last test episode "
+            f"({b['swung']}) and {a['balanced']} balance it there ({b['balanced']}); that "
+            f"episode spends a median of {a['band']:.0f} of its {length:,} steps in the upright "
+            f"band ({b['band']:.0f}); the median last test return is {a['return']:.1f} "
+            f"({b['return']:.1f}); and {a['still']} trials' test episodes were the same to the "
+            f"bit over the later half ({b['still']}).")
+    if a["holds"] > b["holds"]:
+        return text + (f" So with {change}, {a['holds']} of the {n} hold the goal through the "
+                       f"later half, against {b['holds']} without: from the same seeds, the "
+                       f"change alone makes that difference in these trials.")
+    if a["holds"]:
+        return text + " The change does not make more of them hold the goal."
+    if a["ever"]:
+        return text + (f" With {change}, {a['ever']} of the {n} find the goal at some "
+                       f"evaluation, yet none holds it through the later half: freeing the "
+                       f"actor is not enough to keep it there.")
+    return text + (f" With {change}, none of the {n} finds the goal in {steps:,} steps: off the "
+                   f"rail, the actor still has to find a reward paid only in a narrow band "
+                   f"around the upright pole.")

@@ -1,0 +1,113 @@
+"""A remedy over a whole run, compared trial by trial with the thesis's agent (ddpg.remedies),
+on hand-built results."""
+import numpy as np
+import pytest
+
+from ddpg import remedies
+from ddpg.book_results import Shown
+from ddpg.experiments import ExperimentResult, load_registry
+
+STEPS = 100  # per stored test episode
+
+
+def _episode(action, upright_steps=0):
+    """A stored test episode: constant action; the pole hanging (s1/pi = 0.99) but for its
+    last `upright_steps`, where it is exactly upright."""
+    t = np.zeros((STEPS, 3), np.float32)
+    t[:, 0] = action
+    t[:, 2] = 0.99
+    if upright_steps:
+        t[-upright_steps:, 2] = 0.0
+    return t
+
+
+def _shown(name, trials, returns, episodes, profile="full"):
+    """A stored result of `name` with the given trials, their mean test returns per
+    evaluation (at 0, 1/4, 1/2, 3/4 and all of the budget) and last test episodes."""
+    experiment = load_registry().resolve(name, profile)
+    steps = np.linspace(0, experiment.run.total_steps, 5).astype(int)
+    returns = np.asarray(returns, np.float32)[:, :, None].repeat(2, axis=2)
+    trajectories = np.stack([np.stack([_episode(0.0)] * 4 + [e]) for e in episodes])
+    metrics = {"eval_steps": steps, "test_returns": returns, "test_trajectories": trajectories,
+               "trajectory_steps": steps}
+    return Shown(ExperimentResult(experiment, metrics, {"trials": list(trials)}, None),
+                 profile, "full")
+
+
+def _thesis():
+    """Four trials, every one pinned at the rail and scoring the same -30 throughout."""
+    return _shown("sparse_k4_warmup10k", [0, 1, 2, 3], [[-30.0] * 5] * 4,
+                  [_episode(1.0)] * 4)
+
+
+def _freed():
+    """Three of the four trials: one that holds the goal through the later half, one that
+    found it once and fell back, and one at rest."""
+    return _shown("sparse_k4_warmup10k_freed", [0, 1, 2],
+                  [[0, -1, 5, 6, 7], [0, 3, -1, 0, 0], [0, 0, 0, 0, 0]],
+                  [_episode(0.2, upright_steps=30), _episode(0.0), _episode(0.0)])
+
+
+def test_the_facts_of_the_trials_both_store():
+    before, after = _thesis(), _freed()
+    trials = remedies.shared_trials(before, after)
+    assert trials == (0, 1, 2)
+    np.testing.assert_allclose(remedies.later_half_above_rest(after.result), [1, 0, 0])
+    assert remedies.trial_facts(after.result, trials) == {
+        "pinned": 0, "above": 1, "ever": 2, "holds": 1, "swung": 1, "balanced": 1,
+        "band": 0.0, "return": 0.0, "still": 1}
+    assert remedies.trial_facts(before.result, trials) == {
+        "pinned": 3, "above": 0, "ever": 0, "holds": 0, "swung": 0, "balanced": 0,
+        "band": 0.0, "return": -30.0, "still": 3}
+
+
+def test_the_sentence_says_what_the_change_alone_did():
+    text = remedies.whole_run_sentence(_thesis(), _freed(), "both remedies")
+    assert text.startswith("Over the whole budget of 1,000,000 steps, the 3 trials that both "
+                           "store (the same seeds), with both remedies (without it in "
+                           "brackets): 0 end pinned (3); 1 score above 0")
+    assert "a median of 0 of its 100 steps in the upright band (0)" in text
+    assert text.endswith("So with both remedies, 1 of the 3 hold the goal through the later "
+                         "half, against 0 without: from the same seeds, the change alone makes "
+                         "that difference in these trials.")
+    # The same comparison the other way round: the change keeps fewer at the goal.
+    assert remedies.whole_run_sentence(_freed(), _thesis(), "no remedy").endswith(
+        "With no remedy, none of the 3 finds the goal in 1,000,000 steps: off the rail, the "
+        "actor still has to find a reward paid only in a narrow band around the upright pole.")
+
+
+def test_results_of_different_profiles_are_not_compared():
+    smoke = _shown("sparse_k4_warmup10k_freed", [0, 1], [[0] * 5] * 2, [_episode(0.0)] * 2,
+                   profile="smoke")
+    assert remedies.shared_trials(_thesis(), smoke) == ()
+    assert remedies.whole_run_sentence(_thesis(), smoke, "both remedies") == (
+        "The comparison waits for results of one profile: without both remedies the page "
+        "shows the full profile's, with it the smoke profile's.")
+
+
+def test_only_the_same_sparse_task_is_compared():
+    baseline = _shown("baseline", [0], [[0] * 5], [_episode(0.0)])
+    with pytest.raises(ValueError, match="before: a result of the sparse reward.*'swingup'"):
+        remedies.whole_run_sentence(baseline, _freed(), "both remedies")
+    k1 = _shown("sparse_k1_warmup10k", [0], [[0] * 5], [_episode(0.0)])
+    with pytest.raises(ValueError, match="after: the same task as before"):
+        remedies.whole_run_sentence(_thesis(), k1, "both remedies")
+
+
+def test_the_figure_draws_each_trial_in_one_colour_in_every_panel():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ddpg import book
+
+    fig = book.paired_trials_figure([("thesis", _thesis()), ("freed", _freed())], (0, 1, 2, 3),
+                                    rest=remedies.REST_RETURN)
+    left, right = fig.axes
+    assert [line.get_label() for line in left.lines[:4]] == [f"trial {t}" for t in range(4)]
+    # Trial 3 is not stored on the right: three lines, then the dotted rest.
+    assert [line.get_label() for line in right.lines[:3]] == [f"trial {t}" for t in range(3)]
+    assert len(right.lines) == 4 and right.lines[-1].get_linestyle() == ":"
+    assert [line.get_color() for line in left.lines[:3]] == [l.get_color() for l in right.lines[:3]]
+    np.testing.assert_allclose(right.lines[0].get_ydata(), [0, -1, 5, 6, 7])
+    plt.close(fig)
