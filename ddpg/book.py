@@ -7,7 +7,8 @@ chapters write ``from ddpg import book``.
 from __future__ import annotations
 
 from ddpg.book_results import (DEFAULT_PROFILE, EVALUATION_EXPERIMENTS, FALLBACK_PROFILE,
-                               PROFILE_ENV, Shown, book_profile, profile_notice, results)
+                               PROFILE_ENV, REMEDIES, Shown, book_profile, profile_notice,
+                               results)
 from ddpg.claims import (CLAIMS, Claim, claim_experiments, differing_verdicts, later_half_holds,
                          outcome_sentence, pinned_sentence, pinned_threshold_sentence,
                          reproduction_rows, stays_pinned_cases, stays_pinned_phrase,
@@ -23,7 +24,7 @@ from ddpg.plots import (final_episodes_figure, paired_trials_figure, pinned_figu
 
 __all__ = [
     "CLAIMS", "Claim", "DEFAULT_PROFILE", "EVALUATION_EXPERIMENTS", "FALLBACK_PROFILE",
-    "FULL_FORCE", "PINNED", "PROFILE_ENV", "Shown", "UPRIGHT", "action_change",
+    "FULL_FORCE", "PINNED", "PROFILE_ENV", "REMEDIES", "Shown", "UPRIGHT", "action_change",
     "algorithm_html", "balances", "book_profile", "claim_experiments", "differing_verdicts",
     "final_episodes_figure", "final_outcomes", "full_force_share", "late_balance_share",
     "late_balanced_counts", "later_half_holds", "outcome_sentence", "paired_trials_figure",

@@ -23,6 +23,10 @@ EVALUATION_EXPERIMENTS = (
     "no_replay", "sparse_k1_warmup10k", "sparse_k4_warmup10k", "sparse_k4_warmup50k",
     "sparse_k4_warmup100k", "reward_shift", "noise_sb3_reading", "baseline_literal", "dqn",
     "sb3_defaults", "sparse_k4_warmup10k_freed")
+# The experiments of that list that change the thesis's agent to test why a figure came out
+# as it did: the chapter compares them with the experiment they remedy and keeps them out
+# of what it says about the thesis's settings as a whole.
+REMEDIES = ("sparse_k4_warmup10k_freed",)
 
 PROFILE_ENV = "DDPG_BOOK_PROFILE"
 DEFAULT_PROFILE = "full"

@@ -131,6 +131,9 @@ def test_the_evaluation_chapter_shows_every_experiment_of_the_full_profile():
     assert set(book.EVALUATION_EXPERIMENTS) == others | {"sparse_k4_warmup100k"}
     assert set(book.claim_experiments()) <= set(book.EVALUATION_EXPERIMENTS)
     assert len(set(book.EVALUATION_EXPERIMENTS)) == len(book.EVALUATION_EXPERIMENTS)
+    # A remedy is shown beside the thesis's setting it changes, and no claim rests on it.
+    assert set(book.REMEDIES) <= set(book.EVALUATION_EXPERIMENTS)
+    assert not set(book.REMEDIES) & set(book.claim_experiments())
 
 
 def test_status_book_lists_what_the_book_reads_and_adds_it_up(tmp_path, monkeypatch, capsys):
