@@ -67,6 +67,10 @@ def _check_sparse(before: Shown, after: Shown) -> None:
         raise ValueError("after: the same task as before (the remedy changes the agent alone)")
 
 
+def _verb(count: int, verb: str) -> str:
+    return verb + "s" if count == 1 else verb
+
+
 def whole_run_sentence(before: Shown, after: Shown, change: str) -> str:
     """How the trials that both results store fared over the whole budget with `change`
     (`after`) and without it (`before`, in brackets), and what that says of the goal."""
@@ -90,15 +94,16 @@ def whole_run_sentence(before: Shown, after: Shown, change: str) -> str:
             f"({b['return']:.1f}); and {a['still']} trials' test episodes were the same to the "
             f"bit over the later half ({b['still']}).")
     if a["holds"] > b["holds"]:
-        return text + (f" So with {change}, {a['holds']} of the {n} hold the goal through the "
-                       f"later half, against {b['holds']} without: from the same seeds, the "
-                       f"change alone makes that difference in these trials.")
+        return text + (f" So with {change}, {a['holds']} of the {n} {_verb(a['holds'], 'hold')} "
+                       f"the goal through the later half, against {b['holds']} without: from "
+                       f"the same seeds, the change alone makes that difference in these "
+                       f"trials.")
     if a["holds"]:
         return text + " The change does not make more of them hold the goal."
     if a["ever"]:
-        return text + (f" With {change}, {a['ever']} of the {n} find the goal at some "
-                       f"evaluation, yet none holds it through the later half: freeing the "
-                       f"actor is not enough to keep it there.")
+        return text + (f" With {change}, {a['ever']} of the {n} {_verb(a['ever'], 'find')} "
+                       f"the goal at some evaluation, yet none holds it through the later "
+                       f"half: freeing the actor is not enough to keep it there.")
     return text + (f" With {change}, none of the {n} finds the goal in {steps:,} steps: off the "
                    f"rail, the actor still has to find a reward paid only in a narrow band "
                    f"around the upright pole.")

@@ -67,13 +67,26 @@ def test_the_sentence_says_what_the_change_alone_did():
                            "store (the same seeds), with both remedies (without it in "
                            "brackets): 0 end pinned (3); 1 score above 0")
     assert "a median of 0 of its 100 steps in the upright band (0)" in text
-    assert text.endswith("So with both remedies, 1 of the 3 hold the goal through the later "
+    assert text.endswith("So with both remedies, 1 of the 3 holds the goal through the later "
                          "half, against 0 without: from the same seeds, the change alone makes "
                          "that difference in these trials.")
     # The same comparison the other way round: the change keeps fewer at the goal.
     assert remedies.whole_run_sentence(_freed(), _thesis(), "no remedy").endswith(
         "With no remedy, none of the 3 finds the goal in 1,000,000 steps: off the rail, the "
         "actor still has to find a reward paid only in a narrow band around the upright pole.")
+
+
+def test_an_actor_that_found_the_goal_and_lost_it_does_not_hold_it():
+    lost = _shown("sparse_k4_warmup10k_freed", [0, 1], [[0, 2, 5, 6, -1], [0] * 5],
+                  [_episode(0.0)] * 2)
+    assert remedies.whole_run_sentence(_thesis(), lost, "both remedies").endswith(
+        "With both remedies, 1 of the 2 finds the goal at some evaluation, yet none holds it "
+        "through the later half: freeing the actor is not enough to keep it there.")
+    assert remedies.whole_run_sentence(lost, _freed(), "more").endswith(
+        "So with more, 1 of the 2 holds the goal through the later half, against 0 without: "
+        "from the same seeds, the change alone makes that difference in these trials.")
+    assert remedies.whole_run_sentence(_freed(), _freed(), "nothing").endswith(
+        "The change does not make more of them hold the goal.")
 
 
 def test_results_of_different_profiles_are_not_compared():
