@@ -37,8 +37,10 @@ def later_half_above_rest(result, since: float = 0.5) -> np.ndarray:
 
 
 def trial_facts(result, trials) -> dict:
-    """Of the named trials of `result`: pinned on the last test episode, above rest at the
-    last evaluation, at any, and at every evaluation of the later half; swung up and
+    """Of the named trials of `result`: pinned on the last test episode; of those above
+    rest at the last evaluation, the step since which each has been above it without a
+    break; above rest at the last evaluation, at any, and at every evaluation of the later
+    half; swung up and
     balanced at the end; the last episode's median steps in the upright band; the median
     last test return; and the trials whose test episodes stayed the same to the bit over
     the later half."""
@@ -46,7 +48,10 @@ def trial_facts(result, trials) -> dict:
     returns = trial_returns(result)[rows]
     late = later_half_above_rest(result)[rows]
     outcomes = final_outcomes(result)
+    above = returns > REST_RETURN
+    steps = np.asarray(result.eval_steps)
     return {"pinned": int(pinned(result)[rows].sum()),
+            "since": [_unbroken_since(trial, steps) for trial in above if trial[-1]],
             "above": int((returns[:, -1] > REST_RETURN).sum()),
             "ever": int((returns > REST_RETURN).any(axis=1).sum()),
             "holds": int((late == 1.0).sum()),
@@ -67,6 +72,21 @@ def _check_sparse(before: Shown, after: Shown) -> None:
         raise ValueError("after: the same task as before (the remedy changes the agent alone)")
 
 
+def _unbroken_since(above: np.ndarray, steps: np.ndarray) -> int:
+    """The step of the first evaluation of the run of Trues that ends at the last one."""
+    start = len(above) - int(np.argmin(above[::-1])) if not above.all() else 0
+    return int(steps[start])
+
+
+def _since(steps: list[int]) -> str:
+    """Since when the trials above rest at the end have been above it, as a clause."""
+    if not steps:
+        return ""
+    said = [f"{s:,}" for s in steps]
+    listed = said[0] if len(said) == 1 else ", ".join(said[:-1]) + " and " + said[-1]
+    return f", without a break since {listed} steps"
+
+
 def _verb(count: int, verb: str) -> str:
     return verb + "s" if count == 1 else verb
 
@@ -85,9 +105,9 @@ def whole_run_sentence(before: Shown, after: Shown, change: str) -> str:
     text = (f"Over the whole budget of {steps:,} steps, the {n} trials that both store (the same "
             f"seeds), with {change} (without it in brackets): {a['pinned']} end pinned "
             f"({b['pinned']}); {a['above']} score above {REST_RETURN:g}, what an actor at rest "
-            f"scores, at the last evaluation ({b['above']}), {a['ever']} at some evaluation "
-            f"({b['ever']}) and {a['holds']} at every evaluation of the later half "
-            f"({b['holds']}); {a['swung']} swing the pole up in the last test episode "
+            f"scores, at the last evaluation{_since(a['since'])} ({b['above']}), {a['ever']} "
+            f"at some evaluation ({b['ever']}) and {a['holds']} at every evaluation of the "
+            f"later half ({b['holds']}); {a['swung']} swing the pole up in the last test episode "
             f"({b['swung']}) and {a['balanced']} balance it there ({b['balanced']}); that "
             f"episode spends a median of {a['band']:.0f} of its {length:,} steps in the upright "
             f"band ({b['band']:.0f}); the median last test return is {a['return']:.1f} "

@@ -53,11 +53,14 @@ def test_the_facts_of_the_trials_both_store():
     trials = remedies.shared_trials(before, after)
     assert trials == (0, 1, 2)
     np.testing.assert_allclose(remedies.later_half_above_rest(after.result), [1, 0, 0])
+    steps = np.array([0, 10, 20])
+    assert remedies._unbroken_since(np.array([True, False, True]), steps) == 20
+    assert remedies._unbroken_since(np.array([True, True, True]), steps) == 0
     assert remedies.trial_facts(after.result, trials) == {
-        "pinned": 0, "above": 1, "ever": 2, "holds": 1, "swung": 1, "balanced": 1,
+        "pinned": 0, "since": [500_000], "above": 1, "ever": 2, "holds": 1, "swung": 1, "balanced": 1,
         "band": 0.0, "return": 0.0, "still": 1}
     assert remedies.trial_facts(before.result, trials) == {
-        "pinned": 3, "above": 0, "ever": 0, "holds": 0, "swung": 0, "balanced": 0,
+        "pinned": 3, "since": [], "above": 0, "ever": 0, "holds": 0, "swung": 0, "balanced": 0,
         "band": 0.0, "return": -30.0, "still": 3}
 
 
@@ -66,6 +69,8 @@ def test_the_sentence_says_what_the_change_alone_did():
     assert text.startswith("Over the whole budget of 1,000,000 steps, the 3 trials that both "
                            "store (the same seeds), with both remedies (without it in "
                            "brackets): 0 end pinned (3); 1 score above 0")
+    assert ("1 score above 0, what an actor at rest scores, at the last evaluation, without a "
+            "break since 500,000 steps (0), 2 at some evaluation (0) and 1 at every" in text)
     assert "a median of 0 of its 100 steps in the upright band (0)" in text
     assert text.endswith("So with both remedies, 1 of the 3 holds the goal through the later "
                          "half, against 0 without: from the same seeds, the change alone makes "
