@@ -172,9 +172,11 @@ CLAIMS = (
                   "the exploration noise reaching the upright reward at all; an actor pinned at a "
                   "rail (the evaluation chapter's sparse section counts them, and those whose "
                   "gradient through the tanh is zero) never reaches it, whatever k. That section "
-                  "also counts the trials whose test episodes stopped changing altogether, and "
+                  "also counts the trials whose test episodes stopped changing altogether, "
                   "asks the critics of reruns of k = 4 trials whether their values still depend "
-                  "on the action at all.")),
+                  "on the action at all, and trains the same trials for the whole budget with a "
+                  "critic that cannot go flat and an actor kept off its tanh's tails "
+                  "(sparse_k4_warmup10k_freed), which tests that explanation.")),
     Claim("A longer warm-up (50k rather than 10k) helps", ("sparse_k4_warmup10k", "sparse_k4_warmup50k"),
           "more steps (median) in the reward's upright band in the last test episode with "
           "the 50k warm-up", _warmup_helps,
@@ -186,7 +188,9 @@ CLAIMS = (
           _consistent("sparse_k4_warmup100k"),
           if_not=("The pilot of this very experiment (with Table 4.1's L2) learned nothing by its "
                   "end; the setting removes the L2, but the sparse reward's upright region may "
-                  "still lie beyond the exploration's reach from the hanging start on this pole.")),
+                  "still lie beyond the exploration's reach from the hanging start on this pole, "
+                  "or, as with the 10k warm-up, the actors may pin at a rail first (the "
+                  "evaluation chapter's sparse section, and its whole run of both remedies).")),
     Claim("A reward that is negative while the pole hangs learns more consistently than the "
           "same reward shifted so that the initial policy scores about zero (section 5.1)",
           ("baseline", "reward_shift"),
