@@ -93,7 +93,8 @@ def _verb(count: int, verb: str) -> str:
 
 def whole_run_sentence(before: Shown, after: Shown, change: str) -> str:
     """How the trials that both results store fared over the whole budget with `change`
-    (`after`) and without it (`before`, in brackets), and what that says of the goal."""
+    (`after`) and without it (`before`, in brackets), and what that says of the goal. A
+    count over fewer trials than the profile declares says it is provisional."""
     _check_sparse(before, after)
     trials = shared_trials(before, after)
     if not trials:
@@ -102,9 +103,11 @@ def whole_run_sentence(before: Shown, after: Shown, change: str) -> str:
     a, b = trial_facts(after.result, trials), trial_facts(before.result, trials)
     n, steps = len(trials), after.result.experiment.run.total_steps
     length = after.result.test_trajectories.shape[2]  # the stored test episode's steps
-    text = (f"Over the whole budget of {steps:,} steps, the {n} trials that both store (the same "
-            f"seeds), with {change} (without it in brackets): {a['pinned']} end pinned "
-            f"({b['pinned']}); {a['above']} score above {REST_RETURN:g}, what an actor at rest "
+    declared = min(after.result.trials_declared, before.result.trials_declared)
+    stored = f"the {n} trials that both store, from the same seeds" + (
+        "" if n >= declared else f" ({n} of {declared} so far: provisional)")
+    text = (f"Over the whole budget of {steps:,} steps, {stored}, with {change} (without it "
+            f"in brackets): {a['pinned']} end pinned ({b['pinned']}); {a['above']} score above {REST_RETURN:g}, what an actor at rest "
             f"scores, at the last evaluation{_since(a['since'])} ({b['above']}), {a['ever']} "
             f"at some evaluation ({b['ever']}) and {a['holds']} at every evaluation of the "
             f"later half ({b['holds']}); {a['swung']} swing the pole up in the last test episode "

@@ -67,7 +67,8 @@ def test_the_facts_of_the_trials_both_store():
 def test_the_sentence_says_what_the_change_alone_did():
     text = remedies.whole_run_sentence(_thesis(), _freed(), "both remedies")
     assert text.startswith("Over the whole budget of 1,000,000 steps, the 3 trials that both "
-                           "store (the same seeds), with both remedies (without it in "
+                           "store, from the same seeds (3 of 10 so far: provisional), with both "
+                           "remedies (without it in "
                            "brackets): 0 end pinned (3); 1 score above 0")
     assert ("1 score above 0, what an actor at rest scores, at the last evaluation, without a "
             "break since 500,000 steps (0), 2 at some evaluation (0) and 1 at every" in text)
