@@ -37,24 +37,21 @@ def later_half_above_rest(result, since: float = 0.5) -> np.ndarray:
 
 
 def trial_facts(result, trials) -> dict:
-    """Of the named trials of `result`: pinned on the last test episode; of those above
-    rest at the last evaluation, the step since which each has been above it without a
-    break; above rest at the last evaluation, at any, and at every evaluation of the later
-    half; swung up and
-    balanced at the end; the last episode's median steps in the upright band; the median
-    last test return; and the trials whose test episodes stayed the same to the bit over
-    the later half."""
+    """Of the named trials of `result`: pinned on the last test episode; above rest at the
+    last evaluation, and since which step each of those has been without a break; above it
+    at any evaluation, and at every one of the later half; swung up and balanced at the
+    end; the last episode's median steps in the upright band; the median last test return;
+    and the trials whose test episodes stayed the same to the bit over the later half."""
     rows = [result.trials.index(t) for t in trials]
     returns = trial_returns(result)[rows]
-    late = later_half_above_rest(result)[rows]
-    outcomes = final_outcomes(result)
     above = returns > REST_RETURN
     steps = np.asarray(result.eval_steps)
+    outcomes = final_outcomes(result)
     return {"pinned": int(pinned(result)[rows].sum()),
             "since": [_unbroken_since(trial, steps) for trial in above if trial[-1]],
-            "above": int((returns[:, -1] > REST_RETURN).sum()),
-            "ever": int((returns > REST_RETURN).any(axis=1).sum()),
-            "holds": int((late == 1.0).sum()),
+            "above": int(above[:, -1].sum()),
+            "ever": int(above.any(axis=1).sum()),
+            "holds": int((later_half_above_rest(result)[rows] == 1.0).sum()),
             "swung": int(outcomes["swings_up"][rows].sum()),
             "balanced": int(outcomes["balances"][rows].sum()),
             "band": float(np.median(upright_band_steps(result)[rows])),
