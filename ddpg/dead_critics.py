@@ -219,9 +219,10 @@ def _check_same_runs(analyses: dict[str, dict]) -> None:
 
 
 def _above_zero(stored: dict) -> tuple[int, int]:
-    """Trials whose mean test return is above 0 at the last evaluation, and at any."""
-    means = stored["test_returns"].mean(axis=-1)
-    return int((means[:, -1] > 0).sum()), int((means > 0).any(axis=1).sum())
+    """Trials whose mean test return is above an actor at rest's at the last evaluation,
+    and at any."""
+    above = stored["test_returns"].mean(axis=-1) > measures.SPARSE_REST_RETURN
+    return int(above[:, -1].sum()), int(above.any(axis=1).sum())
 
 
 def _cell_facts(stored: dict) -> dict:
@@ -307,7 +308,7 @@ def rerun_matches(stored: dict, result) -> str:
     profile's or holds none of the trials. Only the trials both hold are compared (a full
     result still being produced may hold some of them)."""
     rerun = [int(t) for t in stored["trials"]]
-    trials = [t for t in rerun if t in set(result.trials)]
+    trials = [t for t in rerun if t in result.trials]
     if result.experiment.profile != "full" or not trials:
         return "not shown"
     analysis = stored.get("analysis")

@@ -12,6 +12,9 @@ from tasks.rewards import reward_parameters
 
 ANGLE = TRAJECTORY_FIELDS.index("pole_angle_over_pi")
 ACTION = TRAJECTORY_FIELDS.index("action")
+# The sparse reward's return of an actor at rest (a = 0) from the hanging start: no action
+# cost, and never in the upright band. Only an actor that reaches the goal scores above it.
+SPARSE_REST_RETURN = 0.0
 
 
 def trial_returns(result: ExperimentResult) -> np.ndarray:
@@ -168,12 +171,20 @@ def unchanged_since(result: ExperimentResult) -> np.ndarray:
     bit: since then the policy has acted exactly the same on its test episodes, either
     because its parameters did not move or because only saturated outputs did. The last
     evaluation's step where the one before it differs."""
-    returns, steps = result.test_returns, np.asarray(result.eval_steps)
+    returns = result.test_returns
     same = (returns == returns[:, -1:]).all(axis=-1)  # (trials, evaluations)
-    # The first index of the run of Trues that ends at the last evaluation.
-    first = same.shape[1] - np.argmin(same[:, ::-1], axis=1)
-    first[same.all(axis=1)] = 0
-    return steps[first]
+    return run_start(same, result.eval_steps)
+
+
+def run_start(mask: np.ndarray, steps) -> np.ndarray:
+    """Per row of a (rows, evaluations) mask whose last entry is True, the step of the
+    first evaluation of the run of Trues that ends at the last one."""
+    if not mask[:, -1].all():
+        raise ValueError("mask: every row must end in True (a run that reaches the last "
+                         "evaluation)")
+    first = mask.shape[1] - np.argmin(mask[:, ::-1], axis=1)
+    first[mask.all(axis=1)] = 0
+    return np.asarray(steps)[first]
 
 
 def unchanged_over_later_half(result: ExperimentResult, since: float = 0.5) -> np.ndarray:

@@ -13,10 +13,9 @@ from __future__ import annotations
 import numpy as np
 
 from ddpg.book_results import Shown
-from ddpg.measures import (final_outcomes, pinned, trial_returns, unchanged_over_later_half,
-                           upright_band_steps)
-
-REST_RETURN = 0.0  # an actor at rest on the sparse reward, from the hanging start
+from ddpg.measures import SPARSE_REST_RETURN as REST_RETURN
+from ddpg.measures import (final_outcomes, pinned, run_start, trial_returns,
+                           unchanged_over_later_half, upright_band_steps)
 
 
 def shared_trials(before: Shown, after: Shown) -> tuple[int, ...]:
@@ -24,7 +23,7 @@ def shared_trials(before: Shown, after: Shown) -> tuple[int, ...]:
     two come from different profiles (another profile's seeds, steps or evaluations)."""
     if before.profile != after.profile:
         return ()
-    return tuple(t for t in before.result.trials if t in set(after.result.trials))
+    return tuple(t for t in before.result.trials if t in after.result.trials)
 
 
 def later_half_above_rest(result, since: float = 0.5) -> np.ndarray:
@@ -45,10 +44,9 @@ def trial_facts(result, trials) -> dict:
     rows = [result.trials.index(t) for t in trials]
     returns = trial_returns(result)[rows]
     above = returns > REST_RETURN
-    steps = np.asarray(result.eval_steps)
     outcomes = final_outcomes(result)
     return {"pinned": int(pinned(result)[rows].sum()),
-            "since": [_unbroken_since(trial, steps) for trial in above if trial[-1]],
+            "since": run_start(above[above[:, -1]], result.eval_steps).tolist(),
             "above": int(above[:, -1].sum()),
             "ever": int(above.any(axis=1).sum()),
             "holds": int((later_half_above_rest(result)[rows] == 1.0).sum()),
@@ -59,7 +57,7 @@ def trial_facts(result, trials) -> dict:
             "still": int(unchanged_over_later_half(result)[rows].sum())}
 
 
-def _check_sparse(before: Shown, after: Shown) -> None:
+def _check_comparable(before: Shown, after: Shown) -> None:
     for label, shown in (("before", before), ("after", after)):
         reward = shown.result.experiment.task.reward
         if reward != "sparse":
@@ -67,12 +65,6 @@ def _check_sparse(before: Shown, after: Shown) -> None:
                              f"scores {REST_RETURN:g}; got reward {reward!r}")
     if before.result.experiment.task != after.result.experiment.task:
         raise ValueError("after: the same task as before (the remedy changes the agent alone)")
-
-
-def _unbroken_since(above: np.ndarray, steps: np.ndarray) -> int:
-    """The step of the first evaluation of the run of Trues that ends at the last one."""
-    start = len(above) - int(np.argmin(above[::-1])) if not above.all() else 0
-    return int(steps[start])
 
 
 def _since(steps: list[int]) -> str:
@@ -92,7 +84,7 @@ def whole_run_sentence(before: Shown, after: Shown, change: str) -> str:
     """How the trials that both results store fared over the whole budget with `change`
     (`after`) and without it (`before`, in brackets), and what that says of the goal. A
     count over fewer trials than the profile declares says it is provisional."""
-    _check_sparse(before, after)
+    _check_comparable(before, after)
     trials = shared_trials(before, after)
     if not trials:
         return (f"The comparison waits for results of one profile: without {change} the page "

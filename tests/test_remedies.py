@@ -3,7 +3,7 @@ on hand-built results."""
 import numpy as np
 import pytest
 
-from ddpg import remedies
+from ddpg import measures, remedies
 from ddpg.book_results import Shown
 from ddpg.experiments import ExperimentResult, load_registry
 
@@ -53,9 +53,10 @@ def test_the_facts_of_the_trials_both_store():
     trials = remedies.shared_trials(before, after)
     assert trials == (0, 1, 2)
     np.testing.assert_allclose(remedies.later_half_above_rest(after.result), [1, 0, 0])
-    steps = np.array([0, 10, 20])
-    assert remedies._unbroken_since(np.array([True, False, True]), steps) == 20
-    assert remedies._unbroken_since(np.array([True, True, True]), steps) == 0
+    mask = np.array([[True, False, True], [True, True, True], [False, True, True]])
+    assert measures.run_start(mask, [0, 10, 20]).tolist() == [20, 0, 10]
+    with pytest.raises(ValueError, match="mask: every row must end in True"):
+        measures.run_start(mask[:, :2], [0, 10])
     assert remedies.trial_facts(after.result, trials) == {
         "pinned": 0, "since": [500_000], "above": 1, "ever": 2, "holds": 1, "swung": 1, "balanced": 1,
         "band": 0.0, "return": 0.0, "still": 1}
