@@ -12,6 +12,7 @@ import types
 import numpy as np
 
 from ddpg import measures
+from ddpg.store import processor_model
 from tasks.rewards import reward_parameters
 
 
@@ -294,10 +295,6 @@ def _goal_clause(stored: dict, n: int) -> str:
             f"goal than {their} actions cost.")
 
 
-def _cpu(device: dict | None) -> str | None:
-    return (device or {}).get("cpu") or (device or {}).get("device_kind")
-
-
 def rerun_matches(stored: dict, result) -> str:
     """Whether the analysis's reruns scored exactly what the stored full-profile trials of
     the same experiment scored at every evaluation they share (the reruns are those trials'
@@ -314,9 +311,7 @@ def rerun_matches(stored: dict, result) -> str:
     analysis = stored.get("analysis")
     if analysis is not None and analysis.experiment.agent != result.experiment.agent:
         return "changed"
-    mine = _cpu(stored["manifest"].get("device"))
-    theirs = {_cpu(g.get("device")) for g in result.groups if set(g["trials"]) & set(trials)}
-    if theirs != {mine}:
+    if result.processors(trials) != {processor_model(stored["manifest"].get("device"))}:
         return "other machine"
     rows = [result.trials.index(t) for t in trials]
     mine_rows = [rerun.index(t) for t in trials]

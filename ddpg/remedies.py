@@ -67,6 +67,14 @@ def _check_comparable(before: Shown, after: Shown) -> None:
         raise ValueError("after: the same task as before (the remedy changes the agent alone)")
 
 
+def one_processor(before: Shown, after: Shown, trials) -> bool:
+    """Whether the named trials of both results ran on one known processor model: only then
+    do two runs from one seed agree to the bit up to the change (float rounding differs
+    between models, so runs on two of them part after a few updates)."""
+    models = before.result.processors(trials) | after.result.processors(trials)
+    return len(models) == 1 and None not in models
+
+
 def _since(steps: list[int]) -> str:
     """Since when the trials above rest at the end have been above it, as a clause."""
     if not steps:
@@ -93,7 +101,11 @@ def whole_run_sentence(before: Shown, after: Shown, change: str) -> str:
     n, steps = len(trials), after.result.experiment.run.total_steps
     length = after.result.test_trajectories.shape[2]  # the stored test episode's steps
     declared = min(after.result.trials_declared, before.result.trials_declared)
-    stored = f"the {n} trials that both store, from the same seeds" + (
+    same_runs = one_processor(before, after, trials)
+    seeds = ("from the same seeds on one processor model" if same_runs else
+             "from the same seeds, though not all on one processor model (its float rounding "
+             "makes runs of one seed part, so they differ by more than the change)")
+    stored = f"the {n} trials that both store, {seeds}" + (
         "" if n >= declared else f" ({n} of {declared} so far: provisional)")
     text = (f"Over the whole budget of {steps:,} steps, {stored}, with {change} (without it "
             f"in brackets): {a['pinned']} end pinned ({b['pinned']}); {a['above']} score above {REST_RETURN:g}, what an actor at rest "
@@ -106,10 +118,12 @@ def whole_run_sentence(before: Shown, after: Shown, change: str) -> str:
             f"({b['return']:.1f}); and {a['still']} trials' test episodes were the same to the "
             f"bit over the later half ({b['still']}).")
     if a["holds"] > b["holds"]:
+        cause = ("from the same seeds, the change alone makes that difference in these trials"
+                 if same_runs else "from the same seeds, though not the same runs but for "
+                 "the change")
         return text + (f" So with {change}, {a['holds']} of the {n} {_verb(a['holds'], 'hold')} "
-                       f"the goal through the later half, against {b['holds']} without: from "
-                       f"the same seeds, the change alone makes that difference in these "
-                       f"trials.")
+                       f"the goal through the later half, against {b['holds']} without: "
+                       f"{cause}.")
     if a["holds"]:
         return text + " The change does not make more of them hold the goal."
     if a["ever"]:

@@ -156,6 +156,13 @@ class ExperimentResult:
         packages, device, times, peak memory), in trial order."""
         return self.manifest.get("groups") or [_legacy_group(self.manifest, self.trials)]
 
+    def processors(self, trials) -> set[str | None]:
+        """The processor models (the GPU's kind where the group named no CPU) of the groups
+        that produced the named trials: runs from one seed agree to the bit only on one."""
+        wanted = set(trials)
+        return {processor_model(g.get("device")) for g in self.groups
+                if wanted & set(g["trials"])}
+
     @property
     def wall_time_s(self) -> float:
         """The training time of all its groups together."""
@@ -534,6 +541,11 @@ def _move_aside(experiment: Experiment) -> Path:
 def _storage_dtypes(metrics: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     return {k: v.astype(np.float16) if k in HALF_PRECISION_METRICS else v
             for k, v in metrics.items()}
+
+
+def processor_model(device: dict | None) -> str | None:
+    """A manifest's device record's processor: its CPU's model, else the device's kind."""
+    return (device or {}).get("cpu") or (device or {}).get("device_kind")
 
 
 def _legacy_group(manifest: dict, trials) -> dict:

@@ -21,16 +21,21 @@ def _episode(action, upright_steps=0):
     return t
 
 
-def _shown(name, trials, returns, episodes, profile="full"):
+AMD, INTEL = {"cpu": "AMD EPYC"}, {"cpu": "Intel(R) Xeon(R) Processor"}
+
+
+def _shown(name, trials, returns, episodes, profile="full", device=AMD):
     """A stored result of `name` with the given trials, their mean test returns per
-    evaluation (at 0, 1/4, 1/2, 3/4 and all of the budget) and last test episodes."""
+    evaluation (at 0, 1/4, 1/2, 3/4 and all of the budget) and last test episodes, all
+    run in one group on `device`."""
     experiment = load_registry().resolve(name, profile)
     steps = np.linspace(0, experiment.run.total_steps, 5).astype(int)
     returns = np.asarray(returns, np.float32)[:, :, None].repeat(2, axis=2)
     trajectories = np.stack([np.stack([_episode(0.0)] * 4 + [e]) for e in episodes])
     metrics = {"eval_steps": steps, "test_returns": returns, "test_trajectories": trajectories,
                "trajectory_steps": steps}
-    return Shown(ExperimentResult(experiment, metrics, {"trials": list(trials)}, None),
+    return Shown(ExperimentResult(experiment, metrics, {"trials": list(trials),
+                                  "groups": [{"trials": list(trials), "device": device}]}, None),
                  profile, "full")
 
 
@@ -68,7 +73,7 @@ def test_the_facts_of_the_trials_both_store():
 def test_the_sentence_says_what_the_change_alone_did():
     text = remedies.whole_run_sentence(_thesis(), _freed(), "both remedies")
     assert text.startswith("Over the whole budget of 1,000,000 steps, the 3 trials that both "
-                           "store, from the same seeds (3 of 10 so far: provisional), with both "
+                           "store, from the same seeds on one processor model (3 of 10 so far: provisional), with both "
                            "remedies (without it in "
                            "brackets): 0 end pinned (3); 1 score above 0")
     assert ("1 score above 0, what an actor at rest scores, at the last evaluation, without a "
@@ -94,6 +99,29 @@ def test_an_actor_that_found_the_goal_and_lost_it_does_not_hold_it():
         "from the same seeds, the change alone makes that difference in these trials.")
     assert remedies.whole_run_sentence(_freed(), _freed(), "nothing").endswith(
         "The change does not make more of them hold the goal.")
+
+
+def test_runs_on_two_processor_models_are_not_called_the_change_alone():
+    intel = _shown("sparse_k4_warmup10k_freed", [0, 1, 2],
+                   [[0, -1, 5, 6, 7], [0, 3, -1, 0, 0], [0, 0, 0, 0, 0]],
+                   [_episode(0.2, upright_steps=30), _episode(0.0), _episode(0.0)], device=INTEL)
+    assert remedies.one_processor(_thesis(), _freed(), (0, 1, 2))
+    assert not remedies.one_processor(_thesis(), intel, (0, 1, 2))
+    text = remedies.whole_run_sentence(_thesis(), intel, "both remedies")
+    assert "the 3 trials that both store, from the same seeds, though not all on one " \
+           "processor model (its float rounding makes runs of one seed part" in text
+    assert text.endswith("against 0 without: from the same seeds, though not the same runs "
+                         "but for the change.")
+    # A result that names no processor is not taken for one model.
+    unknown = _shown("sparse_k4_warmup10k", [0, 1, 2], [[-30.0] * 5] * 3, [_episode(1.0)] * 3,
+                     device=None)
+    assert not remedies.one_processor(unknown, unknown, (0, 1, 2))
+    # Only the groups that produced the named trials count.
+    mixed = _freed()
+    mixed.result.manifest["groups"] = [{"trials": [0, 1], "device": AMD},
+                                       {"trials": [2], "device": INTEL}]
+    assert remedies.one_processor(_thesis(), mixed, (0, 1))
+    assert not remedies.one_processor(_thesis(), mixed, (0, 1, 2))
 
 
 def test_results_of_different_profiles_are_not_compared():
