@@ -167,6 +167,34 @@ def measured_rates(rows: list[Progress], device_kind: str = "cpu") -> list[Rate]
     return sorted((r for r in rates if r is not None), key=lambda r: -r.seed_steps_per_s)
 
 
+def shape_label(shape: tuple) -> str:
+    """A `cost_shape` in words: 'ddpg, batch_size 32, actor_hidden 400-300, ...'."""
+    def said(value):
+        return "-".join(map(str, value)) if isinstance(value, tuple) else str(value)
+
+    return ", ".join(said(v) if field == "algorithm" else f"{field} {said(v)}"
+                     for field, v in shape)
+
+
+def production_rates(rows: list[Progress], device_kind: str = "cpu"
+                     ) -> list[tuple[tuple, Rate, tuple[str, ...]]]:
+    """The speed the stored groups of `rows` were made at, per compute shape and model of
+    `device_kind`: (shape, `measured_rate` of that shape's rows on that model, the
+    experiments with groups there), by shape in order of first appearance, then fastest
+    model first. Groups run beside other work count as they ran: it is the production's
+    own speed, not a benchmark's."""
+    shapes = list(dict.fromkeys(r.shape for r in rows))
+    table = []
+    for shape in shapes:
+        alike = [r for r in rows if r.shape == shape]
+        for rate in measured_rates(alike, device_kind):
+            names = tuple(r.name for r in alike
+                          if any(_kind(g) == device_kind and _model(g) == rate.model
+                                 for g in r.groups))
+            table.append((shape, rate, names))
+    return table
+
+
 # What results/ may hold in all: the repository carries every committed result, and a
 # fresh clone must stay small enough to fetch and build the book from.
 RESULTS_LIMIT_BYTES = 100_000_000

@@ -414,3 +414,23 @@ def test_plan_runs_what_fits_passes_over_a_running_group_and_stops_at_an_unknown
     assert out[-1].startswith("within 100 h: 1 group(s) (1), about ")
     assert main(["plan", "nothing*", "--profile", "smoke"]) == 2
     assert "no declared experiment matches 'nothing*'; declared: tiny" in capsys.readouterr().err
+
+
+def test_production_rates_are_per_compute_shape_and_processor_model():
+    small, large = (("algorithm", "ddpg"), ("batch_size", 32), ("actor_hidden", (400, 300))), \
+        (("algorithm", "ddpg"), ("batch_size", 256))
+    rows = [_planned_row("a", [{"trials": [0, 1], "device": _cpu("here"), "wall_time_s": 1.0},
+                               {"trials": [2, 3], "device": _cpu("slow"), "wall_time_s": 8.0}],
+                         shape=small),
+            _planned_row("b", [{"trials": [0, 1], "device": _cpu("here"), "wall_time_s": 3.0}],
+                         shape=small),
+            _planned_row("c", [{"trials": [0, 1], "device": _cpu("slow"), "wall_time_s": 20.0}],
+                         shape=large),
+            _planned_row("d", [], shape=large)]
+    table = progress.production_rates(rows)
+    assert [(shape, r.model, round(r.seed_steps_per_s), r.groups, names)
+            for shape, r, names in table] == [
+        (small, "here", 1000, 2, ("a", "b")),   # 4,000 seed-steps in 4 s
+        (small, "slow", 250, 1, ("a",)),
+        (large, "slow", 100, 1, ("c",))]
+    assert progress.shape_label(small) == "ddpg, batch_size 32, actor_hidden 400-300"
