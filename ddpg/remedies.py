@@ -103,8 +103,9 @@ def whole_run_sentence(before: Shown, after: Shown, change: str) -> str:
     declared = min(after.result.trials_declared, before.result.trials_declared)
     same_runs = one_processor(before, after, trials)
     seeds = ("from the same seeds on one processor model" if same_runs else
-             "from the same seeds, though not all on one processor model (its float rounding "
-             "makes runs of one seed part, so they differ by more than the change)")
+             "from the same seeds, though not all on one processor model (float rounding "
+             "differs between models and makes runs of one seed part, so they differ by more "
+             "than the change)")
     stored = f"the {n} trials that both store, {seeds}" + (
         "" if n >= declared else f" ({n} of {declared} so far: provisional)")
     text = (f"Over the whole budget of {steps:,} steps, {stored}, with {change} (without it "
@@ -119,8 +120,8 @@ def whole_run_sentence(before: Shown, after: Shown, change: str) -> str:
             f"bit over the later half ({b['still']}).")
     if a["holds"] > b["holds"]:
         cause = ("from the same seeds, the change alone makes that difference in these trials"
-                 if same_runs else "from the same seeds, though not the same runs but for "
-                 "the change")
+                 if same_runs else "from the same seeds, but on different processor "
+                 "models, so not by the change alone")
         return text + (f" So with {change}, {a['holds']} of the {n} {_verb(a['holds'], 'hold')} "
                        f"the goal through the later half, against {b['holds']} without: "
                        f"{cause}.")

@@ -157,8 +157,8 @@ class ExperimentResult:
         return self.manifest.get("groups") or [_legacy_group(self.manifest, self.trials)]
 
     def processors(self, trials) -> set[str | None]:
-        """The processor models (the GPU's kind where the group named no CPU) of the groups
-        that produced the named trials: runs from one seed agree to the bit only on one."""
+        """The processors (`processor_model`) of the groups that produced the named trials:
+        runs from one seed agree to the bit only on one model."""
         wanted = set(trials)
         return {processor_model(g.get("device")) for g in self.groups
                 if wanted & set(g["trials"])}
@@ -544,8 +544,13 @@ def _storage_dtypes(metrics: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
 
 
 def processor_model(device: dict | None) -> str | None:
-    """A manifest's device record's processor: its CPU's model, else the device's kind."""
-    return (device or {}).get("cpu") or (device or {}).get("device_kind")
+    """The processor that ran a group, from its manifest's device record: the CPU's model
+    where it trained on the CPU, else the accelerator's kind (the host's CPU does not do
+    the arithmetic there). None where the record names neither."""
+    device = device or {}
+    if device.get("platform", "cpu") == "cpu":
+        return device.get("cpu") or device.get("device_kind")
+    return device.get("device_kind")
 
 
 def _legacy_group(manifest: dict, trials) -> dict:

@@ -3,7 +3,7 @@ on hand-built results."""
 import numpy as np
 import pytest
 
-from ddpg import measures, remedies
+from ddpg import measures, remedies, store
 from ddpg.book_results import Shown
 from ddpg.experiments import ExperimentResult, load_registry
 
@@ -73,9 +73,9 @@ def test_the_facts_of_the_trials_both_store():
 def test_the_sentence_says_what_the_change_alone_did():
     text = remedies.whole_run_sentence(_thesis(), _freed(), "both remedies")
     assert text.startswith("Over the whole budget of 1,000,000 steps, the 3 trials that both "
-                           "store, from the same seeds on one processor model (3 of 10 so far: provisional), with both "
-                           "remedies (without it in "
-                           "brackets): 0 end pinned (3); 1 score above 0")
+                           "store, from the same seeds on one processor model (3 of 10 so "
+                           "far: provisional), with both remedies (without it in brackets): "
+                           "0 end pinned (3); 1 score above 0")
     assert ("1 score above 0, what an actor at rest scores, at the last evaluation, without a "
             "break since 500,000 steps (0), 2 at some evaluation (0) and 1 at every" in text)
     assert "a median of 0 of its 100 steps in the upright band (0)" in text
@@ -109,9 +109,9 @@ def test_runs_on_two_processor_models_are_not_called_the_change_alone():
     assert not remedies.one_processor(_thesis(), intel, (0, 1, 2))
     text = remedies.whole_run_sentence(_thesis(), intel, "both remedies")
     assert "the 3 trials that both store, from the same seeds, though not all on one " \
-           "processor model (its float rounding makes runs of one seed part" in text
-    assert text.endswith("against 0 without: from the same seeds, though not the same runs "
-                         "but for the change.")
+           "processor model (float rounding differs between models" in text
+    assert text.endswith("against 0 without: from the same seeds, but on different processor "
+                         "models, so not by the change alone.")
     # A result that names no processor is not taken for one model.
     unknown = _shown("sparse_k4_warmup10k", [0, 1, 2], [[-30.0] * 5] * 3, [_episode(1.0)] * 3,
                      device=None)
@@ -122,6 +122,14 @@ def test_runs_on_two_processor_models_are_not_called_the_change_alone():
                                        {"trials": [2], "device": INTEL}]
     assert remedies.one_processor(_thesis(), mixed, (0, 1))
     assert not remedies.one_processor(_thesis(), mixed, (0, 1, 2))
+    # On an accelerator the arithmetic is the accelerator's, whatever the host's CPU.
+    gpu = {"platform": "gpu", "device_kind": "NVIDIA H100", "cpu": "AMD EPYC"}
+    assert store.processor_model(gpu) == "NVIDIA H100"
+    assert store.processor_model({"platform": "cpu", "device_kind": "cpu", "cpu": "AMD EPYC"}) \
+        == "AMD EPYC"
+    assert store.processor_model(None) is None
+    mixed.result.manifest["groups"] = [{"trials": [0, 1, 2], "device": gpu}]
+    assert not remedies.one_processor(_thesis(), mixed, (0, 1))
 
 
 def test_results_of_different_profiles_are_not_compared():
