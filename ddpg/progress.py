@@ -114,11 +114,9 @@ def _kind(group: dict) -> str | None:
 
 
 def _model(group: dict) -> str:
-    """The model a stored group ran on: the CPU's name on a CPU, the accelerator's kind else."""
-    device = group.get("device") or {}
-    if _kind(group) == "cpu":
-        return device.get("cpu") or "cpu"
-    return device.get("device_kind") or "unknown"
+    """The model a stored group ran on (`store.processor_model`: the CPU's name on a CPU,
+    the accelerator's kind else), "unknown" where its record names none."""
+    return store.processor_model(group.get("device")) or "unknown"
 
 
 def _busy_share(group: dict, trials: int) -> float:

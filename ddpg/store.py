@@ -548,7 +548,7 @@ def processor_model(device: dict | None) -> str | None:
     where it trained on the CPU, else the accelerator's kind (the host's CPU does not do
     the arithmetic there). None where the record names neither."""
     device = device or {}
-    if device.get("platform", "cpu") == "cpu":
+    if (device.get("platform") or device.get("device_kind") or "cpu") == "cpu":
         return device.get("cpu") or device.get("device_kind")
     return device.get("device_kind")
 

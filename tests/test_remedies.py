@@ -128,6 +128,9 @@ def test_runs_on_two_processor_models_are_not_called_the_change_alone():
     assert store.processor_model({"platform": "cpu", "device_kind": "cpu", "cpu": "AMD EPYC"}) \
         == "AMD EPYC"
     assert store.processor_model(None) is None
+    # A record without a platform says it through its device kind.
+    assert store.processor_model({"device_kind": "NVIDIA H100", "cpu": "AMD EPYC"}) == "NVIDIA H100"
+    assert store.processor_model({"cpu": "AMD EPYC"}) == "AMD EPYC"
     mixed.result.manifest["groups"] = [{"trials": [0, 1, 2], "device": gpu}]
     assert not remedies.one_processor(_thesis(), mixed, (0, 1))
 
