@@ -363,6 +363,11 @@ def test_submitit_local_jobs_run_show_in_status_and_cancel(tiny):
     row = jobs.run_status("smoke", "tiny", tiny)
     assert row["state"] == "cancelled"
     status = store.read_json(store.work_folder("smoke", "tiny") / "status.json")
+    # SIGKILL is sent at once, but on a loaded machine the process may take a moment to
+    # leave; one that is still alive after the deadline was not killed.
+    deadline = time.time() + 30
+    while jobs._pid_alive(status["pid"]) and time.time() < deadline:
+        time.sleep(0.2)
     assert not jobs._pid_alive(status["pid"])
     assert not store.result_folder("smoke", "tiny").exists()
     table = jobs.format_table(jobs.status_table(registry=tiny))
