@@ -118,19 +118,37 @@ def whole_run_sentence(before: Shown, after: Shown, change: str) -> str:
             f"band ({b['band']:.0f}); the median last test return is {a['return']:.1f} "
             f"({b['return']:.1f}); and {a['still']} trials' test episodes were the same to the "
             f"bit over the later half ({b['still']}).")
-    if a["holds"] > b["holds"]:
-        cause = ("from the same seeds, the change alone makes that difference in these trials"
-                 if same_runs else "from the same seeds, but on different processor "
-                 "models, so not by the change alone")
-        return text + (f" So with {change}, {a['holds']} of the {n} {_verb(a['holds'], 'hold')} "
-                       f"the goal through the later half, against {b['holds']} without: "
-                       f"{cause}.")
-    if a["holds"]:
-        return text + " The change does not make more of them hold the goal."
+    cause = ("from the same seeds, the change alone makes that difference in these trials"
+             if same_runs else "from the same seeds, but on different processor models, so "
+             "not by the change alone")
+    return text + " " + _verdict(a, b, n, steps, change, cause)
+
+
+def _verdict(a: dict, b: dict, n: int, steps: int, change: str, cause: str) -> str:
+    """What the counts say, by two of them: the trials above rest at the last evaluation
+    (they reach the goal by the end) and, of those, the ones above it at every evaluation of
+    the later half (they hold it). The change helps only where it raises one count and
+    lowers neither; where the two part, the sentence says so instead of picking one."""
+    more = a["above"] > b["above"] or a["holds"] > b["holds"]
+    fewer = a["above"] < b["above"] or a["holds"] < b["holds"]
+    if more and not fewer:
+        return (f"So with {change}, {a['above']} of the {n} {_verb(a['above'], 'end')} above "
+                f"an actor at rest's return at the last evaluation, against {b['above']} "
+                f"without, and {a['holds']} of them {_verb(a['holds'], 'hold')} the goal "
+                f"through the later half, against {b['holds']}: {cause}.")
+    if more:
+        return (f"So with {change}, the two counts part: {a['above']} of the {n} "
+                f"{_verb(a['above'], 'end')} above an actor at rest's return at the last "
+                f"evaluation against {b['above']} without, and {a['holds']} "
+                f"{_verb(a['holds'], 'hold')} the goal through the later half against "
+                f"{b['holds']}: the change does not help on both.")
+    if a["above"]:
+        return ("The change does not make more of them end above an actor at rest's return "
+                "or hold the goal.")
     if a["ever"]:
-        return text + (f" With {change}, {a['ever']} of the {n} {_verb(a['ever'], 'find')} "
-                       f"the goal at some evaluation, yet none holds it through the later "
-                       f"half: freeing the actor is not enough to keep it there.")
-    return text + (f" With {change}, none of the {n} finds the goal in {steps:,} steps: off the "
-                   f"rail, the actor still has to find a reward paid only in a narrow band "
-                   f"around the upright pole.")
+        return (f"With {change}, {a['ever']} of the {n} {_verb(a['ever'], 'find')} the goal "
+                f"at some evaluation, yet none scores above an actor at rest at the last one: "
+                f"freeing the actor is not enough to keep it there.")
+    return (f"With {change}, none of the {n} finds the goal in {steps:,} steps: off the "
+            f"rail, the actor still has to find a reward paid only in a narrow band around "
+            f"the upright pole.")

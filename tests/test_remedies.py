@@ -79,9 +79,10 @@ def test_the_sentence_says_what_the_change_alone_did():
     assert ("1 score above 0, what an actor at rest scores, at the last evaluation, without a "
             "break since 500,000 steps (0), 2 at some evaluation (0) and 1 at every" in text)
     assert "a median of 0 of its 100 steps in the upright band (0)" in text
-    assert text.endswith("So with both remedies, 1 of the 3 holds the goal through the later "
-                         "half, against 0 without: from the same seeds, the change alone makes "
-                         "that difference in these trials.")
+    assert text.endswith("So with both remedies, 1 of the 3 ends above an actor at rest's "
+                         "return at the last evaluation, against 0 without, and 1 of them "
+                         "holds the goal through the later half, against 0: from the same "
+                         "seeds, the change alone makes that difference in these trials.")
     # The same comparison the other way round: the change keeps fewer at the goal.
     assert remedies.whole_run_sentence(_freed(), _thesis(), "no remedy").endswith(
         "With no remedy, none of the 3 finds the goal in 1,000,000 steps: off the rail, the "
@@ -92,13 +93,41 @@ def test_an_actor_that_found_the_goal_and_lost_it_does_not_hold_it():
     lost = _shown("sparse_k4_warmup10k_freed", [0, 1], [[0, 2, 5, 6, -1], [0] * 5],
                   [_episode(0.0)] * 2)
     assert remedies.whole_run_sentence(_thesis(), lost, "both remedies").endswith(
-        "With both remedies, 1 of the 2 finds the goal at some evaluation, yet none holds it "
-        "through the later half: freeing the actor is not enough to keep it there.")
+        "With both remedies, 1 of the 2 finds the goal at some evaluation, yet none scores "
+        "above an actor at rest at the last one: freeing the actor is not enough to keep it "
+        "there.")
     assert remedies.whole_run_sentence(lost, _freed(), "more").endswith(
-        "So with more, 1 of the 2 holds the goal through the later half, against 0 without: "
+        "So with more, 1 of the 2 ends above an actor at rest's return at the last evaluation, "
+        "against 0 without, and 1 of them holds the goal through the later half, against 0: "
         "from the same seeds, the change alone makes that difference in these trials.")
     assert remedies.whole_run_sentence(_freed(), _freed(), "nothing").endswith(
-        "The change does not make more of them hold the goal.")
+        "The change does not make more of them end above an actor at rest's return or hold "
+        "the goal.")
+
+
+def test_more_trials_at_the_goal_by_the_end_count_even_where_none_holds_it():
+    # Evaluations at 0, 250k, 500k, 750k and 1M: the later half is the last three.
+    one_holds = _shown("sparse_k4_warmup10k", [0, 1], [[0, -1, 5, 6, 7], [0] * 5],
+                       [_episode(0.0)] * 2)
+    dips = _shown("sparse_k4_warmup10k_freed", [0, 1], [[0, 0, 5, -1, 7], [0, 3, 2, -1, 2]],
+                  [_episode(0.0)] * 2)
+    ends_up = _shown("sparse_k4_warmup10k_freed", [0, 1], [[0, 0, 5, -1, 7], [0, 0, 0, 0, 0]],
+                     [_episode(0.0)] * 2)
+    nothing = _shown("sparse_k4_warmup10k", [0, 1], [[0] * 5] * 2, [_episode(0.0)] * 2)
+    # Two end above rest against none, though neither holds the goal throughout.
+    assert remedies.whole_run_sentence(nothing, dips, "both").endswith(
+        "So with both, 2 of the 2 end above an actor at rest's return at the last evaluation, "
+        "against 0 without, and 0 of them hold the goal through the later half, against 0: "
+        "from the same seeds, the change alone makes that difference in these trials.")
+    # More at the goal by the end but fewer holding it: the sentence says the counts part.
+    assert remedies.whole_run_sentence(one_holds, dips, "both").endswith(
+        "So with both, the two counts part: 2 of the 2 end above an actor at rest's return "
+        "at the last evaluation against 1 without, and 0 hold the goal through the later "
+        "half against 1: the change does not help on both.")
+    # As many at the goal by the end, and fewer holding it: no help.
+    assert remedies.whole_run_sentence(one_holds, ends_up, "both").endswith(
+        "The change does not make more of them end above an actor at rest's return or hold "
+        "the goal.")
 
 
 def test_runs_on_two_processor_models_are_not_called_the_change_alone():
@@ -110,8 +139,8 @@ def test_runs_on_two_processor_models_are_not_called_the_change_alone():
     text = remedies.whole_run_sentence(_thesis(), intel, "both remedies")
     assert "the 3 trials that both store, from the same seeds, though not all on one " \
            "processor model (float rounding differs between models" in text
-    assert text.endswith("against 0 without: from the same seeds, but on different processor "
-                         "models, so not by the change alone.")
+    assert text.endswith("through the later half, against 0: from the same seeds, but on "
+                         "different processor models, so not by the change alone.")
     # A result that names no processor is not taken for one model.
     unknown = _shown("sparse_k4_warmup10k", [0, 1, 2], [[-30.0] * 5] * 3, [_episode(1.0)] * 3,
                      device=None)
