@@ -26,10 +26,12 @@ test: $(BIN)/.installed
 test-slow: $(BIN)/.installed
 	$(BIN)/python -m pytest -q --run-slow
 
-# jupyter-cache keys a chapter on its code alone: when anything under results/ is newer
-# than a build's execution cache, drop that cache so the chapters show the new results.
+# jupyter-cache keys a chapter on its code alone: when anything in the results folder the
+# chapters read (DDPG_RESULTS, else results/; -L follows a folder of links) is newer than a
+# build's execution cache, drop that cache so the chapters show the new results.
 define fresh_cache
-	@if [ -d $(1) ] && [ -n "$$(find results -newer $(1) -print -quit 2>/dev/null)" ]; then \
+	@if [ -d $(1) ] && [ -n "$$(find -L "$${DDPG_RESULTS:-results}" -newer $(1) -print -quit \
+	  2>/dev/null)" ]; then \
 	  echo "results changed since the last build: re-running the chapters"; rm -rf $(1); fi
 endef
 
