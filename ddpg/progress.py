@@ -109,8 +109,7 @@ class Rate:
 
 def _kind(group: dict) -> str | None:
     """The kind of device a stored group ran on: cpu, gpu, tpu."""
-    device = group.get("device") or {}
-    return device.get("platform") or device.get("device_kind")
+    return store.processor_platform(group.get("device"))
 
 
 def _model(group: dict) -> str:

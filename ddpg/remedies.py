@@ -110,9 +110,10 @@ def whole_run_sentence(before: Shown, after: Shown, change: str) -> str:
         "" if n >= declared else f" ({n} of {declared} so far: provisional)")
     text = (f"Over the whole budget of {steps:,} steps, {stored}, with {change} (without it "
             f"in brackets): {a['pinned']} end pinned ({b['pinned']}); {a['above']} score "
-            f"above {REST_RETURN:g}, what an actor at rest scores, at the last evaluation{_since(a['since'])} ({b['above']}), {a['ever']} "
-            f"at some evaluation ({b['ever']}) and {a['holds']} at every evaluation of the "
-            f"later half ({b['holds']}); {a['swung']} swing the pole up in the last test episode "
+            f"above {REST_RETURN:g}, what an actor at rest scores, at the last evaluation"
+            f"{_since(a['since'])} ({b['above']}), {a['ever']} at some evaluation "
+            f"({b['ever']}) and {a['holds']} at every evaluation of the later half "
+            f"({b['holds']}); {a['swung']} swing the pole up in the last test episode "
             f"({b['swung']}) and {a['balanced']} balance it there ({b['balanced']}); that "
             f"episode spends a median of {a['band']:.0f} of its {length:,} steps in the upright "
             f"band ({b['band']:.0f}); the median last test return is {a['return']:.1f} "

@@ -543,12 +543,19 @@ def _storage_dtypes(metrics: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
             for k, v in metrics.items()}
 
 
+def processor_platform(device: dict | None) -> str | None:
+    """The kind of device a group ran on (cpu, gpu, tpu), from its manifest's device
+    record; a record without a platform says it through its device kind."""
+    device = device or {}
+    return device.get("platform") or device.get("device_kind")
+
+
 def processor_model(device: dict | None) -> str | None:
     """The processor that ran a group, from its manifest's device record: the CPU's model
     where it trained on the CPU, else the accelerator's kind (the host's CPU does not do
     the arithmetic there). None where the record names neither."""
     device = device or {}
-    if (device.get("platform") or device.get("device_kind") or "cpu") == "cpu":
+    if (processor_platform(device) or "cpu") == "cpu":
         return device.get("cpu") or device.get("device_kind")
     return device.get("device_kind")
 

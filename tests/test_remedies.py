@@ -63,8 +63,8 @@ def test_the_facts_of_the_trials_both_store():
     with pytest.raises(ValueError, match="mask: every row must end in True"):
         measures.run_start(mask[:, :2], [0, 10])
     assert remedies.trial_facts(after.result, trials) == {
-        "pinned": 0, "since": [500_000], "above": 1, "ever": 2, "holds": 1, "swung": 1, "balanced": 1,
-        "band": 0.0, "return": 0.0, "still": 1}
+        "pinned": 0, "since": [500_000], "above": 1, "ever": 2, "holds": 1, "swung": 1,
+        "balanced": 1, "band": 0.0, "return": 0.0, "still": 1}
     assert remedies.trial_facts(before.result, trials) == {
         "pinned": 3, "since": [], "above": 0, "ever": 0, "holds": 0, "swung": 0, "balanced": 0,
         "band": 0.0, "return": -30.0, "still": 3}
@@ -154,6 +154,7 @@ def test_runs_on_two_processor_models_are_not_called_the_change_alone():
     # On an accelerator the arithmetic is the accelerator's, whatever the host's CPU.
     gpu = {"platform": "gpu", "device_kind": "NVIDIA H100", "cpu": "AMD EPYC"}
     assert store.processor_model(gpu) == "NVIDIA H100"
+    assert store.processor_platform(gpu) == "gpu" and store.processor_platform(None) is None
     assert store.processor_model({"platform": "cpu", "device_kind": "cpu", "cpu": "AMD EPYC"}) \
         == "AMD EPYC"
     assert store.processor_model(None) is None
