@@ -30,10 +30,15 @@ class Group:
     rate: Rate | None       # the measured rate the estimate is taken at
     rate_source: str        # whose stored groups measured it, in words
     busy: tuple[int, ...] = ()  # its trials that a run holds now (`store.trials_being_run`)
+    warmup_steps: int = 0   # steps per trial before the first update
 
     @property
     def seed_steps(self) -> int:
         return len(self.trials) * self.steps
+
+    @property
+    def learning_seed_steps(self) -> int:
+        return len(self.trials) * (self.steps - min(self.warmup_steps, self.steps))
 
 
 def missing_trials(row: Progress) -> tuple[int, ...]:
@@ -50,13 +55,17 @@ def chunks(trials: tuple[int, ...], size: int) -> list[tuple[int, ...]]:
     return [trials[i:i + size] for i in range(0, len(trials), size)]
 
 
-def group_seconds(trials: int, steps: int, rate: Rate, devices: int) -> float:
-    """The wall time of a group of `trials` seeds of `steps` steps at `rate` (seed-steps
-    per second over a machine of `devices` devices, as stored groups that filled them
-    ran). Each device runs its seeds one after another, so a group takes as long as its
-    fullest device: ceil(trials / devices) seeds' worth at the per-device rate."""
-    per_device = rate.seed_steps_per_s / devices
-    return math.ceil(trials / devices) * steps / per_device
+def group_seconds(trials: int, steps: int, rate: Rate, devices: int,
+                  warmup_steps: int = 0) -> float:
+    """The wall time of a group of `trials` seeds of `steps` steps, the first
+    `warmup_steps` of each without updates, at `rate` (per second over a machine of
+    `devices` devices, as stored groups that filled them ran; `Rate.seconds_for`: the
+    learning steps at the learning rate, the warm-up free). Each device runs its seeds one
+    after another, so a group takes as long as its fullest device: ceil(trials / devices)
+    seeds' worth at the per-device rate."""
+    seeds = math.ceil(trials / devices)
+    learning = steps - min(warmup_steps, steps)
+    return rate.seconds_for(seeds * steps, seeds * learning) * devices
 
 
 def plan(rows: list[Progress], size: int, model: str | None, devices: int,
@@ -69,8 +78,10 @@ def plan(rows: list[Progress], size: int, model: str | None, devices: int,
     for row in rows:
         rate, source = progress.rate_for(row, rows, model, known) if model else (None, "estimates are for the CPU only")
         for trials in chunks(missing_trials(row), size):
-            seconds = None if rate is None else group_seconds(len(trials), row.steps, rate, devices)
-            groups.append(Group(row.name, trials, row.steps, seconds, rate, source))
+            seconds = None if rate is None else group_seconds(len(trials), row.steps, rate,
+                                                              devices, row.warmup_steps)
+            groups.append(Group(row.name, trials, row.steps, seconds, rate, source,
+                                warmup_steps=row.warmup_steps))
     return groups
 
 
@@ -97,5 +108,14 @@ def describe(group: Group, profile: str) -> str:
         return f"{command}  (being run now: trials {format_trials(group.busy)})"
     if group.seconds is None:
         return f"{command}  ({group.seed_steps:,} seed-steps; time unknown: {group.rate_source})"
-    return (f"{command}  ({group.seed_steps:,} seed-steps, about {group.seconds / 60:.0f} min at "
-            f"{group.rate.seed_steps_per_s:,.0f} seed-steps/s, {group.rate_source})")
+    rate, learning = group.rate, group.learning_seed_steps
+    if rate.learning_steps_per_s and 0 < learning < group.seed_steps:
+        # The warm-up's steps do no update and are counted free (`Rate.seconds_for`).
+        speed = (f": {learning:,} of them after the warm-up, at "
+                 f"{rate.learning_steps_per_s:,.0f} such seed-steps/s")
+    else:
+        per_s = rate.learning_steps_per_s if rate.learning_steps_per_s and learning else (
+            rate.seed_steps_per_s)
+        speed = f" at {per_s:,.0f} seed-steps/s"
+    return (f"{command}  ({group.seed_steps:,} seed-steps, about {group.seconds / 60:.0f} min"
+            f"{speed}, {group.rate_source})")

@@ -29,10 +29,20 @@ class Progress:
     groups: tuple[dict, ...] = ()  # the stored groups' records (manifest "groups")
     bytes_stored: int = 0  # what the stored result's files take (manifest "files")
     shape: tuple = ()     # what one of its steps costs to compute (`cost_shape`)
+    warmup_steps: int = 0  # steps per trial before the first update (at most `steps`)
 
     @property
     def remaining_seed_steps(self) -> int:
         return (self.trials_declared - self.trials_stored) * self.steps
+
+    @property
+    def learning_steps(self) -> int:
+        """The steps of a trial that update the networks: those after the warm-up."""
+        return self.steps - min(self.warmup_steps, self.steps)
+
+    @property
+    def remaining_learning_seed_steps(self) -> int:
+        return (self.trials_declared - self.trials_stored) * self.learning_steps
 
     @property
     def complete(self) -> bool:
@@ -84,27 +94,46 @@ def of_inspection(name: str, experiment, found: store.Inspection) -> Progress:
     builds its rows from the same inspection, so the store is read once for both)."""
     stored = found.result
     shape = cost_shape(experiment)
+    warmup = int(getattr(experiment.agent, "warmup_steps", 0))
     if stored is None:
         return Progress(name, experiment.figure, found.state, 0, len(experiment.run.seeds),
-                        experiment.run.total_steps, shape=shape)
+                        experiment.run.total_steps, shape=shape, warmup_steps=warmup)
     files = (stored.manifest.get("files") or {}).values()
     return Progress(name, experiment.figure, found.state, len(stored.trials),
                     len(experiment.run.seeds), experiment.run.total_steps,
-                    tuple(stored.groups), sum(int(f.get("bytes") or 0) for f in files), shape)
+                    tuple(stored.groups), sum(int(f.get("bytes") or 0) for f in files), shape,
+                    warmup)
 
 
 @dataclasses.dataclass(frozen=True)
 class Rate:
     """Seed-steps per second of wall time that stored groups ran at on one kind of device
-    (and, where `model` is set, on one model of it)."""
+    (and, where `model` is set, on one model of it), and the same wall time over their
+    learning seed-steps only (those after the warm-up), which is what estimates divide by.
+
+    A warm-up step only acts and stores, at less than a tenth of the cost of a step that
+    also updates. So an experiment with a 100k warm-up of 1M steps, priced at the
+    seed-step rate of groups with a 10k warm-up, would come out about a tenth too long;
+    counting its warm-up as free is closer (its 100k steps take seconds of a half-hour
+    group). `learning_steps_per_s` is None where the groups had no learning step.
+    """
 
     seed_steps_per_s: float
     groups: int
     device_kind: str
     model: str | None = None
+    learning_steps_per_s: float | None = None
 
     def hours_for(self, seed_steps: int) -> float:
         return seed_steps / self.seed_steps_per_s / 3600
+
+    def seconds_for(self, seed_steps: int, learning_seed_steps: int) -> float:
+        """The wall time of `seed_steps`, of which `learning_seed_steps` update: the
+        learning ones at `learning_steps_per_s`, the warm-up counted free; all of them at
+        `seed_steps_per_s` where there is no learning rate, or nothing to learn."""
+        if self.learning_steps_per_s and learning_seed_steps:
+            return learning_seed_steps / self.learning_steps_per_s
+        return seed_steps / self.seed_steps_per_s
 
 
 def _kind(group: dict) -> str | None:
@@ -137,22 +166,25 @@ def measured_rate(rows: list[Progress], device_kind: str = "cpu",
     idle, so only its busy devices' share of its wall time counts: the rate is always that
     of a full machine, which is what `plan.group_seconds` divides among the devices (else
     a stored 1-trial group would halve the rate on 2 cores and double every estimate).
-    None when no such group is stored."""
-    seed_steps, wall, groups = 0, 0.0, 0
+    The learning rate is the same wall time over the learning seed-steps (those after the
+    row's warm-up, and after a resume). None when no such group is stored."""
+    seed_steps, learning, wall, groups = 0, 0, 0.0, 0
     for row in rows:
         for group in row.groups:
             if _kind(group) != device_kind or not group.get("wall_time_s"):
                 continue
             if model is not None and _model(group) != model:
                 continue
-            trained = row.steps - int(group.get("resumed_from_step") or 0)
+            resumed = int(group.get("resumed_from_step") or 0)
             trials = len(group.get("trials") or ())
-            seed_steps += trained * trials
+            seed_steps += (row.steps - resumed) * trials
+            learning += (row.steps - min(row.steps, max(resumed, row.warmup_steps))) * trials
             wall += float(group["wall_time_s"]) * _busy_share(group, trials)
             groups += 1
     if not groups or wall <= 0 or seed_steps <= 0:
         return None
-    return Rate(seed_steps / wall, groups, device_kind, model)
+    return Rate(seed_steps / wall, groups, device_kind, model,
+                learning / wall if learning > 0 else None)
 
 
 def measured_rates(rows: list[Progress], device_kind: str = "cpu") -> list[Rate]:
@@ -268,7 +300,7 @@ def rate_for(row: Progress, rows: list[Progress], model: str,
 
 def hours_left(rows: list[Progress], model: str, known: tuple[Progress, ...] = ()) -> float:
     """The hours that `rows` still have to train on a CPU of `model`: each experiment's
-    remaining seed-steps at its own `rate_for`, summed. One rate pooled over every row
+    remaining learning seed-steps at its own `rate_for` (`Rate.seconds_for`), summed. One rate pooled over every row
     would price a batch-32 experiment at the speed of batch-256 ones."""
     seconds = 0.0
     for row in rows:
@@ -277,7 +309,8 @@ def hours_left(rows: list[Progress], model: str, known: tuple[Progress, ...] = (
             if rate is None:
                 raise ValueError(f"rows: no stored group on any CPU, so {row.name}'s "
                                  f"remaining time has no rate to be priced at")
-            seconds += row.remaining_seed_steps / rate.seed_steps_per_s
+            seconds += rate.seconds_for(row.remaining_seed_steps,
+                                        row.remaining_learning_seed_steps)
     return seconds / 3600
 
 

@@ -31,7 +31,7 @@ def test_a_partial_result_counts_its_trials_and_a_stale_one_none(tiny_registry, 
     tiny = tiny_registry(TINY_YAML)
     assert progress.suite_progress(["tiny"], "smoke", tiny) == [
         Progress("tiny", "test", "not run", 0, 2, 600,
-                 shape=progress.cost_shape(tiny.resolve("tiny", "smoke")))]
+                 shape=progress.cost_shape(tiny.resolve("tiny", "smoke")), warmup_steps=20)]
     runner.run_experiment(tiny.resolve("tiny", "smoke"), trials=(1,), show_progress=False)
     (row,) = progress.suite_progress(["tiny"], "smoke", tiny)
     assert (row.state, row.trials_stored, row.remaining_seed_steps, row.complete) == (
@@ -276,10 +276,47 @@ def _cpu(model):
     return {"platform": "cpu", "device_kind": "cpu", "cpu": model, "cpu_count": "2"}
 
 
-def _planned_row(name, groups, declared=10, steps=1000, shape=()):
+def _planned_row(name, groups, declared=10, steps=1000, shape=(), warmup=0):
     stored = sum(len(g["trials"]) for g in groups)
     return Progress(name, "x", "partial" if stored else "not run", stored, declared, steps,
-                    tuple(groups), shape=shape)
+                    tuple(groups), shape=shape, warmup_steps=warmup)
+
+
+def test_the_learning_rate_counts_only_the_steps_after_the_warm_up_and_the_resume():
+    # 1000 steps, the first 200 a warm-up: 2 trials, 10 s; then one resumed at 600.
+    row = _planned_row("a", [{"trials": [0, 1], "device": _cpu("here"), "wall_time_s": 10.0},
+                             {"trials": [2], "device": _cpu("here"), "wall_time_s": 4.0,
+                              "resumed_from_step": 600}], warmup=200)
+    rate = progress.measured_rate([row])
+    assert rate.seed_steps_per_s == pytest.approx((2 * 1000 + 400) / 14.0)
+    assert rate.learning_steps_per_s == pytest.approx((2 * 800 + 400) / 14.0)
+    # A warm-up that covers the run leaves no learning step to rate.
+    idle = _planned_row("b", [{"trials": [0], "device": _cpu("here"), "wall_time_s": 1.0}],
+                        warmup=5000)
+    assert progress.measured_rate([idle]).learning_steps_per_s is None
+    assert idle.learning_steps == 0 and idle.remaining_learning_seed_steps == 0
+
+
+def test_a_long_warm_up_is_priced_by_its_learning_steps_not_all_its_steps():
+    # Of one shape: a 10%-warm-up experiment measured at 90 learning seed-steps/s (100
+    # seed-steps/s), and one whose warm-up is half its run.
+    short = _planned_row("short", [{"trials": [0, 1], "device": _cpu("here"),
+                                    "wall_time_s": 20.0}], warmup=100)
+    long = _planned_row("long", [], warmup=500)
+    rate, _ = progress.rate_for(long, [short, long], "here")
+    assert rate.learning_steps_per_s == pytest.approx(90.0)
+    # 2 trials on 2 cores: 500 learning steps each at 45/s per core, not 1000 at 50/s.
+    (first, *_) = plan.plan([short, long], 2, "here", 2)[-5:]
+    assert (first.name, first.seconds) == ("long", pytest.approx(500 / 45.0))
+    assert "1,000 of them after the warm-up, at 90 such seed-steps/s" in plan.describe(first, "full")
+    # 8 trials of short's 900 learning steps to go and 10 of long's 500.
+    assert progress.hours_left([short, long], "here") == pytest.approx(
+        (8 * 900 + 10 * 500) / 90.0 / 3600)
+    # Where the rate has no learning part, every step counts, at the seed-step rate.
+    assert plan.group_seconds(2, 1000, Rate(100.0, 1, "cpu"), 2, warmup_steps=500) == (
+        pytest.approx(20.0))
+    assert plan.group_seconds(2, 1000, Rate(100.0, 1, "cpu", None, 90.0), 2,
+                              warmup_steps=500) == pytest.approx(500 / 45.0)
 
 
 def test_the_missing_trials_are_cut_into_the_same_consecutive_groups_each_time():
