@@ -316,9 +316,11 @@ def hours_left(rows: list[Progress], model: str, known: tuple[Progress, ...] = (
 
 def summary_line(rows: list[Progress], profile: str, known: tuple[Progress, ...] = ()) -> str:
     """One line: trials stored of those declared, and the seed-steps that remain, with the
-    hours they take on each CPU model that ran these rows, fastest first (`hours_left`:
+    hours they take on each CPU model that ran these rows, fewest first (`hours_left`:
     each experiment at the rate of its own groups, else of its compute shape's among these
-    rows and `known`, other profiles' rows, else of the suite's there)."""
+    rows and `known`, other profiles' rows, else of the suite's there). Ordered by those
+    hours, not by the models' pooled rates: a model that ran the slow experiments fast
+    may be the quicker one for what remains even with the lower rate overall."""
     stored = sum(r.trials_stored for r in rows)
     declared = sum(r.trials_declared for r in rows)
     remaining = remaining_seed_steps(rows)
@@ -327,8 +329,8 @@ def summary_line(rows: list[Progress], profile: str, known: tuple[Progress, ...]
             f"trials stored, {remaining:,} seed-steps to train")
     rates = measured_rates(rows)
     if rates and remaining:
-        line += (" (about " + "; ".join(f"{hours_left(rows, r.model, known):.1f} h on the CPU "
-                                       f"{r.model}" for r in rates)
+        hours = sorted((hours_left(rows, r.model, known), r.model) for r in rates)
+        line += (" (about " + "; ".join(f"{h:.1f} h on the CPU {model}" for h, model in hours)
                  + ", each experiment at the speed of its own stored groups there, else of "
                    "those of its batch size and networks, else of the suite's)")
     return line

@@ -116,6 +116,20 @@ def test_each_cpu_model_gets_its_own_rate_fastest_first():
         "size and networks, else of the suite's)")
 
 
+def test_the_summary_line_lists_the_models_by_their_hours_for_what_remains():
+    p, q = dict(CPU, cpu="p"), dict(CPU, cpu="q")
+    # p ran four groups of a at 2000 seed-steps/s and one of b at 100; q one of a at 1000.
+    a = _row("a", 10, [{"trials": [0, 1], "device": p, "wall_time_s": 1000.0}] * 4
+             + [{"trials": [8, 9], "device": q, "wall_time_s": 2000.0}], steps=1_000_000)
+    b = _row("b", 2, [{"trials": [0, 1], "device": p, "wall_time_s": 900.0}], steps=45_000)
+    assert [r.model for r in progress.measured_rates([a, b])] == ["p", "q"]  # p pools faster
+    # 8 trials of b to go: 360,000 seed-steps, at b's own 100/s on p, the suite's 1000 on q.
+    assert progress.summary_line([a, b], "full").endswith(
+        "360,000 seed-steps to train (about 0.1 h on the CPU q; 1.0 h on the CPU p, each "
+        "experiment at the speed of its own stored groups there, else of those of its batch "
+        "size and networks, else of the suite's)")
+
+
 def test_the_evaluation_chapter_shows_every_experiment_of_the_full_profile():
     """Every declared experiment that is neither a pilot nor a bridge point is in the
     evaluation chapter's list, and so in the summary's progress table; so is every
