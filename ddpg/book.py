@@ -17,8 +17,9 @@ from ddpg.formatting import whole
 from ddpg.listings import algorithm_html, source_of
 from ddpg.measures import (FULL_FORCE, PINNED, UPRIGHT, action_change, balances, final_outcomes,
                            full_force_share, late_balance_share, late_balanced_counts, pinned,
-                           pinned_over_training, stays_pinned, swings_up, trial_returns,
-                           upright_band, upright_band_steps)
+                           pinned_over_training, reward_offset, stays_pinned, swings_up,
+                           trial_returns, unshifted_final_returns, upright_band,
+                           upright_band_steps)
 from ddpg.plots import (final_episodes_figure, paired_trials_figure, pinned_figure, plot_returns,
                         returns_figure, trajectories_figure)
 
@@ -30,6 +31,8 @@ __all__ = [
     "late_balanced_counts", "later_half_holds", "outcome_sentence", "paired_trials_figure",
     "pinned", "pinned_figure", "pinned_over_training", "pinned_sentence",
     "pinned_threshold_sentence", "plot_returns",
-    "profile_notice", "reproduction_rows", "results", "returns_figure", "source_of",
+    "profile_notice", "reproduction_rows", "results", "returns_figure", "reward_offset",
+    "source_of",
     "stays_pinned", "stays_pinned_cases", "stays_pinned_phrase", "swings_up", "trajectories_figure",
-    "trial_returns", "upright_band", "upright_band_steps", "verdict_tally", "whole"]
+    "trial_returns", "unshifted_final_returns", "upright_band", "upright_band_steps",
+    "verdict_tally", "whole"]

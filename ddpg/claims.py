@@ -12,7 +12,7 @@ from ddpg.book_results import DEFAULT_PROFILE, Shown
 from ddpg.formatting import whole
 from ddpg.measures import (FULL_FORCE, as_of, final_outcomes, late_balance_share, late_evaluations, pinned,
                            pinned_over_training, stays_pinned, trial_returns,
-                           upright_band_steps)
+                           unshifted_final_returns, upright_band_steps)
 from ddpg.significance import rank_sum_p
 from ddpg.store import ExperimentResult
 
@@ -111,11 +111,16 @@ def _bias_helps(s):
     # about zero while the pole hangs, the declared shift is the negative one instead.
     zero, biased = sorted((s["baseline"], s["reward_shift"]), key=lambda x: abs(_initial_median(x)))
     fz, fb = _fraction(zero, "balances"), _fraction(biased, "balances")
+    # How surely the two differ at all, beside the rule: the final returns with each
+    # reward's shift taken out (exact: every episode runs the full length) are on one scale.
+    a, b = unshifted_final_returns(biased.result), unshifted_final_returns(zero.result)
     return fb > fz, (f"{fb:.0%} of trials balance with the negative start "
                      f"({biased.result.experiment.name}, initial median "
                      f"{whole(_initial_median(biased))}) "
                      f"vs {fz:.0%} with the zero start ({zero.result.experiment.name}, "
-                     f"{whole(_initial_median(zero))})")
+                     f"{whole(_initial_median(zero))}); final returns without the shift, "
+                     f"median {whole(np.median(a))} vs {whole(np.median(b))} (rank-sum "
+                     f"p = {rank_sum_p(a, b):.2g}, {len(a)} vs {len(b)} trials)")
 
 
 _WORSE = "median final return below the reference's lower quartile"

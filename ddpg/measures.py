@@ -65,6 +65,19 @@ def final_outcomes(result: ExperimentResult) -> dict:
             "balances": np.array([balances(t) for t in final])}
 
 
+def reward_offset(result: ExperimentResult) -> float:
+    """What the task's constant reward shift adds to every test return: shift x episode
+    length, exactly, since every episode runs the task's full length."""
+    task = result.experiment.task
+    return float(task.reward_params.get("shift", 0.0)) * task.episode_length
+
+
+def unshifted_final_returns(result: ExperimentResult) -> np.ndarray:
+    """Per trial, the last evaluation's return with the reward's shift taken out
+    (`reward_offset`), on the scale of the same reward unshifted."""
+    return final_outcomes(result)["return"] - reward_offset(result)
+
+
 def late_evaluations(result: ExperimentResult, since: float = 0.5) -> np.ndarray:
     """The indices into `trajectory_steps` of the kept evaluations from `since` of the
     budget on; the last evaluation always counts (a result shorter than its budget)."""

@@ -93,6 +93,13 @@ def test_the_reward_bias_claim_reads_which_reward_starts_at_zero_off_the_data():
     assert row["verdict"] == "reproduced"
     assert row["measured"].startswith("90% of trials balance with the negative start (baseline")
     assert "vs 30% with the zero start (reward_shift, 0)" in row["measured"]
+    # Beside the rule, the final returns on one scale: reward_shift's 0 is 500 without its
+    # shift of -0.5 on each of 1000 steps, above every one of the baseline's 400s.
+    assert book.reward_offset(shown["reward_shift"].result) == -500.0
+    assert book.reward_offset(shown["baseline"].result) == 0.0
+    assert row["measured"].endswith(
+        f"final returns without the shift, median 400 vs 500 (rank-sum p = {2 / 184_756:.2g}, "
+        "10 vs 10 trials)")
     # The roles swap when the shift is the one that starts below zero.
     shown["reward_shift"] = _shown("reward_shift", "full", 3, 0.0, initial_return=-500.0)
     shown["baseline"] = _shown("baseline", "full", 9, 400.0, initial_return=-1.0)
