@@ -38,7 +38,7 @@ class Group:
 
     @property
     def learning_seed_steps(self) -> int:
-        return len(self.trials) * (self.steps - min(self.warmup_steps, self.steps))
+        return len(self.trials) * progress.learning_steps(self.steps, self.warmup_steps)
 
 
 def missing_trials(row: Progress) -> tuple[int, ...]:
@@ -64,7 +64,7 @@ def group_seconds(trials: int, steps: int, rate: Rate, devices: int,
     after another, so a group takes as long as its fullest device: ceil(trials / devices)
     seeds' worth at the per-device rate."""
     seeds = math.ceil(trials / devices)
-    learning = steps - min(warmup_steps, steps)
+    learning = progress.learning_steps(steps, warmup_steps)
     return rate.seconds_for(seeds * steps, seeds * learning) * devices
 
 
@@ -109,13 +109,13 @@ def describe(group: Group, profile: str) -> str:
     if group.seconds is None:
         return f"{command}  ({group.seed_steps:,} seed-steps; time unknown: {group.rate_source})"
     rate, learning = group.rate, group.learning_seed_steps
-    if rate.learning_steps_per_s and 0 < learning < group.seed_steps:
+    if not rate.prices_learning(learning):
+        speed = f" at {rate.seed_steps_per_s:,.0f} seed-steps/s"
+    elif learning < group.seed_steps:
         # The warm-up's steps do no update and are counted free (`Rate.seconds_for`).
         speed = (f": {learning:,} of them after the warm-up, at "
                  f"{rate.learning_steps_per_s:,.0f} such seed-steps/s")
     else:
-        per_s = rate.learning_steps_per_s if rate.learning_steps_per_s and learning else (
-            rate.seed_steps_per_s)
-        speed = f" at {per_s:,.0f} seed-steps/s"
+        speed = f" at {rate.learning_steps_per_s:,.0f} seed-steps/s"
     return (f"{command}  ({group.seed_steps:,} seed-steps, about {group.seconds / 60:.0f} min"
             f"{speed}, {group.rate_source})")

@@ -16,6 +16,11 @@ from ddpg import store
 from ddpg.registry import Registry, load_registry
 
 
+def learning_steps(steps: int, warmup_steps: int) -> int:
+    """The steps of a trial of `steps` that update the networks: those after the warm-up."""
+    return steps - min(warmup_steps, steps)
+
+
 @dataclasses.dataclass(frozen=True)
 class Progress:
     """One experiment of a profile: what is stored and what remains."""
@@ -37,8 +42,7 @@ class Progress:
 
     @property
     def learning_steps(self) -> int:
-        """The steps of a trial that update the networks: those after the warm-up."""
-        return self.steps - min(self.warmup_steps, self.steps)
+        return learning_steps(self.steps, self.warmup_steps)
 
     @property
     def remaining_learning_seed_steps(self) -> int:
@@ -127,11 +131,16 @@ class Rate:
     def hours_for(self, seed_steps: int) -> float:
         return seed_steps / self.seed_steps_per_s / 3600
 
+    def prices_learning(self, learning_seed_steps: int) -> bool:
+        """Whether `seconds_for` prices these learning steps at the learning rate (there is
+        one, and something to learn), rather than every step at the seed-step rate."""
+        return bool(self.learning_steps_per_s and learning_seed_steps)
+
     def seconds_for(self, seed_steps: int, learning_seed_steps: int) -> float:
         """The wall time of `seed_steps`, of which `learning_seed_steps` update: the
         learning ones at `learning_steps_per_s`, the warm-up counted free; all of them at
-        `seed_steps_per_s` where there is no learning rate, or nothing to learn."""
-        if self.learning_steps_per_s and learning_seed_steps:
+        `seed_steps_per_s` where `prices_learning` says no."""
+        if self.prices_learning(learning_seed_steps):
             return learning_seed_steps / self.learning_steps_per_s
         return seed_steps / self.seed_steps_per_s
 
@@ -178,7 +187,7 @@ def measured_rate(rows: list[Progress], device_kind: str = "cpu",
             resumed = int(group.get("resumed_from_step") or 0)
             trials = len(group.get("trials") or ())
             seed_steps += (row.steps - resumed) * trials
-            learning += (row.steps - min(row.steps, max(resumed, row.warmup_steps))) * trials
+            learning += learning_steps(row.steps, max(resumed, row.warmup_steps)) * trials
             wall += float(group["wall_time_s"]) * _busy_share(group, trials)
             groups += 1
     if not groups or wall <= 0 or seed_steps <= 0:

@@ -320,7 +320,7 @@ def test_a_long_warm_up_is_priced_by_its_learning_steps_not_all_its_steps():
     rate, _ = progress.rate_for(long, [short, long], "here")
     assert rate.learning_steps_per_s == pytest.approx(90.0)
     # 2 trials on 2 cores: 500 learning steps each at 45/s per core, not 1000 at 50/s.
-    (first, *_) = plan.plan([short, long], 2, "here", 2)[-5:]
+    first = next(g for g in plan.plan([short, long], 2, "here", 2) if g.name == "long")
     assert (first.name, first.seconds) == ("long", pytest.approx(500 / 45.0))
     assert "1,000 of them after the warm-up, at 90 such seed-steps/s" in plan.describe(first, "full")
     # 8 trials of short's 900 learning steps to go and 10 of long's 500.
