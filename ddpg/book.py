@@ -15,7 +15,8 @@ from ddpg.claims import (CLAIMS, Claim, claim_experiments, differing_verdicts, l
                          verdict_tally)
 from ddpg.formatting import whole
 from ddpg.listings import algorithm_html, source_of
-from ddpg.measures import (FULL_FORCE, PINNED, UPRIGHT, action_change, balances, final_outcomes,
+from ddpg.measures import (FULL_FORCE, PINNED, UPRIGHT, FinalComparison, action_change, balances,
+                           compare_final_returns, final_outcomes,
                            full_force_share, late_balance_share, late_balanced_counts, pinned,
                            pinned_over_training, reward_offset, stays_pinned, swings_up,
                            trial_returns, unshifted_final_returns, upright_band,
@@ -26,7 +27,8 @@ from ddpg.plots import (final_episodes_figure, paired_trials_figure, pinned_figu
 __all__ = [
     "CLAIMS", "Claim", "DEFAULT_PROFILE", "EVALUATION_EXPERIMENTS", "FALLBACK_PROFILE",
     "FULL_FORCE", "PINNED", "PROFILE_ENV", "REMEDIES", "Shown", "UPRIGHT", "action_change",
-    "algorithm_html", "balances", "book_profile", "claim_experiments", "differing_verdicts",
+    "FinalComparison", "algorithm_html", "balances", "book_profile", "claim_experiments",
+    "compare_final_returns", "differing_verdicts",
     "final_episodes_figure", "final_outcomes", "full_force_share", "late_balance_share",
     "late_balanced_counts", "later_half_holds", "outcome_sentence", "paired_trials_figure",
     "pinned", "pinned_figure", "pinned_over_training", "pinned_sentence",

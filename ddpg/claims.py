@@ -10,10 +10,9 @@ import numpy as np
 
 from ddpg.book_results import DEFAULT_PROFILE, Shown
 from ddpg.formatting import whole
-from ddpg.measures import (FULL_FORCE, as_of, final_outcomes, late_balance_share, late_evaluations, pinned,
-                           pinned_over_training, stays_pinned, trial_returns,
-                           unshifted_final_returns, upright_band_steps)
-from ddpg.significance import rank_sum_p
+from ddpg.measures import (FULL_FORCE, as_of, compare_final_returns, final_outcomes,
+                           late_balance_share, late_evaluations, pinned, pinned_over_training,
+                           stays_pinned, trial_returns, upright_band_steps)
 from ddpg.store import ExperimentResult
 
 # The thresholds of the rules.
@@ -70,14 +69,12 @@ def _batch_norm(s):
 
 def _worse(name):
     def check(s):
-        reference = final_outcomes(s["baseline"].result)["return"]
-        variant = final_outcomes(s[name].result)["return"]
-        q25, m = float(np.percentile(reference, 25)), float(np.median(variant))
+        c = compare_final_returns(s[name].result, s["baseline"].result)
+        q25, m = float(np.percentile(c.reference, 25)), float(np.median(c.variant))
         # The rank-sum p-value says how surely the two groups of trials differ at all; it
         # is reported beside the rule, which it does not change.
-        p = rank_sum_p(variant, reference)
         return m < q25, (f"median {whole(m)} vs reference lower quartile {whole(q25)} "
-                         f"(rank-sum p = {p:.2g}, {len(variant)} vs {len(reference)} trials)")
+                         f"({c.test_text()})")
     return check
 
 
@@ -113,14 +110,13 @@ def _bias_helps(s):
     fz, fb = _fraction(zero, "balances"), _fraction(biased, "balances")
     # How surely the two differ at all, beside the rule: the final returns with each
     # reward's shift taken out (exact: every episode runs the full length) are on one scale.
-    a, b = unshifted_final_returns(biased.result), unshifted_final_returns(zero.result)
+    c = compare_final_returns(biased.result, zero.result)
     return fb > fz, (f"{fb:.0%} of trials balance with the negative start "
                      f"({biased.result.experiment.name}, initial median "
                      f"{whole(_initial_median(biased))}) "
                      f"vs {fz:.0%} with the zero start ({zero.result.experiment.name}, "
                      f"{whole(_initial_median(zero))}); final returns without the shift, "
-                     f"median {whole(np.median(a))} vs {whole(np.median(b))} (rank-sum "
-                     f"p = {rank_sum_p(a, b):.2g}, {len(a)} vs {len(b)} trials)")
+                     f"{c.medians_text()}")
 
 
 _WORSE = "median final return below the reference's lower quartile"

@@ -6,7 +6,9 @@ import dataclasses
 
 import numpy as np
 
+from ddpg.formatting import whole
 from ddpg.result import TRAJECTORY_FIELDS
+from ddpg.significance import rank_sum_p
 from ddpg.store import ExperimentResult
 from tasks.rewards import reward_parameters
 
@@ -76,6 +78,33 @@ def unshifted_final_returns(result: ExperimentResult) -> np.ndarray:
     """Per trial, the last evaluation's return with the reward's shift taken out
     (`reward_offset`), on the scale of the same reward unshifted."""
     return final_outcomes(result)["return"] - reward_offset(result)
+
+
+@dataclasses.dataclass(frozen=True)
+class FinalComparison:
+    """Two experiments' last-evaluation returns per trial, each with its reward's shift
+    taken out (`unshifted_final_returns`), so on one scale, and how surely they differ: the
+    exact rank-sum p-value (`significance.rank_sum_p`). It decides nothing; the claims'
+    rules do, and report it beside."""
+    variant: np.ndarray
+    reference: np.ndarray
+
+    @property
+    def p(self) -> float:
+        return rank_sum_p(self.variant, self.reference)
+
+    def test_text(self) -> str:
+        """The p-value and the trials it rests on, as the book prints them."""
+        return f"rank-sum p = {self.p:.2g}, {len(self.variant)} vs {len(self.reference)} trials"
+
+    def medians_text(self) -> str:
+        return (f"median {whole(np.median(self.variant))} vs {whole(np.median(self.reference))} "
+                f"({self.test_text()})")
+
+
+def compare_final_returns(variant: ExperimentResult, reference: ExperimentResult) -> FinalComparison:
+    """`variant`'s final returns beside `reference`'s, on one scale (`FinalComparison`)."""
+    return FinalComparison(unshifted_final_returns(variant), unshifted_final_returns(reference))
 
 
 def late_evaluations(result: ExperimentResult, since: float = 0.5) -> np.ndarray:

@@ -535,3 +535,16 @@ def test_a_computed_sentence_pasted_as_markdown_reads_as_its_own_text():
     rendered = MarkdownIt("commonmark").renderInline(report.prose(sentence).data)
     assert "<" not in rendered  # no element: every tag was escaped
     assert html.unescape(rendered) == sentence
+
+
+def test_final_returns_are_compared_without_the_shift():
+    # reward_shift's final 0 includes its shift of -0.5 on each of 1000 steps: 500 on the
+    # baseline's scale, above every one of the baseline's 400s.
+    shown = _all("full", reward_shift=3)
+    c = book.compare_final_returns(shown["reward_shift"].result, shown["baseline"].result)
+    assert c.variant.tolist() == [500.0] * 10 and c.reference.tolist() == [400.0] * 10
+    assert c.p == pytest.approx(2 / 184_756)
+    assert c.medians_text() == f"median 500 vs 400 (rank-sum p = {2 / 184_756:.2g}, 10 vs 10 trials)"
+    # Unshifted rewards compare as they are: the same returns, no difference at all.
+    same = book.compare_final_returns(shown["no_replay"].result, shown["baseline"].result)
+    assert same.p == 1.0 and same.test_text() == "rank-sum p = 1, 10 vs 10 trials"
