@@ -149,7 +149,16 @@ def _verdict(a: dict, b: dict, n: int, steps: int, change: str, cause: str) -> s
     if a["ever"]:
         return (f"With {change}, {a['ever']} of the {n} {_verb(a['ever'], 'find')} the goal "
                 f"at some evaluation, yet none scores above an actor at rest at the last one: "
-                f"freeing the actor is not enough to keep it there.")
-    return (f"With {change}, none of the {n} finds the goal in {steps:,} steps: off the "
-            f"rail, the actor still has to find a reward paid only in a narrow band around "
-            f"the upright pole.")
+                f"finding the goal is not enough to keep it there.")
+    # Why none found it, as far as the counts say: pinned at a rail, or free of the rail and
+    # still short of the narrow band the sparse reward pays in (read off the data, since the
+    # change may or may not be one that frees the actor).
+    if a["pinned"] == n:
+        why = f"all {n} end pinned at a rail"
+    elif a["pinned"]:
+        why = (f"{a['pinned']} {_verb(a['pinned'], 'end')} pinned at a rail, and the others have yet to reach a reward "
+               f"paid only in a narrow band around the upright pole")
+    else:
+        why = ("none ends pinned at a rail, but the reward is paid only in a narrow band "
+               "around the upright pole, which the actor has yet to reach")
+    return f"With {change}, none of the {n} finds the goal in {steps:,} steps: {why}."

@@ -85,8 +85,19 @@ def test_the_sentence_says_what_the_change_alone_did():
                          "seeds, the change alone makes that difference in these trials.")
     # The same comparison the other way round: the change keeps fewer at the goal.
     assert remedies.whole_run_sentence(_freed(), _thesis(), "no remedy").endswith(
-        "With no remedy, none of the 3 finds the goal in 1,000,000 steps: off the rail, the "
-        "actor still has to find a reward paid only in a narrow band around the upright pole.")
+        "With no remedy, none of the 3 finds the goal in 1,000,000 steps: all 3 end pinned at "
+        "a rail.")
+    # Off the rail and still short of the goal: the sentence says which, from the counts.
+    at_rest = _shown("sparse_k4_warmup10k_freed", [0, 1, 2], [[0.0] * 5] * 3, [_episode(0.0)] * 3)
+    assert remedies.whole_run_sentence(_thesis(), at_rest, "both remedies").endswith(
+        "none of the 3 finds the goal in 1,000,000 steps: none ends pinned at a rail, but the "
+        "reward is paid only in a narrow band around the upright pole, which the actor has yet "
+        "to reach.")
+    some_pinned = _shown("sparse_k4_warmup10k_freed", [0, 1, 2], [[0.0] * 5] * 3,
+                         [_episode(1.0), _episode(0.0), _episode(0.0)])
+    assert remedies.whole_run_sentence(_thesis(), some_pinned, "both remedies").endswith(
+        "none of the 3 finds the goal in 1,000,000 steps: 1 ends pinned at a rail, and the "
+        "others have yet to reach a reward paid only in a narrow band around the upright pole.")
 
 
 def test_an_actor_that_found_the_goal_and_lost_it_does_not_hold_it():
@@ -94,7 +105,7 @@ def test_an_actor_that_found_the_goal_and_lost_it_does_not_hold_it():
                   [_episode(0.0)] * 2)
     assert remedies.whole_run_sentence(_thesis(), lost, "both remedies").endswith(
         "With both remedies, 1 of the 2 finds the goal at some evaluation, yet none scores "
-        "above an actor at rest at the last one: freeing the actor is not enough to keep it "
+        "above an actor at rest at the last one: finding the goal is not enough to keep it "
         "there.")
     assert remedies.whole_run_sentence(lost, _freed(), "more").endswith(
         "So with more, 1 of the 2 ends above an actor at rest's return at the last evaluation, "
