@@ -156,8 +156,8 @@ def _verdict(a: dict, b: dict, n: int, steps: int, change: str, cause: str) -> s
     if a["pinned"] == n:
         why = f"all {n} end pinned at a rail"
     elif a["pinned"]:
-        why = (f"{a['pinned']} {_verb(a['pinned'], 'end')} pinned at a rail, and the others have yet to reach a reward "
-               f"paid only in a narrow band around the upright pole")
+        why = (f"{a['pinned']} {_verb(a['pinned'], 'end')} pinned at a rail, and the others "
+               f"have yet to reach a reward paid only in a narrow band around the upright pole")
     else:
         why = ("none ends pinned at a rail, but the reward is paid only in a narrow band "
                "around the upright pole, which the actor has yet to reach")
