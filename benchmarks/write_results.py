@@ -98,6 +98,36 @@ def throughput_section(record: dict) -> str:
     return "\n".join(lines)
 
 
+def book_build_section(record: dict) -> str:
+    """The whole book's build from an empty notebook cache (`benchmarks/book_build.py`)."""
+    device = record["device"]
+    cores = int(device["cpu_count"])
+    busy = max(record["load_average_before"], record["load_average_after"])
+    lines = [f"## The book's build from the committed results ({device['platform']})", "",
+             f"`jupyter-book build book/` on the {record['profile']} profile as a fresh clone "
+             "runs it: every chapter executed from an empty notebook cache, each figure "
+             "loading its committed result, or running the smoke fallback where none is "
+             f"committed. It took {record['seconds'] / 60:.1f} min in all and passed "
+             "`scripts/check_book.py`. "
+             + (f"Other work shared the machine (load average up to {busy:.1f} on {cores} "
+                "cores), so a build alone is faster." if busy >= 0.5 * cores else
+                f"The machine was otherwise idle (load average at most {busy:.1f})."), "",
+             "| page | execution (s) |", "|---|---|"]
+    pages = sorted(record["page_execution_seconds"].items(), key=lambda kv: -kv[1])
+    lines += [f"| {page} | {sec:.0f} |" for page, sec in pages]
+    lines += ["", "What the results held when it ran:", ""]
+    for profile, held in record["results_held"].items():
+        missing = held["missing"]
+        lines.append(f"- {profile}: {held['complete']} of {held['experiments']} experiments "
+                     f"complete, {held['trials_stored']} of {held['trials_declared']} trials"
+                     + (f"; nothing stored for {', '.join(missing)}"
+                        if missing else ""))
+    lines += ["", f"Device: {device['platform']} ({device['cpu']}, {cores} cores); finished "
+              f"{record['finished']}; commit {record['git_commit']}; command "
+              f"`{record['command']}`.", ""]
+    return "\n".join(lines)
+
+
 def production_section() -> str:
     """The speed the committed trial groups were made at, per profile, compute shape and
     processor model, from the results' own manifests (nothing run here)."""
@@ -128,6 +158,8 @@ def main() -> int:
         sections.append(crosscheck_section(json.loads(crosscheck.read_text())))
     for record in throughput.records().values():
         sections.append(throughput_section(record))
+    for path in sorted((HERE / "results").glob("book_build_*.json")):
+        sections.append(book_build_section(json.loads(path.read_text())))
     sections.append(production_section())
     (HERE / "RESULTS.md").write_text("\n".join(sections))
     return 0

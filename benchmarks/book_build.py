@@ -1,0 +1,135 @@
+"""How long the whole book takes to build from the committed results, as a fresh clone
+builds it: every chapter executed from an empty notebook cache, each figure loading its
+committed result and, where its profile holds none, running the fallback the chapter
+names (the smoke profile, a minute or so per experiment).
+
+    python benchmarks/book_build.py [--record]
+
+It prints the build's wall time, each page's execution time (jupyter-cache's own
+record) and what the results held when it ran; with --record it writes
+benchmarks/results/book_build_<platform>.json, which benchmarks/write_results.py renders.
+A build beside other work is slower, and the record says how busy the machine was: the
+load average before and after. The build must pass `scripts/check_book.py`, or nothing is
+recorded.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path.insert(0, str(ROOT))
+from ddpg import manifest, progress  # noqa: E402
+from ddpg.book_results import DEFAULT_PROFILE, PROFILE_ENV  # noqa: E402
+from ddpg.jobs import describe_device  # noqa: E402
+from ddpg.store import write_json_atomic  # noqa: E402
+
+
+def suites_held() -> dict[str, dict]:
+    """Per profile the book reads: experiments complete of those it reads, and trials
+    stored of those declared (nothing is run: the stores are only inspected)."""
+    held = {}
+    for profile, names in progress.book_suites().items():
+        rows = progress.suite_progress(names, profile)
+        held[profile] = {"experiments": len(rows),
+                         "complete": sum(r.complete for r in rows),
+                         "trials_stored": sum(r.trials_stored for r in rows),
+                         "trials_declared": sum(r.trials_declared for r in rows),
+                         "missing": [r.name for r in rows if r.trials_stored == 0]}
+    return held
+
+
+def page_seconds(cache_dir: Path) -> dict[str, float]:
+    """Each executed page's execution time, from the build's jupyter-cache records."""
+    from jupyter_cache import get_cache
+
+    pages = {}
+    for record in get_cache(str(cache_dir)).list_cache_records():
+        seconds = record.data.get("execution_seconds")
+        if seconds is not None:
+            pages[Path(record.uri).stem] = float(seconds)
+    return dict(sorted(pages.items(), key=lambda kv: -kv[1]))
+
+
+def committed_results(into: Path) -> Path:
+    """A results folder holding what a fresh clone has: each profile folder that git
+    tracks, linked, and nothing else, so that the fallbacks (smoke results, never
+    committed) run during the build as they would there instead of loading from here."""
+    tracked = subprocess.run(["git", "ls-files", "results"], cwd=ROOT, capture_output=True,
+                             text=True, check=True).stdout.split()
+    into.mkdir()
+    for profile in sorted({Path(p).parts[1] for p in tracked if len(Path(p).parts) > 2}):
+        (into / profile).symlink_to(ROOT / "results" / profile, target_is_directory=True)
+    return into
+
+
+def build(out: Path, profile: str) -> tuple[float, int]:
+    """Build the book into `out` (a fresh cache there) and check it; (seconds, check's rc)."""
+    env = dict(os.environ, **{PROFILE_ENV: profile,
+                              "DDPG_RESULTS": str(committed_results(out / "results"))})
+    bin_dir = Path(sys.executable).parent
+    log = out / "build.log"
+    started = time.perf_counter()
+    with open(log, "w") as f:
+        rc = subprocess.run([str(bin_dir / "jupyter-book"), "build", str(ROOT / "book"),
+                             "--path-output", str(out)], stdout=f, stderr=subprocess.STDOUT,
+                            env=env, cwd=ROOT).returncode
+    seconds = time.perf_counter() - started
+    if rc:
+        print(log.read_text()[-3000:])
+        raise SystemExit(f"the book build failed (exit {rc}); nothing recorded")
+    check = subprocess.run([sys.executable, str(ROOT / "scripts" / "check_book.py"),
+                            str(out / "_build" / "html"), "--log", str(log)], env=env, cwd=ROOT)
+    return seconds, check.returncode
+
+
+def command() -> str:
+    """How it was run, with the script named from the repository's root."""
+    script = Path(sys.argv[0]).resolve()
+    named = script.relative_to(ROOT) if script.is_relative_to(ROOT) else Path(script.name)
+    return " ".join(["python", str(named), *sys.argv[1:]])
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--record", action="store_true",
+                        help="write benchmarks/results/book_build_<platform>.json")
+    args = parser.parse_args(argv)
+    profile = os.environ.get(PROFILE_ENV, DEFAULT_PROFILE)
+    started, commit = manifest.now(), manifest.git_commit()
+    held = suites_held()
+    load_before = os.getloadavg()
+    with tempfile.TemporaryDirectory(prefix="book_build_") as tmp:
+        seconds, check_rc = build(Path(tmp), profile)
+        pages = page_seconds(Path(tmp) / "_build" / ".jupyter_cache")
+    load_after = os.getloadavg()
+    print(f"device: {describe_device(manifest.device_description())}")
+    print(f"book ({profile} profile): {seconds / 60:.1f} min in all; load average "
+          f"{load_before[0]:.1f} before, {load_after[0]:.1f} after")
+    for name, s in pages.items():
+        print(f"  {name:>16}: {s:7.1f} s")
+    for p, h in held.items():
+        print(f"  results, {p}: {h['complete']} of {h['experiments']} experiments complete, "
+              f"{h['trials_stored']} of {h['trials_declared']} trials"
+              + (f"; none stored for {', '.join(h['missing'])}" if h["missing"] else ""))
+    if check_rc:
+        print("scripts/check_book.py found problems: nothing recorded")
+        return 1
+    if args.record:
+        device = manifest.device_description()
+        write_json_atomic(HERE / "results" / f"book_build_{device['platform']}.json", {
+            "profile": profile, "seconds": seconds, "page_execution_seconds": pages,
+            "results_held": held, "load_average_before": load_before[0],
+            "load_average_after": load_after[0], "device": device, "git_commit": commit,
+            "started": started, "finished": manifest.now(), "command": command()})
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
