@@ -312,6 +312,31 @@ def outcome_sentence(shown: Shown) -> str:
             f"({late.min():.0%} to {late.max():.0%}). {shown.note}")
 
 
+def comparison_sentence(variant: Shown, reference: Shown, change: str) -> str:
+    """What `change` (`variant` against `reference`, run from the same seeds of one profile)
+    does at the end and over the later half, as a sentence: trials balancing, the final
+    returns on one scale with the exact rank-sum test (`measures.compare_final_returns`),
+    and the later-half share of balancing episodes, ending with the variant's caption
+    note (its profile, how many trials, whether the comparison is provisional)."""
+    if variant.profile != reference.profile:
+        # Another profile's seeds, budget and evaluations: the numbers would not compare.
+        return (f"The comparison with {change} waits for a result of the {reference.profile} "
+                f"profile, whose reference is shown; only the {variant.profile} profile's is "
+                f"stored. {variant.note}")
+    counts = []
+    for shown in (variant, reference):
+        balanced = final_outcomes(shown.result)["balances"]
+        counts.append(f"{int(balanced.sum())} of {len(balanced)}")
+    c = compare_final_returns(variant.result, reference.result)
+    late_v, late_r = (float(np.median(late_balance_share(s.result))) for s in (variant, reference))
+    return (f"With {change}, {counts[0]} trials held the pole through the last quarter of "
+            f"their last test episode, against {counts[1]} without it; the median final "
+            f"return, with any shift of the reward taken out, is "
+            f"{whole(np.median(c.variant))} against {whole(np.median(c.reference))} "
+            f"({c.test_text()}); over the later half of training they held it in a median "
+            f"{late_v:.0%} of their stored test episodes, against {late_r:.0%}. {variant.note}")
+
+
 def stays_pinned_phrase(stayed: int, was: int) -> str:
     """`measures.stays_pinned`'s (stayed, pinned) counts, one result's or summed over
     several, as a clause: how many pinned test episodes that had a later evaluation were
