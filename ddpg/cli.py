@@ -258,20 +258,39 @@ def plan_command(args) -> int:
     if not args.run:
         return 0
     deadline = None if args.hours is None else time.time() + args.hours * 3600
+    pace = plan.Pace()
     for group in groups:
         if group.busy:
             continue  # another run has it
-        if deadline is not None and (group.seconds is None or time.time() + group.seconds > deadline):
+        seconds = pace.seconds(group)
+        trials = store.format_trials(group.trials)
+        if deadline is not None and (seconds is None or time.time() + seconds > deadline):
             left = max(0.0, deadline - time.time()) / 60
-            print(f"stopped before {group.name} trials {store.format_trials(group.trials)}: "
-                  + ("its time is unknown" if group.seconds is None
-                     else f"about {group.seconds / 60:.0f} min, {left:.0f} min left"))
+            print(f"stopped before {group.name} trials {trials}: "
+                  + ("its time is unknown" if seconds is None
+                     else f"about {seconds / 60:.0f} min at this run's pace, {left:.0f} min left"))
             break
-        jobs.submit([group.name], args.profile, "inline", None, registry,
-                    store.format_trials(group.trials))
+        jobs.submit([group.name], args.profile, "inline", None, registry, trials)
+        record = _stored_group(registry.resolve(group.name, args.profile), group.trials)
+        ratio = None if record is None else pace.observe(group, record)
+        if ratio is not None:
+            print(f"{group.name} trials {trials}: {record['wall_time_s'] / 60:.0f} min against "
+                  f"an estimate of {group.seconds / 60:.0f} (x{ratio:.2f}); the groups after "
+                  f"it are priced at x{pace.factor:.2f}, the slowest ratio of this run")
     print(progress.summary_line(progress.suite_progress(names, args.profile, registry),
                                 args.profile, known))
     return 0
+
+
+def _stored_group(experiment, trials) -> dict | None:
+    """The stored record of the group that ran exactly `trials` of `experiment` (its
+    manifest's last such entry), or None."""
+    from ddpg import store
+
+    result = store.inspect(experiment).result
+    groups = [] if result is None else result.groups
+    return next((g for g in reversed(groups) if tuple(g.get("trials") or ()) == tuple(trials)),
+                None)
 
 
 def _ordered_names(patterns, registry) -> list[str]:

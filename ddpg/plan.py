@@ -101,6 +101,36 @@ def fitting(groups: list[Group], seconds: float) -> list[Group]:
     return chosen
 
 
+@dataclasses.dataclass
+class Pace:
+    """How the groups a `plan --run` has run compare with their estimates, to price the
+    groups still to come on this machine as it runs now. The stored rate is pooled over
+    every group of this CPU model, and hosts of one model name have run twice as fast as
+    each other, so the first group of a run says more about the rest than the pool does.
+
+    Only a group that started from nothing counts (one resumed from a checkpoint took
+    less than its estimate for that reason alone), and the slowest ratio seen is the one
+    applied: a run never starts a group on the strength of its fastest one."""
+    ratios: list[float] = dataclasses.field(default_factory=list)
+
+    def observe(self, group: Group, record: dict) -> float | None:
+        """Take in `group`'s stored record (its manifest "groups" entry); the ratio of its
+        wall time to its estimate, or None where it does not count."""
+        if group.seconds is None or record.get("resumed_from_step", 0):
+            return None
+        ratio = float(record["wall_time_s"]) / group.seconds
+        self.ratios.append(ratio)
+        return ratio
+
+    @property
+    def factor(self) -> float:
+        return max(self.ratios, default=1.0)
+
+    def seconds(self, group: Group) -> float | None:
+        """`group`'s estimate at this run's pace (None where it has none)."""
+        return None if group.seconds is None else group.seconds * self.factor
+
+
 def describe(group: Group, profile: str) -> str:
     """One line of the plan: the command that runs the group, and its estimate."""
     command = f"python -m ddpg run {group.name} --profile {profile} --trials {format_trials(group.trials)}"

@@ -1,6 +1,7 @@
 """How far a profile's experiments have come (`ddpg.progress`), and what to run next in
 the time a machine has (`ddpg.plan`, `python -m ddpg plan`)."""
 import dataclasses
+import re
 
 import pytest
 
@@ -463,6 +464,14 @@ def test_plan_runs_what_fits_passes_over_a_running_group_and_stops_at_an_unknown
     assert out[1].startswith("  1. python -m ddpg run tiny --profile smoke --trials 1  (600 "
                              "seed-steps, about ") and "tiny's own groups on this CPU" in out[1]
     assert out[-1].startswith("within 100 h: 1 group(s) (1), about ")
+    # Run, it reports its group's wall time against that estimate: the pace the groups
+    # after it would be priced at.
+    assert main(["plan", "tiny", "--profile", "smoke", "--hours", "100", "--run"]) == 0
+    out = capsys.readouterr().out
+    assert re.search(r"^tiny trials 1: \d+ min against an estimate of \d+ \(x[\d.]+\); the "
+                     r"groups after it are priced at x[\d.]+, the slowest ratio of this run$",
+                     out, re.M), out
+    assert store.inspect(experiment).result.trials == (0, 1)
     assert main(["plan", "nothing*", "--profile", "smoke"]) == 2
     assert "no declared experiment matches 'nothing*'; declared: tiny" in capsys.readouterr().err
 
@@ -485,3 +494,18 @@ def test_production_rates_are_per_compute_shape_and_processor_model():
         (small, "slow", 250, 1, ("a",)),
         (large, "slow", 100, 1, ("c",))]
     assert progress.shape_label(small) == "ddpg, batch_size 32, actor_hidden 400-300"
+
+
+def test_a_run_prices_the_groups_to_come_at_the_slowest_pace_of_its_own():
+    pace = plan.Pace()
+    first = plan.Group("a", (0, 1), 1000, 100.0, Rate(20.0, 1, "cpu"), "pooled")
+    later = dataclasses.replace(first, trials=(2, 3), seconds=200.0)
+    assert pace.seconds(later) == 200.0  # nothing run yet: the stored estimate
+    assert pace.observe(first, {"wall_time_s": 50.0, "resumed_from_step": 0}) == 0.5
+    assert pace.seconds(later) == 100.0  # this host runs at half the estimate
+    # A resumed group ran only what its checkpoint had left: it says nothing of the pace.
+    assert pace.observe(first, {"wall_time_s": 5.0, "resumed_from_step": 400}) is None
+    assert pace.observe(first, {"wall_time_s": 80.0, "resumed_from_step": 0}) == 0.8
+    assert pace.factor == 0.8 and pace.seconds(later) == pytest.approx(160.0)
+    unknown = dataclasses.replace(first, seconds=None)
+    assert pace.observe(unknown, {"wall_time_s": 1.0}) is None and pace.seconds(unknown) is None
