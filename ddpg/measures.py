@@ -98,6 +98,7 @@ class FinalComparison:
         return f"rank-sum p = {self.p:.2g}, {len(self.variant)} vs {len(self.reference)} trials"
 
     def medians_text(self) -> str:
+        """Both medians, the variant's first, with the test beside them."""
         return (f"median {whole(np.median(self.variant))} vs {whole(np.median(self.reference))} "
                 f"({self.test_text()})")
 
