@@ -16,6 +16,11 @@ class Agent(NamedTuple):
     """explore(state, obs) -> (action, state): the behaviour policy (noise, epsilon)."""
     greedy: Callable[[Any, Any], Any]
     """greedy(state, obs) -> action: the deterministic test policy."""
+    acting: Callable[[Any], Any]
+    """acting(state) -> the same state with only what `greedy` reads kept (the rest None):
+    `greedy` gives the same actions on it, to the bit, and a loop that calls a jitted
+    policy once per step, whose every call flattens its arguments' leaves, pays for a few
+    leaves instead of the whole state's (`keep_only`)."""
     env_action: Callable[[Any], Any]
     """env_action(action) -> the continuous action the environment applies."""
     end_episode: Callable[[Any, Any], Any]
@@ -34,3 +39,12 @@ class Agent(NamedTuple):
     learning_starts: int
     """`learn` follows every `store` that brings the count of stored transitions to at
     least this: max(warmup_steps + 1, batch_size)."""
+
+
+def keep_only(state, *fields):
+    """`state` (a NamedTuple) with every field but `fields` set to None."""
+    unknown = set(fields) - set(state._fields)
+    if unknown:
+        raise ValueError(f"fields: must be fields of {type(state).__name__} "
+                         f"({', '.join(state._fields)}), got {', '.join(sorted(unknown))}")
+    return state._replace(**{f: None for f in state._fields if f not in fields})

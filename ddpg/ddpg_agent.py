@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import optax
 
 from ddpg import losses, networks, noise, replay
-from ddpg.agent import Agent
+from ddpg.agent import Agent, keep_only
 from ddpg.config import DDPGConfig
 from ddpg.networks import Network, copy_tree, soft_update
 
@@ -145,7 +145,8 @@ def make_ddpg(config: DDPGConfig, observation_size: int, action_size: int = 1) -
         batch = replay.minibatch(state.replay, key, config.batch_size, config.use_replay)
         return update(state._replace(rng=rng), batch)
 
-    return Agent(init=init, explore=explore, greedy=greedy, env_action=lambda a: a,
+    return Agent(init=init, explore=explore, greedy=greedy,
+                 acting=lambda s: keep_only(s, "actor"), env_action=lambda a: a,
                  end_episode=end_episode, store=store, learn=learn, update=update,
                  targets=targets, example_action=example_action,
                  learning_starts=max(config.warmup_steps + 1, config.batch_size))

@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import optax
 
 from ddpg import losses, networks, replay
-from ddpg.agent import Agent
+from ddpg.agent import Agent, keep_only
 from ddpg.config import DQNConfig
 from ddpg.networks import Network, copy_tree, soft_update
 
@@ -97,7 +97,8 @@ def make_dqn(config: DQNConfig, observation_size: int) -> Agent:
         batch = replay.minibatch(state.replay, key, config.batch_size, config.use_replay)
         return update(state._replace(rng=rng), batch)
 
-    return Agent(init=init, explore=explore, greedy=greedy, env_action=lambda a: values[a][None],
+    return Agent(init=init, explore=explore, greedy=greedy,
+                 acting=lambda s: keep_only(s, "q"), env_action=lambda a: values[a][None],
                  end_episode=lambda s, done: s, store=store, learn=learn, update=update,
                  targets=targets, example_action=example_action,
                  learning_starts=max(config.warmup_steps + 1, config.batch_size))

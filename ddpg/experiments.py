@@ -136,14 +136,17 @@ class Policy:
     def __init__(self, experiment: Experiment, trial: int, agent, state, act=None):
         self.experiment, self.trial, self.agent, self.state = experiment, trial, agent, state
         self._act = act or greedy_action(agent)  # policies of one experiment share it
+        # What the policy reads of the state (`Agent.acting`): the same actions, at a
+        # fraction of the per-call cost of passing the whole state, once per step.
+        self._acting = agent.acting(state)
 
     def __call__(self, obs):
-        return np.asarray(self._act(self.state, np.asarray(obs, np.float32)))
+        return np.asarray(self._act(self._acting, np.asarray(obs, np.float32)))
 
     def evaluate(self, episodes: int = 2, seed: int = 0, task: TaskConfig | None = None):
         """Returns and the first trajectory (a, s0, s1/pi) on the dm_control task."""
-        return evaluate_dm(self.agent, self.state, task or self.experiment.task, episodes, seed,
-                           greedy=self._act)
+        return evaluate_dm(self.agent, self._acting, task or self.experiment.task, episodes,
+                           seed, greedy=self._act)
 
 
 def load_policy(name: str, profile: str, trial: int = 0, registry: Registry | None = None) -> Policy:

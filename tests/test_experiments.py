@@ -535,3 +535,34 @@ def test_the_status_table_widens_to_the_longest_name_and_figure():
               else line.index("a figure") for line in lines[2:]}
     assert starts == {lines[0].index("figure")}
     assert {line.index("not run") for line in lines[2:]} == {lines[0].index("state")}
+
+
+@pytest.mark.parametrize("name", ["baseline", "dqn"])
+def test_a_policy_acts_on_what_its_agent_reads_and_gives_the_same_actions(name):
+    import jax
+
+    from ddpg.experiments import Policy
+    from ddpg.host_loop import greedy_action
+    from ddpg.train import make_agent
+
+    experiment = load_registry().resolve(name, "smoke")
+    agent = make_agent(experiment.agent, experiment.task)
+    state = agent.init(jax.random.PRNGKey(3))
+    policy = Policy(experiment, 0, agent, state)
+    full = greedy_action(agent)
+    obs = np.random.default_rng(0).normal(size=(50, experiment.task.observation_size))
+    for o in obs.astype(np.float32):
+        assert np.array_equal(policy(o), np.asarray(full(state, o)))  # to the bit
+    # Only the network that acts is kept: far fewer leaves to pass on each call.
+    acting = jax.tree_util.tree_leaves(agent.acting(state))
+    assert 0 < len(acting) < len(jax.tree_util.tree_leaves(state)) / 3
+
+
+def test_keep_only_refuses_a_field_the_state_lacks():
+    from ddpg.agent import keep_only
+    from ddpg.ddpg_agent import DDPGState
+
+    state = DDPGState(*range(len(DDPGState._fields)))
+    assert keep_only(state, "actor") == DDPGState(0, *[None] * (len(DDPGState._fields) - 1))
+    with pytest.raises(ValueError, match="fields: must be fields of DDPGState .*got q"):
+        keep_only(state, "q")
