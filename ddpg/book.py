@@ -9,7 +9,7 @@ from __future__ import annotations
 from ddpg.book_results import (DEFAULT_PROFILE, EVALUATION_EXPERIMENTS, FALLBACK_PROFILE,
                                PROFILE_ENV, REMEDIES, Shown, book_profile, profile_notice,
                                results)
-from ddpg.claims import (CLAIMS, Claim, claim_experiments, comparison_sentence,
+from ddpg.claims import (CLAIMS, Claim, claim_experiments, comparable, comparison_sentence,
                          differing_verdicts, later_half_holds, outcome_sentence,
                          pinned_sentence, pinned_threshold_sentence, reproduction_rows,
                          stays_pinned_cases, stays_pinned_phrase, verdict_tally)
@@ -28,7 +28,7 @@ __all__ = [
     "CLAIMS", "Claim", "DEFAULT_PROFILE", "EVALUATION_EXPERIMENTS", "FALLBACK_PROFILE",
     "FULL_FORCE", "PINNED", "PROFILE_ENV", "REMEDIES", "Shown", "UPRIGHT", "action_change",
     "FinalComparison", "algorithm_html", "balances", "book_profile", "claim_experiments",
-    "compare_final_returns", "comparison_sentence", "differing_verdicts",
+    "comparable", "compare_final_returns", "comparison_sentence", "differing_verdicts",
     "final_episodes_figure", "final_outcomes", "full_force_share", "late_balance_share",
     "late_balanced_counts", "later_half_holds", "outcome_sentence", "paired_trials_figure",
     "pinned", "pinned_figure", "pinned_over_training", "pinned_sentence",

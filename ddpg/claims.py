@@ -10,9 +10,10 @@ import numpy as np
 
 from ddpg.book_results import DEFAULT_PROFILE, Shown
 from ddpg.formatting import whole
-from ddpg.measures import (FULL_FORCE, as_of, compare_final_returns, final_outcomes,
-                           late_balance_share, late_evaluations, pinned, pinned_over_training,
-                           stays_pinned, trial_returns, upright_band_steps)
+from ddpg.measures import (FULL_FORCE, FinalComparison, as_of, compare_final_returns,
+                           final_outcomes, late_balance_share, late_evaluations, pinned,
+                           pinned_over_training, stays_pinned, trial_returns,
+                           upright_band_steps)
 from ddpg.store import ExperimentResult
 
 # The thresholds of the rules.
@@ -312,14 +313,23 @@ def outcome_sentence(shown: Shown) -> str:
             f"({late.min():.0%} to {late.max():.0%}). {shown.note}")
 
 
+def comparable(variant: Shown, reference: Shown) -> FinalComparison | None:
+    """The two results' final returns on one scale (`measures.compare_final_returns`), or
+    None where they come from different profiles: other seeds, budgets and evaluations,
+    whose numbers do not compare (a smoke run standing in for a full result)."""
+    if variant.profile != reference.profile:
+        return None
+    return compare_final_returns(variant.result, reference.result)
+
+
 def comparison_sentence(variant: Shown, reference: Shown, change: str) -> str:
     """What `change` (`variant` against `reference`, run from the same seeds of one profile)
     does at the end and over the later half, as a sentence: trials balancing, the final
     returns on one scale with the exact rank-sum test (`measures.compare_final_returns`),
     and the later-half share of balancing episodes, ending with the variant's caption
     note (its profile, how many trials, whether the comparison is provisional)."""
-    if variant.profile != reference.profile:
-        # Another profile's seeds, budget and evaluations: the numbers would not compare.
+    c = comparable(variant, reference)
+    if c is None:
         return (f"The comparison with {change} waits for a result of the {reference.profile} "
                 f"profile, whose reference is shown; only the {variant.profile} profile's is "
                 f"stored. {variant.note}")
@@ -327,7 +337,6 @@ def comparison_sentence(variant: Shown, reference: Shown, change: str) -> str:
     for shown in (variant, reference):
         balanced = final_outcomes(shown.result)["balances"]
         counts.append(f"{int(balanced.sum())} of {len(balanced)}")
-    c = compare_final_returns(variant.result, reference.result)
     late_v, late_r = (float(np.median(late_balance_share(s.result))) for s in (variant, reference))
     return (f"With {change}, {counts[0]} trials held the pole through the last quarter of "
             f"their last test episode, against {counts[1]} without it; the median final "

@@ -565,6 +565,9 @@ def test_the_comparison_sentence_sets_a_variant_beside_the_reference():
     assert "the verdict is provisional" in text
     # A result of another profile (a smoke run standing in) is not compared at all.
     smoke = _shown("noise_sb3_reading", "smoke", 0, 0.0, trials=2)
+    assert book.comparable(smoke, reference) is None
+    assert book.comparable(variant, reference).p == book.compare_final_returns(
+        variant.result, reference.result).p
     assert book.comparison_sentence(smoke, reference, "the other noise").startswith(
         "The comparison with the other noise waits for a result of the full profile, whose "
         "reference is shown; only the smoke profile's is stored. Profile 'smoke': 2 trials of "
