@@ -470,7 +470,7 @@ def pilot_rows(profile: str = "pilot", registry: Registry | None = None) -> list
 def hanging_return(analysis: dict, task) -> float | None:
     """What hanging still scores over the task's episode, undiscounted, from the
     reward_objective analysis (None when the analysis has no such setting)."""
-    verdict = _verdict_for(analysis, task, 1.0)
+    verdict = verdict_for(analysis, task, 1.0)
     return None if verdict is None else verdict.hanging
 
 
@@ -561,7 +561,7 @@ def replay_value_of_constant_reward(reward: float, episode_length: int, discount
     return float(reward * to_go.mean())
 
 
-def _verdict_for(analysis: dict, task, discount: float) -> Verdict | None:
+def verdict_for(analysis: dict, task, discount: float) -> Verdict | None:
     """The analysis's verdict for the task's reward and control step at `discount` (None
     if it has none). Parameters are compared with their defaults filled in: a task that
     spells out a default is the same reward as one that leaves it out."""
@@ -596,7 +596,7 @@ def pilot_critic_finding(rows: list[PilotRow], analysis: dict | None) -> str:
         pairs.append(f"{row.experiment.name} {estimate:.1f} against {worth:.1f}")
         if abs(estimate - worth) <= HANGING_Q_TOLERANCE * max(abs(worth), 1.0):
             agreeing.append(row.experiment.name)
-            verdict = _verdict_for(analysis, task, agent.discount)
+            verdict = verdict_for(analysis, task, agent.discount)
             if verdict is not None and verdict.asks_for_swing_up:
                 worth_more.append(row.experiment.name)
     if not pairs:
@@ -628,7 +628,7 @@ def pilot_exploration_finding(rows: list[PilotRow], analysis: dict | None) -> st
         result = row.result
         if result is None or "train_returns" not in result.metrics:
             continue
-        verdict = _verdict_for(analysis, row.experiment.task, 1.0)
+        verdict = verdict_for(analysis, row.experiment.task, 1.0)
         if verdict is None:
             continue
         episodes = result.metrics["train_returns"]  # (trials, episodes)

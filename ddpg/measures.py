@@ -39,6 +39,34 @@ def swings_up(trajectory: np.ndarray) -> bool:
     return bool(np.any(np.abs(trajectory[:, ANGLE]) < UPRIGHT))
 
 
+BOTTOM = 0.9  # |s1 / pi| above this (within 18 degrees of hanging) counts as down
+
+
+def turns_over_top(trajectory: np.ndarray) -> int:
+    """How many times the pole of a test trajectory (steps, [a, s0, s1/pi]) went over the
+    top and came down the other side: a full turn. Read at the steps near hanging only,
+    where the unwrapped angle sits near an odd multiple of pi that counts the turns made so
+    far; a swing that falls back the way it came, a pole balanced upright and jitter at the
+    bottom all leave that count as it was. The stored angle is wrapped to [-1, 1); the pole
+    turns far less than pi between two control steps, so unwrapping it is exact."""
+    return turns(trajectory[:, ANGLE])
+
+
+def turns(angle_over_pi) -> int:
+    """`turns_over_top` of a pole angle over an episode's steps, in units of pi (wrapped to
+    [-1, 1), 0 upright)."""
+    angle = np.asarray(angle_over_pi, float)
+    unwrapped = np.unwrap(np.pi * angle)
+    down = np.abs(angle) > BOTTOM
+    made = np.round((unwrapped[down] / np.pi - 1.0) / 2.0)  # turns made, at each step down
+    return int(np.abs(np.diff(made)).sum())
+
+
+def final_turns(result: ExperimentResult) -> np.ndarray:
+    """Per trial, `turns_over_top` of its first test episode at the last evaluation."""
+    return np.array([turns_over_top(t) for t in result.test_trajectories[:, -1]])
+
+
 def upright_band(result: ExperimentResult) -> float:
     """The |s1| (radians) below which a sparse reward pays k: its own `threshold`."""
     task = result.experiment.task

@@ -83,16 +83,20 @@ def _plot_trajectory(ax, trajectory: np.ndarray, control_timestep: float):
     ax.set_ylim(-1.05, 1.05)
 
 
-def final_episodes_figure(result):
-    """The last test episode of every stored trial, side by side: how each trial ends
-    (holding the pole, spinning it, or leaving it down)."""
+def final_episodes_figure(result, columns: int = 5):
+    """The last test episode of every stored trial, side by side in rows of `columns`: how
+    each trial ends (holding the pole, spinning it, or leaving it down)."""
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(result.trials), figsize=(2.4 * len(result.trials), 2.5),
-                             sharey=True, squeeze=False)
-    for ax, trial, trajectory in zip(axes[0], result.trials, result.test_trajectories[:, -1]):
+    n = len(result.trials)
+    rows, cols = -(-n // columns), min(n, columns)
+    fig, axes = plt.subplots(rows, cols, figsize=(2.4 * cols, 2.5 * rows), sharey=True,
+                             squeeze=False)
+    for ax, trial, trajectory in zip(axes.flat, result.trials, result.test_trajectories[:, -1]):
         _plot_trajectory(ax, trajectory, result.experiment.task.control_timestep)
         ax.set_title(f"trial {trial}", fontsize=9)
+    for ax in list(axes.flat)[n:]:
+        ax.set_axis_off()
     axes[0, 0].legend(fontsize=6, loc="lower left")
     fig.tight_layout()
     return fig

@@ -106,3 +106,17 @@ def episode_observations(config: TaskConfig, act, seed: int) -> np.ndarray:
         seen.append(np.asarray(timestep.observation, np.float32))
         timestep = env.step(act(timestep.observation))
     return np.stack(seen)
+
+
+def episode_record(config: TaskConfig, act, seed: int) -> tuple[np.ndarray, np.ndarray, float]:
+    """One episode of the task under `act` (observation -> action) from `seed`'s start:
+    the thesis's state after each step (steps, 4), the action the actuator applied (clipped
+    to [-1, 1], what the reward sees; (steps, 1)) and the return."""
+    env = make_environment(config, seed=seed)
+    timestep, states, actions, total = env.reset(), [], [], 0.0
+    while not timestep.last():
+        timestep = env.step(act(timestep.observation))
+        states.append(env.task.state(env.physics))
+        actions.append(env.physics.data.ctrl.copy())
+        total += timestep.reward
+    return np.stack(states), np.stack(actions), float(total)

@@ -66,6 +66,16 @@ def handcrafted(state, action, *, cos_weight=0.5, action_cost=0.03, position_cos
             - spin_cost * s3**2 + shift)
 
 
+def handcrafted_terms(state, action, *, cos_weight=0.5, action_cost=0.03, position_cost=0.015,
+                      spin_cost=0.2, shift=0.0) -> dict:
+    """`handcrafted`'s terms, each with the sign it is added with: their sum is the
+    reward. Splitting a return this way says which part of the reward a policy pays for."""
+    xp, s0, s1, s3, a = _split(state, action)
+    return {"pole": cos_weight * xp.cos(s1), "action": -action_cost * a**2,
+            "position": -position_cost * xp.abs(s0), "spin": -spin_cost * s3**2,
+            "shift": shift + 0.0 * s0}
+
+
 def sparse(state, action, *, magnitude=1.0, threshold=0.01, action_cost=0.03, shift=0.0):
     """The thesis's sparse reward (section 5.4): r = k (|s1| < threshold) - 0.03 a^2."""
     xp, _, s1, _, a = _split(state, action)

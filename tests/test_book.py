@@ -23,6 +23,31 @@ def test_balances_and_swings_up_read_the_normalised_angle():
     assert book.swings_up(passes_through) and not book.balances(passes_through)
 
 
+def _wrapped(angle):
+    """An angle in radians as stored: over pi, wrapped to [-1, 1)."""
+    return (np.asarray(angle) / np.pi + 1.0) % 2.0 - 1.0
+
+
+def test_turns_over_top_count_the_poles_full_turns_and_nothing_else():
+    from ddpg import measures
+
+    t = np.linspace(0.0, 1.0, 1000)
+    hanging = np.pi + 0.05 * np.sin(40 * t)  # jitter at the bottom, across the wrap
+    assert measures.turns(_wrapped(hanging)) == 0
+    # Three turns one way, then two the other: five.
+    spin = np.pi + 2 * np.pi * np.r_[3 * t[:500] * 2, 3 - 2 * (t[500:] - 0.5) * 2]
+    assert measures.turns(_wrapped(spin)) == 5
+    # Up, balanced at the top with a wobble across upright, and nothing more: no turn.
+    balanced = np.r_[np.linspace(np.pi, 0.0, 300), 0.05 * np.sin(np.linspace(0, 60, 700))]
+    assert measures.turns(_wrapped(balanced)) == 0
+    # Swings nearly over the top and back, twice: no turn. Over the top and down: one.
+    swings = np.pi + 0.95 * np.pi * np.sin(4 * np.pi * t)
+    assert measures.turns(_wrapped(swings)) == 0
+    over = np.pi + np.linspace(0.0, 2 * np.pi, 1000)
+    assert measures.turns(_wrapped(over)) == 1
+    assert measures.turns_over_top(_trajectory(_wrapped(over)[::10])) == 1
+
+
 def test_the_late_balance_share_counts_the_kept_episodes_of_the_later_half():
     experiment = load_registry().resolve("baseline", "smoke")  # 4,000 steps
     up, down = _trajectory(np.zeros(STEPS)), _trajectory(np.full(STEPS, 0.99))

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from dm_control import suite
 
-from tasks.rewards import make_reward, reward_parameters
+from tasks.rewards import handcrafted_terms, make_reward, reward_parameters
 
 UPRIGHT = (0.0, 0.0, 0.0, 0.0)
 HANGING = (0.0, -math.pi, 0.0, 0.0)
@@ -100,3 +100,20 @@ def test_unknown_reward_and_parameter_fail_with_the_allowed_values():
 def test_every_reward_takes_a_shift():
     for name in ("handcrafted", "sparse", "swingup", "swingup_sparse"):
         assert "shift" in reward_parameters(name)
+
+
+def test_the_handcrafted_terms_are_the_thesis_formula_and_sum_to_the_reward():
+    rng = np.random.default_rng(1)
+    states, actions = rng.uniform(-3, 3, (50, 4)), rng.uniform(-1, 1, (50, 1))
+    params = {"spin_cost": 0.03, "shift": 0.7}
+    terms = handcrafted_terms(states, actions, **params)
+    np.testing.assert_allclose(sum(terms.values()), make_reward("handcrafted", params)(states, actions),
+                               rtol=0, atol=1e-12)
+    # Hanging still: only the pole term (-0.5) and the shift.
+    hanging = handcrafted_terms(HANGING, np.zeros(1), **params)
+    assert {k: float(v) for k, v in hanging.items()} == pytest.approx(
+        {"pole": -0.5, "action": 0.0, "position": 0.0, "spin": 0.0, "shift": 0.7})
+    one = handcrafted_terms(np.array([-2.0, 0.0, 0.0, 3.0]), np.array([0.5]))
+    assert {k: float(v) for k, v in one.items()} == pytest.approx(
+        {"pole": 0.5, "action": -0.03 * 0.25, "position": -0.015 * 2, "spin": -0.2 * 9,
+         "shift": 0.0})

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from tasks import cartpole
-from tasks.cartpole_dm import make_environment
+from tasks.cartpole_dm import episode_record, make_environment
 from tasks.cartpole_mjx import CartPoleMJX
 from tasks.config import TaskConfig
 from tasks.rewards import REWARDS
@@ -49,6 +49,19 @@ def test_episodes_have_exactly_the_configured_length(length):
             steps += 1
         assert steps == length
         assert ts.discount == 1.0  # a truncation, not a terminal state
+
+
+def test_an_episode_record_holds_what_the_reward_saw_and_its_return():
+    config = TaskConfig(episode_length=50)
+    rng = np.random.default_rng(0)
+    pushes = iter(rng.uniform(-2, 2, (50, 1)))  # beyond the actuator's range, to be clipped
+    states, actions, total = episode_record(config, lambda obs: next(pushes), seed=3)
+    assert states.shape == (50, 4) and actions.shape == (50, 1)
+    assert np.abs(actions).max() <= 1.0 and np.abs(actions).max() == 1.0
+    # The return is the reward of each recorded state and applied action, summed.
+    assert total == pytest.approx(float(config.reward_fn()(states, actions).sum()), abs=1e-9)
+    again = episode_record(config, lambda obs: np.array([0.0]), seed=3)
+    assert abs(abs(again[0][0, 1]) - math.pi) < 0.1  # from the hanging start
 
 
 def test_swingup_start_hangs_down_and_balance_start_is_near_upright():

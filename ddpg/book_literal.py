@@ -1,0 +1,147 @@
+"""What the thesis's setting, taken literally, does on this pole: its trials' final
+outcome set beside what the objective asks (the reward_objective analysis), and its final
+policies' returns split into the handcrafted reward's terms, which says what they pay for.
+
+Book-time only: a breakdown runs each final policy for one episode of its task on
+dm_control, from a start that no training run used."""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ddpg import measures
+from ddpg.book_fidelity import verdict_for
+from ddpg.experiments import load_policies
+from ddpg.formatting import whole
+from ddpg.registry import Registry
+from ddpg.run_config import fresh_start_seed
+from ddpg.store import ExperimentResult
+from tasks import cartpole_dm
+from tasks.rewards import handcrafted_terms, reward_parameters
+
+# The terms that can only cost (each is minus a square or an absolute value), in the
+# order the thesis writes them; the pole term is the one a policy can gain on.
+COSTS = ("action", "position", "spin")
+
+
+@dataclasses.dataclass(frozen=True)
+class Breakdown:
+    """One final policy's episode: each reward term summed over it, its return, how often
+    its pole went over the top (`measures.turns`) and whether it was ever upright."""
+    trial: int
+    terms: dict
+    episode_return: float
+    turns: int
+    swings_up: bool
+
+
+def _handcrafted_parameters(task) -> dict:
+    if task.reward != "handcrafted":
+        raise ValueError(f"reward: a breakdown splits the handcrafted reward; the task has "
+                         f"{task.reward!r}; allowed: 'handcrafted'")
+    return {**reward_parameters("handcrafted"), **dict(task.reward_params)}
+
+
+def breakdown(policy, seed: int) -> Breakdown:
+    """`policy`'s return over one episode of its own task from `seed`'s start, by term."""
+    task = policy.experiment.task
+    params = _handcrafted_parameters(task)
+    states, actions, total = cartpole_dm.episode_record(task, policy, seed)
+    terms = {k: float(np.sum(v)) for k, v in handcrafted_terms(states, actions, **params).items()}
+    angle = states[:, 1] / np.pi
+    return Breakdown(policy.trial, terms, total, measures.turns(angle),
+                     bool(np.any(np.abs(angle) < measures.UPRIGHT)))
+
+
+def breakdowns(name: str, profile: str, registry: Registry | None = None) -> dict[int, Breakdown]:
+    """Trial -> the breakdown of its final policy, from the trial's fresh start."""
+    return {t: breakdown(policy, fresh_start_seed(t))
+            for t, policy in load_policies(name, profile, registry=registry).items()}
+
+
+def hanging_terms(task) -> dict:
+    """What hanging still, at rest, pays each term over the task's episode: the pole term
+    at its lowest, nothing else but the shift."""
+    params = _handcrafted_parameters(task)
+    hanging = handcrafted_terms(np.array([0.0, -np.pi, 0.0, 0.0]), np.zeros(1), **params)
+    return {k: float(v) * task.episode_length for k, v in hanging.items()}
+
+
+def _trials_phrase(result: ExperimentResult) -> str:
+    n = len(result.trials)
+    return (f"{n} trials" if result.complete
+            else f"the {n} trials run so far (of {result.trials_declared})")
+
+
+def objective_sentence(result: ExperimentResult, analysis: dict | None) -> str:
+    """What the analysis finds hanging still and the best swing-up worth on this task,
+    over a test episode (undiscounted) and at the agent's discount; '' without one."""
+    task, discount = result.experiment.task, result.experiment.agent.discount
+    test = None if analysis is None else verdict_for(analysis, task, 1.0)
+    learned = None if analysis is None else verdict_for(analysis, task, discount)
+    if test is None or learned is None:
+        return ""
+    order = ("the order is reversed"
+             if (test.swing_up > test.hanging) != (learned.swing_up > learned.hanging)
+             else "the order is the same")
+    return (f"Over a test episode, counted without discount as the tests count it, hanging "
+            f"still scores {whole(test.hanging)} and the best swing-up that the optimiser "
+            f"found scores {whole(test.swing_up)}; discounted at the critic's {discount:g}, "
+            f"{order}: hanging still {learned.hanging:.1f} against {learned.swing_up:.1f}.")
+
+
+def outcome_sentence(result: ExperimentResult, hanging: float | None) -> str:
+    """The last evaluation's swing-ups, balances, median return and how many trials
+    score below hanging still (when its return is known)."""
+    o = measures.final_outcomes(result)
+    n = len(o["return"])
+    below = ("" if hanging is None else
+             f", and {int((o['return'] < hanging).sum())} of {n} score below hanging still")
+    return (f"At the last evaluation {int(o['swings_up'].sum())} of "
+            f"{_trials_phrase(result)} swing the pole up and {int(o['balances'].sum())} "
+            f"hold it; the median final test return is {whole(np.median(o['return']))}{below}.")
+
+
+def breakdown_sentence(found: dict[int, Breakdown], task) -> str:
+    """The final policies' returns by term, against what hanging still pays each, as the
+    medians over trials; and their turns over the top."""
+    if not found:
+        return ""
+    hanging = hanging_terms(task)
+    rows = list(found.values())
+
+    def median_excess(term):
+        return float(np.median([b.terms[term] - hanging[term] for b in rows]))
+
+    gain = median_excess("pole")
+    costs = sorted(((median_excess(t), t) for t in COSTS))  # the largest cost first
+    turns = np.array([b.turns for b in rows])
+    # Said only where it holds for every trial: no turn, no time upright, and a spin cost
+    # beyond the height gained.
+    swinging = all(not b.swings_up and b.turns == 0
+                   and hanging["spin"] - b.terms["spin"] > b.terms["pole"] - hanging["pole"]
+                   for b in rows)
+    return (f"Run again for one episode from a start no training used, the final policies "
+            f"score a median {whole(np.median([b.episode_return for b in rows]))}. Against "
+            f"hanging still, the pole term gains them {whole(gain)} (medians over trials, summed "
+            f"over the episode), and the costs are "
+            + ", ".join(f"{whole(-c)} for the {t} term" for c, t in costs)
+            + f". Their poles go over the top {np.median(turns):g} times in the episode "
+            f"(median; {turns.min()} to {turns.max()})."
+            + (" Each swings its pole about the bottom without bringing it over the top, and "
+               "pays the spin term more for the pole's speed than the height gains it."
+               if swinging else ""))
+
+
+def literal_finding(result: ExperimentResult, analysis: dict | None,
+                    found: dict[int, Breakdown]) -> str:
+    """The three sentences above, in order, for the literal setting's result."""
+    hanging = None
+    task = result.experiment.task
+    if analysis is not None:
+        test = verdict_for(analysis, task, 1.0)
+        hanging = None if test is None else test.hanging
+    parts = (objective_sentence(result, analysis), outcome_sentence(result, hanging),
+             breakdown_sentence(found, task))
+    return " ".join(p for p in parts if p)
