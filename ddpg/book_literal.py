@@ -11,7 +11,8 @@ import dataclasses
 import numpy as np
 
 from ddpg import measures
-from ddpg.book_fidelity import verdict_for
+from ddpg.book_fidelity import (HANGING_Q_TOLERANCE, critic_estimates,
+                                replay_value_of_constant_reward, verdict_for)
 from ddpg.experiments import load_policies
 from ddpg.formatting import whole
 from ddpg.registry import Registry
@@ -134,14 +135,50 @@ def breakdown_sentence(found: dict[int, Breakdown], task) -> str:
                if swinging else ""))
 
 
+def critic_sentence(result: ExperimentResult, analysis: dict | None) -> str:
+    """What the critic estimates at the end, beside what an exact critic over the replay
+    memory would give a constant reward at hanging still's rate and at the final test
+    returns' median rate; and the best training episode (noise on) beside the analysis's
+    swing-up. '' where the result lacks the metrics or the analysis the setting."""
+    metrics = result.metrics
+    test = None if analysis is None else verdict_for(analysis, result.experiment.task, 1.0)
+    if test is None or "metric_q_mean" not in metrics or "train_returns" not in metrics:
+        return ""
+    task, agent = result.experiment.task, result.experiment.agent
+    estimate = float(critic_estimates(result)[1][-1])
+    if not np.isfinite(estimate):  # a run still in its warm-up has no estimate yet
+        return ""
+
+    def worth(episode_return):
+        return replay_value_of_constant_reward(episode_return / task.episode_length,
+                                               task.episode_length, agent.discount,
+                                               agent.time_limit)
+
+    final = float(np.median(measures.final_outcomes(result)["return"]))
+    own, hanging = worth(final), worth(test.hanging)
+    episodes = metrics["train_returns"]  # (trials, episodes)
+    text = (f"At the end the critic's median mean estimate on its minibatches is "
+            f"{estimate:.1f}. An exact critic that samples every step of the replay memory "
+            f"alike would give a constant reward at the rate of the median final test return "
+            f"{own:.1f}, and at hanging still's {hanging:.1f}. The best of the "
+            f"{episodes.shape[0]} x {episodes.shape[1]:,} training episodes, noise on, scores "
+            f"{whole(np.nanmax(episodes))}, against {whole(test.swing_up)} for the swing-up.")
+    if abs(estimate - own) <= HANGING_Q_TOLERANCE * max(abs(own), 1.0) and own < hanging:
+        text += (f" Within {HANGING_Q_TOLERANCE:.0%}, then, the critic values the policy the "
+                 "agent follows, and that policy is worth less than hanging still: what fails "
+                 "is the search for a better policy, not the critic's estimate of this one.")
+    return text
+
+
 def literal_finding(result: ExperimentResult, analysis: dict | None,
                     found: dict[int, Breakdown]) -> str:
-    """The three sentences above, in order, for the literal setting's result."""
+    """The sentences above, in order, for the literal setting's result: the objective,
+    the outcome, the split by term (where `found` has breakdowns) and the critic."""
     hanging = None
     task = result.experiment.task
     if analysis is not None:
         test = verdict_for(analysis, task, 1.0)
         hanging = None if test is None else test.hanging
     parts = (objective_sentence(result, analysis), outcome_sentence(result, hanging),
-             breakdown_sentence(found, task))
+             breakdown_sentence(found, task), critic_sentence(result, analysis))
     return " ".join(p for p in parts if p)

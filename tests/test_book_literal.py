@@ -109,3 +109,28 @@ def test_the_objective_sentence_says_whether_discounting_reverses_the_order():
     assert book_literal.objective_sentence(result, None) == ""
     finding = book_literal.literal_finding(result, _objective(13.0, -500.0, -86.0, -50.0), {})
     assert "1 of 1 score below hanging still" in finding
+
+
+def test_the_critic_sentence_says_the_search_fails_only_where_the_critic_is_right():
+    from ddpg.book_fidelity import replay_value_of_constant_reward
+
+    result = _literal([-1000.0, -1000.0], [0.99, 0.99])
+    objective = _objective(13.0, -500.0, -86.0, -50.0)
+    assert book_literal.critic_sentence(result, objective) == ""  # no critic metrics stored
+    own = replay_value_of_constant_reward(-1.0, 1000, 0.99, result.experiment.agent.time_limit)
+    hanging = replay_value_of_constant_reward(-0.5, 1000, 0.99, result.experiment.agent.time_limit)
+    assert own < hanging
+
+    def with_critic(estimate):
+        metrics = dict(result.metrics, metric_q_mean=np.array([[np.nan, estimate]] * 2),
+                       train_returns=np.array([[-900.0, -527.0], [-800.0, np.nan]]))
+        return ExperimentResult(result.experiment, metrics, {}, None)
+
+    right = book_literal.critic_sentence(with_critic(own * 1.05), objective)
+    assert f"minibatches is {own * 1.05:.1f}" in right
+    assert f"median final test return {own:.1f}, and at hanging still's {hanging:.1f}" in right
+    assert "2 x 2 training episodes, noise on, scores -527, against 13 for the swing-up" in right
+    assert "what fails is the search for a better policy" in right
+    wrong = book_literal.critic_sentence(with_critic(own * 1.5), objective)
+    assert wrong and "what fails" not in wrong
+    assert book_literal.critic_sentence(with_critic(own), None) == ""
