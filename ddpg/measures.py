@@ -62,11 +62,6 @@ def turns(angle_over_pi) -> int:
     return int(np.abs(np.diff(made)).sum())
 
 
-def final_turns(result: ExperimentResult) -> np.ndarray:
-    """Per trial, `turns_over_top` of its first test episode at the last evaluation."""
-    return np.array([turns_over_top(t) for t in result.test_trajectories[:, -1]])
-
-
 def upright_band(result: ExperimentResult) -> float:
     """The |s1| (radians) below which a sparse reward pays k: its own `threshold`."""
     task = result.experiment.task

@@ -66,14 +66,19 @@ def handcrafted(state, action, *, cos_weight=0.5, action_cost=0.03, position_cos
             - spin_cost * s3**2 + shift)
 
 
-def handcrafted_terms(state, action, *, cos_weight=0.5, action_cost=0.03, position_cost=0.015,
-                      spin_cost=0.2, shift=0.0) -> dict:
+def handcrafted_terms(state, action, **params) -> dict:
     """`handcrafted`'s terms, each with the sign it is added with: their sum is the
-    reward. Splitting a return this way says which part of the reward a policy pays for."""
+    reward. Splitting a return this way says which part of the reward a policy pays for.
+    `params` are `handcrafted`'s, its defaults filling the rest."""
+    unknown = set(params) - set(handcrafted.__kwdefaults__)
+    if unknown:
+        raise ValueError(f"params: unknown {sorted(unknown)} for reward 'handcrafted'; allowed: "
+                         f"{', '.join(handcrafted.__kwdefaults__)}")
+    p = {**handcrafted.__kwdefaults__, **params}
     xp, s0, s1, s3, a = _split(state, action)
-    return {"pole": cos_weight * xp.cos(s1), "action": -action_cost * a**2,
-            "position": -position_cost * xp.abs(s0), "spin": -spin_cost * s3**2,
-            "shift": shift + 0.0 * s0}
+    return {"pole": p["cos_weight"] * xp.cos(s1), "action": -p["action_cost"] * a**2,
+            "position": -p["position_cost"] * xp.abs(s0), "spin": -p["spin_cost"] * s3**2,
+            "shift": p["shift"] + 0.0 * s0}
 
 
 def sparse(state, action, *, magnitude=1.0, threshold=0.01, action_cost=0.03, shift=0.0):

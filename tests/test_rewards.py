@@ -113,6 +113,9 @@ def test_the_handcrafted_terms_are_the_thesis_formula_and_sum_to_the_reward():
     hanging = handcrafted_terms(HANGING, np.zeros(1), **params)
     assert {k: float(v) for k, v in hanging.items()} == pytest.approx(
         {"pole": -0.5, "action": 0.0, "position": 0.0, "spin": 0.0, "shift": 0.7})
+    with pytest.raises(ValueError, match=r"params: unknown \['k'\] for reward 'handcrafted'; "
+                                         "allowed: cos_weight, action_cost"):
+        handcrafted_terms(HANGING, np.zeros(1), k=4.0)
     one = handcrafted_terms(np.array([-2.0, 0.0, 0.0, 3.0]), np.array([0.5]))
     assert {k: float(v) for k, v in one.items()} == pytest.approx(
         {"pole": 0.5, "action": -0.03 * 0.25, "position": -0.015 * 2, "spin": -0.2 * 9,
