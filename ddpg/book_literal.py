@@ -29,12 +29,14 @@ COSTS = ("action", "position", "spin")
 @dataclasses.dataclass(frozen=True)
 class Breakdown:
     """One final policy's episode: each reward term summed over it, its return, how often
-    its pole went over the top (`measures.turns`) and whether it was ever upright."""
+    its pole went over the top (`measures.turns`), whether it was ever upright, and how far
+    from hanging it rose (degrees; 180 is upright)."""
     trial: int
     terms: dict
     episode_return: float
     turns: int
     swings_up: bool
+    highest: float
 
 
 def _handcrafted_parameters(task) -> dict:
@@ -52,7 +54,8 @@ def breakdown(policy, seed: int) -> Breakdown:
     terms = {k: float(np.sum(v)) for k, v in handcrafted_terms(states, actions, **params).items()}
     angle = states[:, 1] / np.pi
     return Breakdown(policy.trial, terms, total, measures.turns(angle),
-                     bool(np.any(np.abs(angle) < measures.UPRIGHT)))
+                     bool(np.any(np.abs(angle) < measures.UPRIGHT)),
+                     float(180.0 * (1.0 - np.abs(angle).min())))
 
 
 def breakdowns(name: str, profile: str, registry: Registry | None = None) -> dict[int, Breakdown]:
@@ -118,9 +121,11 @@ def breakdown_sentence(found: dict[int, Breakdown], task) -> str:
     gain = median_excess("pole")
     costs = sorted(((median_excess(t), t) for t in COSTS))  # the largest cost first
     turns = np.array([b.turns for b in rows])
-    # Said only where it holds for every trial: no turn, no time upright, and a spin cost
-    # beyond the height gained.
-    swinging = all(not b.swings_up and b.turns == 0
+    highest = np.array([b.highest for b in rows])
+    # Said only where it holds for every trial: the pole leaves the bottom (measures.BOTTOM)
+    # but neither turns nor comes up, and the spin term costs more than the height gains.
+    bottom = 180.0 * (1.0 - measures.BOTTOM)
+    swinging = all(not b.swings_up and b.turns == 0 and b.highest > bottom
                    and hanging["spin"] - b.terms["spin"] > b.terms["pole"] - hanging["pole"]
                    for b in rows)
     return (f"Run again for one episode from a start no training used, the final policies "
@@ -129,7 +134,8 @@ def breakdown_sentence(found: dict[int, Breakdown], task) -> str:
             f"over the episode), and the costs are "
             + ", ".join(f"{whole(-c)} for the {t} term" for c, t in costs)
             + f". Their poles go over the top {np.median(turns):g} times in the episode "
-            f"(median; {turns.min()} to {turns.max()})."
+            f"(median; {turns.min()} to {turns.max()}) and rise at most {np.median(highest):.0f} "
+            f"degrees from hanging (median; {highest.min():.0f} to {highest.max():.0f})."
             + (" Each swings its pole about the bottom without bringing it over the top, and "
                "pays the spin term more for the pole's speed than the height gains it."
                if swinging else ""))

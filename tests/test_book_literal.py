@@ -40,6 +40,7 @@ def test_a_breakdown_splits_the_episodes_return_into_its_terms():
     experiment = load_registry().resolve("baseline_literal", "full")
     found = book_literal.breakdown(_AtRest(experiment, trial=3), seed=7)
     assert found.trial == 3 and found.turns == 0 and not found.swings_up
+    assert 0.0 <= found.highest < 18.0  # it stays near the bottom
     assert sum(found.terms.values()) == pytest.approx(found.episode_return, abs=1e-6)
     assert found.terms["action"] == 0.0 and found.terms["shift"] == 0.0
     # Hanging from dm_control's start (a small random offset): about hanging still.
@@ -56,24 +57,25 @@ class _AtRest:
         return np.zeros(1)
 
 
-def _breakdown(trial, pole, spin, turns=0, up=False, length=1000):
+def _breakdown(trial, pole, spin, turns=0, up=False, highest=45.0):
     terms = {"pole": pole, "action": -20.0, "position": -25.0, "spin": spin, "shift": 0.0}
-    return book_literal.Breakdown(trial, terms, sum(terms.values()), turns, up)
+    return book_literal.Breakdown(trial, terms, sum(terms.values()), turns, up, highest)
 
 
 def test_the_breakdown_sentence_ranks_the_costs_and_says_what_every_trial_does():
     task = load_registry().resolve("baseline_literal", "full").task
-    swinging = {0: _breakdown(0, -450.0, -600.0), 1: _breakdown(1, -440.0, -500.0)}
+    swinging = {0: _breakdown(0, -450.0, -600.0), 1: _breakdown(1, -440.0, -500.0, highest=50.0)}
     text = book_literal.breakdown_sentence(swinging, task)
     # Against hanging still's -500 pole term: gains 50 and 60, median 55.
     assert "the pole term gains them 55" in text
     assert "the costs are 550 for the spin term, 25 for the position term, 20 for the action term" in text
-    assert "over the top 0 times in the episode (median; 0 to 0)" in text
+    assert ("over the top 0 times in the episode (median; 0 to 0) and rise at most 48 degrees "
+            "from hanging (median; 45 to 50)") in text
     assert "without bringing it over the top" in text
-    # One trial that turns, or comes up, or gains more height than it pays in spin:
-    # the closing sentence is not said.
+    # One trial that turns, or comes up, or never leaves the bottom, or gains more height
+    # than it pays in spin: the closing sentence is not said.
     for odd in (_breakdown(1, -440.0, -500.0, turns=2), _breakdown(1, -440.0, -500.0, up=True),
-                _breakdown(1, -100.0, -300.0)):
+                _breakdown(1, -440.0, -500.0, highest=10.0), _breakdown(1, -100.0, -300.0)):
         assert "without bringing it" not in book_literal.breakdown_sentence({0: swinging[0], 1: odd}, task)
     assert book_literal.breakdown_sentence({}, task) == ""
 
