@@ -15,7 +15,7 @@ import numpy as np
 
 from ddpg.config import DDPGConfig
 from ddpg.formatting import signed_whole, whole
-from ddpg.measures import final_outcomes, late_balance_share, trial_returns
+from ddpg.measures import final_outcomes, late_balance_share, trial_returns, turns_over_top
 from ddpg.experiments import (DamagedResult, ExperimentResult, Registry, load_registry,
                               load_stored)
 from ddpg.registry import PAIR_JOIN, Experiment
@@ -498,7 +498,8 @@ def pilot_table(rows: list[PilotRow]):
         if row.result is None:
             entry.update({"trials": f"damaged ({row.problem})" if row.problem else "not run yet",
                           "median final return": "", "swing up / hold at the end": "",
-                          "held in the later half": "", "the curve": ""})
+                          "turns over the top at the end": "", "held in the later half": "",
+                          "the curve": ""})
         else:
             o, stored = row.outcomes, row.result
             n = len(o["return"])
@@ -508,6 +509,10 @@ def pilot_table(rows: list[PilotRow]):
                           "median final return": whole(np.median(o["return"])),
                           "swing up / hold at the end": f"{int(o['swings_up'].sum())} / "
                                                         f"{int(o['balances'].sum())} of {n}",
+                          # Per trial, in its last test episode: a pole brought up and not
+                          # held either falls back or spins (measures.turns_over_top).
+                          "turns over the top at the end": ", ".join(
+                              str(turns_over_top(t)) for t in stored.test_trajectories[:, -1]),
                           # The final episode is one per trial: how often each trial held
                           # the pole in its stored episodes of the later half of training.
                           "held in the later half": ", ".join(
@@ -516,7 +521,7 @@ def pilot_table(rows: list[PilotRow]):
         table.append(entry)
     columns = ["experiment", "reward", "control step (s)", "episode (steps)", "Table 4.1 but",
                "trials", "median final return", "swing up / hold at the end",
-               "held in the later half", "the curve"]
+               "turns over the top at the end", "held in the later half", "the curve"]
     return pd.DataFrame(table)[columns].set_index("experiment")
 
 

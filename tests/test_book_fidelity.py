@@ -254,6 +254,8 @@ def test_the_pilot_table_and_findings_are_built_from_the_stored_results():
     assert table.loc[first, "swing up / hold at the end"] == "1 / 1 of 4"
     # These hand-built curves are 110k steps of a 1M budget: only the last episode is late.
     assert table.loc[first, "held in the later half"] == "100%, 0%, 0%, 0%"
+    assert table.loc[first, "turns over the top at the end"] == "0, 0, 0, 0"
+    assert table.loc[sparse, "turns over the top at the end"] == ""
     assert table.loc[first, "median final return"] == "-100"
     assert table.loc[sparse, "trials"] == "not run yet"
     assert table.loc[fid.DEVIATION_PILOTS[0], "Table 4.1 but"] == "critic_weight_decay 0.0"
