@@ -254,7 +254,7 @@ def plan_command(args) -> int:
         fit = plan.fitting(groups, args.hours * 3600)
         numbers = ", ".join(str(groups.index(g) + 1) for g in fit) or "none"
         print(f"within {args.hours:g} h: {len(fit)} group(s) ({numbers}), about "
-              f"{sum(g.seconds for g in fit) / 3600:.1f} h")
+              f"{sum(g.planned_seconds for g in fit) / 3600:.1f} h as planned")
     if not args.run:
         return 0
     deadline = None if args.hours is None else time.time() + args.hours * 3600
@@ -268,7 +268,9 @@ def plan_command(args) -> int:
             left = max(0.0, deadline - time.time()) / 60
             print(f"stopped before {group.name} trials {trials}: "
                   + ("its time is unknown" if seconds is None
-                     else f"about {seconds / 60:.0f} min at this run's pace, {left:.0f} min left"))
+                     else f"about {seconds / 60:.0f} min "
+                          + ("at this run's pace" if pace.ratios else "as planned")
+                          + f", {left:.0f} min left"))
             break
         jobs.submit([group.name], args.profile, "inline", None, registry, trials)
         record = _stored_group(registry.resolve(group.name, args.profile), group.trials)

@@ -31,6 +31,16 @@ class Group:
     rate_source: str        # whose stored groups measured it, in words
     busy: tuple[int, ...] = ()  # its trials that a run holds now (`store.trials_being_run`)
     warmup_steps: int = 0   # steps per trial before the first update
+    slowest_seconds: float | None = None  # at the slowest pooled group's rate
+
+    @property
+    def planned_seconds(self) -> float | None:
+        """What the plan counts the group as taking: the estimate at the slowest pooled
+        group's rate where that is longer. A slow host of a model name overruns the pooled
+        estimate, and a group cut off by the end of a machine's time is lost."""
+        if self.seconds is None:
+            return None
+        return max(self.seconds, self.slowest_seconds or 0.0)
 
     @property
     def seed_steps(self) -> int:
@@ -80,24 +90,26 @@ def plan(rows: list[Progress], size: int, model: str | None, devices: int,
         for trials in chunks(missing_trials(row), size):
             seconds = None if rate is None else group_seconds(len(trials), row.steps, rate,
                                                               devices, row.warmup_steps)
+            slowest = None if rate is None else group_seconds(
+                len(trials), row.steps, rate.at_slowest(), devices, row.warmup_steps)
             groups.append(Group(row.name, trials, row.steps, seconds, rate, source,
-                                warmup_steps=row.warmup_steps))
+                                warmup_steps=row.warmup_steps, slowest_seconds=slowest))
     return groups
 
 
 def fitting(groups: list[Group], seconds: float) -> list[Group]:
-    """The groups, from the first, whose estimates add up to at most `seconds`, passing
-    over those being run now (elsewhere); the plan keeps the suite's order, so it stops at
-    the first group that does not fit (or whose time is unknown) rather than jump ahead to
-    a smaller one."""
+    """The groups, from the first, whose planned times (`Group.planned_seconds`) add up to
+    at most `seconds`, passing over those being run now (elsewhere); the plan keeps the
+    suite's order, so it stops at the first group that does not fit (or whose time is
+    unknown) rather than jump ahead to a smaller one."""
     chosen, total = [], 0.0
     for group in groups:
         if group.busy:
             continue
-        if group.seconds is None or total + group.seconds > seconds:
+        if group.planned_seconds is None or total + group.planned_seconds > seconds:
             break
         chosen.append(group)
-        total += group.seconds
+        total += group.planned_seconds
     return chosen
 
 
@@ -110,7 +122,8 @@ class Pace:
 
     Only a group that started from nothing counts (one resumed from a checkpoint took
     less than its estimate for that reason alone), and the slowest ratio seen is the one
-    applied: a run never starts a group on the strength of its fastest one."""
+    applied: a run never starts a group on the strength of its fastest one. Before any
+    group has counted, a group is priced at its planned time (`Group.planned_seconds`)."""
     ratios: list[float] = dataclasses.field(default_factory=list)
 
     def observe(self, group: Group, record: dict) -> float | None:
@@ -128,7 +141,13 @@ class Pace:
 
     def seconds(self, group: Group) -> float | None:
         """`group`'s estimate at this run's pace (None where it has none)."""
-        return None if group.seconds is None else group.seconds * self.factor
+        if group.seconds is None:
+            return None
+        return group.seconds * self.factor if self.ratios else group.planned_seconds
+
+
+# The planned time is named beside the estimate where it is longer by more than this.
+SLOWER = 1.1
 
 
 def describe(group: Group, profile: str) -> str:
@@ -147,5 +166,9 @@ def describe(group: Group, profile: str) -> str:
                  f"{rate.learning_steps_per_s:,.0f} such seed-steps/s")
     else:
         speed = f" at {rate.learning_steps_per_s:,.0f} seed-steps/s"
+    slowest = ""
+    if group.planned_seconds > SLOWER * group.seconds:
+        slowest = (f"; planned at {group.planned_seconds / 60:.0f} min, the pace of the "
+                   f"slowest of those {rate.groups} groups")
     return (f"{command}  ({group.seed_steps:,} seed-steps, about {group.seconds / 60:.0f} min"
-            f"{speed}, {group.rate_source})")
+            f"{speed}, {group.rate_source}{slowest})")

@@ -11,6 +11,7 @@ manifests, per kind of device.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 from ddpg import store
 from ddpg.registry import Registry, load_registry
@@ -127,6 +128,19 @@ class Rate:
     device_kind: str
     model: str | None = None
     learning_steps_per_s: float | None = None
+    # The same two rates of the slowest single group pooled (None: as the pool). Hosts of
+    # one model name have run the same group three times as fast as each other, so the
+    # pool can promise a time that a slow host of the name does not keep.
+    slowest_seed_steps_per_s: float | None = None
+    slowest_learning_steps_per_s: float | None = None
+
+    def at_slowest(self) -> "Rate":
+        """This rate as its slowest pooled group ran: what a plan that must not overrun
+        prices a group at."""
+        return dataclasses.replace(
+            self, seed_steps_per_s=self.slowest_seed_steps_per_s or self.seed_steps_per_s,
+            learning_steps_per_s=self.slowest_learning_steps_per_s or self.learning_steps_per_s,
+            slowest_seed_steps_per_s=None, slowest_learning_steps_per_s=None)
 
     def hours_for(self, seed_steps: int) -> float:
         return seed_steps / self.seed_steps_per_s / 3600
@@ -176,8 +190,10 @@ def measured_rate(rows: list[Progress], device_kind: str = "cpu",
     of a full machine, which is what `plan.group_seconds` divides among the devices (else
     a stored 1-trial group would halve the rate on 2 cores and double every estimate).
     The learning rate is the same wall time over the learning seed-steps (those after the
-    row's warm-up, and after a resume). None when no such group is stored."""
+    row's warm-up, and after a resume). None when no such group is stored. The slowest
+    single group's two rates come with it (`Rate.at_slowest`)."""
     seed_steps, learning, wall, groups = 0, 0, 0.0, 0
+    slowest, slowest_learning = math.inf, math.inf
     for row in rows:
         for group in row.groups:
             if _kind(group) != device_kind or not group.get("wall_time_s"):
@@ -186,14 +202,21 @@ def measured_rate(rows: list[Progress], device_kind: str = "cpu",
                 continue
             resumed = int(group.get("resumed_from_step") or 0)
             trials = len(group.get("trials") or ())
-            seed_steps += (row.steps - resumed) * trials
-            learning += learning_steps(row.steps, max(resumed, row.warmup_steps)) * trials
-            wall += float(group["wall_time_s"]) * _busy_share(group, trials)
+            own_steps = (row.steps - resumed) * trials
+            own_learning = learning_steps(row.steps, max(resumed, row.warmup_steps)) * trials
+            own_wall = float(group["wall_time_s"]) * _busy_share(group, trials)
+            seed_steps, learning, wall = seed_steps + own_steps, learning + own_learning, wall + own_wall
             groups += 1
+            if own_wall > 0 and own_steps > 0:
+                slowest = min(slowest, own_steps / own_wall)
+                if own_learning > 0:
+                    slowest_learning = min(slowest_learning, own_learning / own_wall)
     if not groups or wall <= 0 or seed_steps <= 0:
         return None
     return Rate(seed_steps / wall, groups, device_kind, model,
-                learning / wall if learning > 0 else None)
+                learning / wall if learning > 0 else None,
+                slowest if math.isfinite(slowest) else None,
+                slowest_learning if math.isfinite(slowest_learning) else None)
 
 
 def measured_rates(rows: list[Progress], device_kind: str = "cpu") -> list[Rate]:
@@ -289,7 +312,8 @@ def rate_for(row: Progress, rows: list[Progress], model: str,
     own stored groups on this CPU model; else those of the experiments of its compute
     shape (`progress.cost_shape`) among the suite's and `known` (other profiles' rows) on
     this model; else all of the suite's on this model; else the slowest model that ran
-    the suite (never a hopeful guess); else none."""
+    the suite (never a hopeful guess); else none. Only the first two keep their slowest
+    group (`Rate.at_slowest`): the groups they pool cost alike per step."""
     own = measured_rate([row], "cpu", model)
     if own is not None:
         return own, f"{row.name}'s own groups on this CPU"
@@ -298,13 +322,21 @@ def rate_for(row: Progress, rows: list[Progress], model: str,
         same = measured_rate(alike, "cpu", model)
         if same is not None:
             return same, "the groups of experiments of its batch size and networks on this CPU"
+    # Groups of every shape pooled: their slowest one is slow for its shape, not for this
+    # host, so these rates carry no slowest group (`Rate.at_slowest` is then the pool).
     suite = measured_rate(rows, "cpu", model)
     if suite is not None:
-        return suite, "the suite's groups on this CPU, of every batch size and network"
+        return _without_slowest(suite), "the suite's groups on this CPU, of every batch size and network"
     others = measured_rates(rows)
     if others:
-        return others[-1], f"the suite's groups on the slowest CPU that ran them ({others[-1].model})"
+        return (_without_slowest(others[-1]),
+                f"the suite's groups on the slowest CPU that ran them ({others[-1].model})")
     return None, "no stored group"
+
+
+def _without_slowest(rate: Rate) -> Rate:
+    return dataclasses.replace(rate, slowest_seed_steps_per_s=None,
+                               slowest_learning_steps_per_s=None)
 
 
 def hours_left(rows: list[Progress], model: str, known: tuple[Progress, ...] = ()) -> float:

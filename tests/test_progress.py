@@ -509,3 +509,43 @@ def test_a_run_prices_the_groups_to_come_at_the_slowest_pace_of_its_own():
     assert pace.factor == 0.8 and pace.seconds(later) == pytest.approx(160.0)
     unknown = dataclasses.replace(first, seconds=None)
     assert pace.observe(unknown, {"wall_time_s": 1.0}) is None and pace.seconds(unknown) is None
+
+
+def test_a_plan_counts_a_group_at_the_pace_of_the_slowest_group_it_pools():
+    # Two groups of 2 x 1000 steps (200 of them a warm-up) on one model name: one host ran
+    # it in 10 s, another in 30 s.
+    here = _cpu("here")
+    row = _planned_row("a", [{"trials": [0, 1], "device": here, "wall_time_s": 10.0},
+                             {"trials": [2, 3], "device": here, "wall_time_s": 30.0}],
+                       declared=6, warmup=200)
+    rate = progress.measured_rate([row])
+    assert rate.seed_steps_per_s == pytest.approx(4000 / 40.0)
+    assert rate.slowest_seed_steps_per_s == pytest.approx(2000 / 30.0)
+    assert rate.slowest_learning_steps_per_s == pytest.approx(1600 / 30.0)
+    slow = rate.at_slowest()
+    assert (slow.seed_steps_per_s, slow.learning_steps_per_s, slow.groups) == (
+        rate.slowest_seed_steps_per_s, rate.slowest_learning_steps_per_s, 2)
+    assert slow.at_slowest() == slow
+    (group,) = plan.plan([row], 2, "here", 2)
+    assert group.seconds == pytest.approx(20.0)  # 3,200 learning seed-steps at 160/s
+    assert group.slowest_seconds == pytest.approx(30.0) and group.planned_seconds == group.slowest_seconds
+    assert plan.fitting([group], 25.0) == [] and plan.fitting([group], 30.0) == [group]
+    assert "about 0 min" in plan.describe(group, "full")
+    assert "the pace of the slowest of those 2 groups" in plan.describe(group, "full")
+    # One group, or groups alike: the estimate is the plan, and nothing more is said.
+    (alike,) = plan.plan([_planned_row("b", [{"trials": t, "device": here, "wall_time_s": 10.0}
+                                             for t in ([0, 1], [2, 3])], declared=6)], 2, "here", 2)
+    assert alike.planned_seconds == pytest.approx(alike.seconds)
+    assert "slowest" not in plan.describe(alike, "full")
+    # A run prices its first group as planned; once one has counted, at its own pace.
+    pace = plan.Pace()
+    assert pace.seconds(group) == pytest.approx(30.0)
+    pace.observe(group, {"wall_time_s": 10.0})
+    assert pace.seconds(group) == pytest.approx(10.0)
+    # A row priced by the suite's groups of every shape: the slowest of those is slow for
+    # its own shape, so the plan is the pooled estimate.
+    other = _planned_row("c", [], declared=2, shape=(("batch_size", 256),))
+    suite_rate, source = progress.rate_for(other, [row, other], "here")
+    assert source.startswith("the suite's groups on this CPU")
+    assert suite_rate.slowest_seed_steps_per_s is None
+    assert suite_rate.at_slowest().seed_steps_per_s == suite_rate.seed_steps_per_s
