@@ -525,6 +525,13 @@ def pilot_table(rows: list[PilotRow]):
     return pd.DataFrame(table)[columns].set_index("experiment")
 
 
+def trials_phrase(result: ExperimentResult) -> str:
+    """'10 trials', or 'the 4 trials run so far (of 10)' for a partial result."""
+    n = len(result.trials)
+    return (f"{n} trials" if result.complete
+            else f"the {n} trials run so far (of {result.trials_declared})")
+
+
 def pilot_findings(rows: list[PilotRow], analysis: dict | None) -> str:
     """Per pilot that has run: how many trials swing up and hold the pole at the end, beside
     what hanging still scores there."""
@@ -536,8 +543,7 @@ def pilot_findings(rows: list[PilotRow], analysis: dict | None) -> str:
         n = len(o["return"])
         hanging = None if analysis is None else hanging_return(analysis, experiment.task)
         title = experiment.title[0].lower() + experiment.title[1:]
-        trials = (f"{n} trials" if row.result.complete
-                  else f"the {n} trials run so far (of {row.result.trials_declared})")
+        trials = trials_phrase(row.result)
         parts.append(
             f"With {title}, {int(o['swings_up'].sum())} of {trials} swing the pole up "
             f"at the end of {experiment.run.total_steps:,} steps and {int(o['balances'].sum())} "

@@ -11,9 +11,9 @@ import dataclasses
 import numpy as np
 
 from ddpg import measures
-from ddpg.book_fidelity import (HANGING_Q_TOLERANCE, critic_estimates,
-                                replay_value_of_constant_reward, verdict_for)
-from ddpg.experiments import load_policies
+from ddpg.book_fidelity import (HANGING_Q_TOLERANCE, critic_estimates, hanging_return,
+                                replay_value_of_constant_reward, trials_phrase, verdict_for)
+from ddpg.experiments import ExperimentNotRun, load_analysis, load_policies
 from ddpg.formatting import whole
 from ddpg.registry import Registry
 from ddpg.run_config import fresh_start_seed
@@ -72,12 +72,6 @@ def hanging_terms(task) -> dict:
     return {k: float(v) * task.episode_length for k, v in hanging.items()}
 
 
-def _trials_phrase(result: ExperimentResult) -> str:
-    n = len(result.trials)
-    return (f"{n} trials" if result.complete
-            else f"the {n} trials run so far (of {result.trials_declared})")
-
-
 def objective_sentence(result: ExperimentResult, analysis: dict | None) -> str:
     """What the analysis finds hanging still and the best swing-up worth on this task,
     over a test episode (undiscounted) and at the agent's discount; '' without one."""
@@ -103,7 +97,7 @@ def outcome_sentence(result: ExperimentResult, hanging: float | None) -> str:
     below = ("" if hanging is None else
              f", and {int((o['return'] < hanging).sum())} of {n} score below hanging still")
     return (f"At the last evaluation {int(o['swings_up'].sum())} of "
-            f"{_trials_phrase(result)} swing the pole up and {int(o['balances'].sum())} "
+            f"{trials_phrase(result)} swing the pole up and {int(o['balances'].sum())} "
             f"hold it; the median final test return is {whole(np.median(o['return']))}{below}.")
 
 
@@ -180,11 +174,20 @@ def literal_finding(result: ExperimentResult, analysis: dict | None,
                     found: dict[int, Breakdown]) -> str:
     """The sentences above, in order, for the literal setting's result: the objective,
     the outcome, the split by term (where `found` has breakdowns) and the critic."""
-    hanging = None
     task = result.experiment.task
-    if analysis is not None:
-        test = verdict_for(analysis, task, 1.0)
-        hanging = None if test is None else test.hanging
+    hanging = None if analysis is None else hanging_return(analysis, task)
     parts = (objective_sentence(result, analysis), outcome_sentence(result, hanging),
              breakdown_sentence(found, task), critic_sentence(result, analysis))
     return " ".join(p for p in parts if p)
+
+
+def chapter_finding(shown, split: bool = True) -> str:
+    """`literal_finding` for a chapter's shown literal result (`book.results`), with the
+    reward_objective analysis where it is stored; `split`: run the final policies for the
+    split by term (an episode per trial), or leave it out."""
+    try:
+        analysis = load_analysis("reward_objective")
+    except ExperimentNotRun:
+        analysis = None
+    name = shown.result.experiment.name
+    return literal_finding(shown.result, analysis, breakdowns(name, shown.profile) if split else {})
