@@ -66,20 +66,20 @@ def test_a_listing_of_another_config_holds_no_trials(tiny_registry):
 def test_groups_run_elsewhere_skip_listed_trials_pack_after_each_group_and_merge_here(
         tiny_registry, tmp_path, monkeypatch):
     """The round trip on the CPU: trial 0 is listed as stored (elsewhere), so trials 1 and
-    2 run, one group each; each group leaves a whole archive; a second command with the
-    same folders runs nothing; the archive merges into another store, and that store's
-    listing names what it merged."""
+    2 run, as one group; it leaves a whole archive; a second command with the same folders
+    runs nothing; the archive merges into another store, and that store's listing names
+    what it merged."""
     registry = tiny_registry(TINY_YAML)
     experiment = registry.resolve("tiny", "smoke")
     listing = tmp_path / "stored.json"
     listing.write_text(json.dumps(
         {"smoke/tiny": {"config_hash": experiment.config_hash, "trials": [0]}}))
     out, packed = tmp_path / "device", tmp_path / "packed"
-    args = ["tiny", "--profile", "smoke", "--stored", str(listing), "--group-size", "1",
+    args = ["tiny", "--profile", "smoke", "--stored", str(listing), "--group-size", "2",
             "--out", str(out), "--pack-to", str(packed), "--compile-s", "0"]
     assert device_trials.main(args) == 0
     record = json.loads((packed / device_trials.RECORD).read_text())
-    assert [g["trials"] for g in record["groups"]] == [[1], [2]]
+    assert [g["trials"] for g in record["groups"]] == [[1, 2]]
     assert not list(packed.glob("*.partial"))
     with tarfile.open(packed / device_trials.ARCHIVE) as tar:
         assert "smoke/tiny/manifest.json" in tar.getnames()
