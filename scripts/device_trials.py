@@ -19,7 +19,6 @@ those listed in a `--stored` file, which `--list-stored FILE` writes from a chec
 results, for a machine the results do not travel to. Each group is an ordinary trial
 group (`python -m ddpg run NAME --trials A-B`), so the merge refuses anything of another
 config or code version, and a trial never lands twice.
-
 """
 from __future__ import annotations
 
@@ -236,11 +235,11 @@ def main(argv=None) -> int:
                         help="then every experiment of the book's full and pilot suites with "
                              "trials missing here, in that order")
     parser.add_argument("--minutes", type=float, default=9.0,
-                        help="stop before a group that would end after this many minutes")
+                        help="skip a group that would end after this many minutes")
     parser.add_argument("--group-size", type=int, default=10, help="trials per group")
     parser.add_argument("--compile-s", type=float, default=60.0,
                         help="seconds a group spends compiling, for the estimate")
-    parser.add_argument("--out", type=Path, default=None, help="where the results and the archive go")
+    parser.add_argument("--out", type=Path, default=None, help="where the results go (and the archive, without --pack-to)")
     parser.add_argument("--pack-to", type=Path, default=None,
                         help="where the archive and its record go (default: --out)")
     parser.add_argument("--stored", type=Path, default=None,
