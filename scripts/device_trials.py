@@ -100,9 +100,11 @@ def listed_trials(listing: dict, experiment) -> set[int]:
 
 
 def pending_groups(seeds, have, size: int) -> list[tuple[int, ...]]:
-    """The seeds not in `have`, in order, cut into groups of at most `size`."""
-    missing = tuple(s for s in seeds if s not in have)
-    return [missing[i:i + size] for i in range(0, len(missing), size)]
+    """The seeds not in `have`, in order, cut into groups of at most `size` (`plan.chunks`,
+    as `python -m ddpg plan` cuts them)."""
+    from ddpg import plan
+
+    return plan.chunks(tuple(s for s in seeds if s not in have), size)
 
 
 class Estimate:

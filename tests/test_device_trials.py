@@ -13,19 +13,8 @@ import offline_bundle  # noqa: E402
 
 from ddpg import store  # noqa: E402
 
-TINY_YAML = """
-profiles:
-  smoke: {seeds: 3, steps: 300, eval_every: 100, eval_episodes: 1}
-  other: {seeds: 3, steps: 200, eval_every: 100, eval_episodes: 1}
-experiments:
-  tiny:
-    figure: "test"
-    algorithm: ddpg
-    overrides: {actor_hidden: [8, 8], critic_hidden: [8, 8], batch_size: 8,
-                replay_capacity: 300, warmup_steps: 50}
-    task: {episode_length: 50}
-    budget: 300
-"""
+# The tiny experiment of the store's tests: trials of a few hundred steps.
+from test_store import TINY_YAML  # noqa: E402
 
 
 def test_a_name_may_carry_its_profile_and_a_wrong_one_is_named(tiny_registry):
