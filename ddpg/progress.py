@@ -311,9 +311,10 @@ def rate_for(row: Progress, rows: list[Progress], model: str,
     """The rate to estimate `row`'s groups at, and where it comes from: the experiment's
     own stored groups on this CPU model; else those of the experiments of its compute
     shape (`progress.cost_shape`) among the suite's and `known` (other profiles' rows) on
-    this model; else all of the suite's on this model; else the slowest model that ran
-    the suite (never a hopeful guess); else none. Only the first two keep their slowest
-    group (`Rate.at_slowest`): the groups they pool cost alike per step."""
+    this model; else those of its shape on another model, scaled to this one
+    (`model_ratio`); else all of the suite's on this model; else the slowest model that
+    ran the suite (never a hopeful guess); else none. Only the first three keep their
+    slowest group (`Rate.at_slowest`): the groups they pool cost alike per step."""
     own = measured_rate([row], "cpu", model)
     if own is not None:
         return own, f"{row.name}'s own groups on this CPU"
@@ -322,6 +323,9 @@ def rate_for(row: Progress, rows: list[Progress], model: str,
         same = measured_rate(alike, "cpu", model)
         if same is not None:
             return same, "the groups of experiments of its batch size and networks on this CPU"
+        scaled = _scaled_from_other_model(alike, [*rows, *known], model)
+        if scaled is not None:
+            return scaled
     # Groups of every shape pooled: their slowest one is slow for its shape, not for this
     # host, so these rates carry no slowest group (`Rate.at_slowest` is then the pool).
     suite = measured_rate(rows, "cpu", model)
@@ -332,6 +336,56 @@ def rate_for(row: Progress, rows: list[Progress], model: str,
         return (_without_slowest(others[-1]),
                 f"the suite's groups on the slowest CPU that ran them ({others[-1].model})")
     return None, "no stored group"
+
+
+def _speed(rate: Rate) -> float:
+    """The rate that compares two models: the learning one where there is one."""
+    return rate.learning_steps_per_s or rate.seed_steps_per_s
+
+
+def model_ratio(rows: list[Progress], model: str, other: str) -> tuple[float, int] | None:
+    """How fast `model` ran against `other` on the compute shapes both ran: the smallest
+    per-shape ratio of their `measured_rate`s (a host slower on some shapes than others
+    is priced at its worst), and how many shapes gave it. None where they share none."""
+    ratios = []
+    for shape in dict.fromkeys(r.shape for r in rows):
+        alike = [r for r in rows if r.shape == shape]
+        here, there = measured_rate(alike, "cpu", model), measured_rate(alike, "cpu", other)
+        if here is not None and there is not None:
+            ratios.append(_speed(here) / _speed(there))
+    return (min(ratios), len(ratios)) if ratios else None
+
+
+def _scaled(rate: Rate, factor: float, model: str) -> Rate:
+    def times(value):
+        return None if value is None else value * factor
+
+    return dataclasses.replace(
+        rate, model=model, seed_steps_per_s=rate.seed_steps_per_s * factor,
+        learning_steps_per_s=times(rate.learning_steps_per_s),
+        slowest_seed_steps_per_s=times(rate.slowest_seed_steps_per_s),
+        slowest_learning_steps_per_s=times(rate.slowest_learning_steps_per_s))
+
+
+def _scaled_from_other_model(alike: list[Progress], rows: list[Progress], model: str
+                             ) -> tuple[Rate, str] | None:
+    """A shape not run on `model` but run on another: that model's rate for the shape,
+    scaled by `model_ratio` between the two, the slowest such estimate where several
+    models ran it. A batch-256 shape and a five-physics-step one cost several times a
+    batch-32 step each, so the suite's pooled rate on `model` misprices them; the same
+    shape elsewhere, scaled, keeps the shape's cost. None where no model gives one."""
+    best = None
+    for other in measured_rates(alike):
+        ratio = model_ratio(rows, model, other.model)
+        if ratio is None:
+            continue
+        factor, shapes = ratio
+        rate = _scaled(other, factor, model)
+        if best is None or rate.seed_steps_per_s < best[0].seed_steps_per_s:
+            best = (rate, f"the groups of experiments of its batch size and networks on "
+                          f"{other.model}, times {factor:.2f}, the slowest ratio of this CPU "
+                          f"to that one over the {shapes} shape(s) both ran")
+    return best
 
 
 def _without_slowest(rate: Rate) -> Rate:

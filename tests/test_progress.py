@@ -549,3 +549,28 @@ def test_a_plan_counts_a_group_at_the_pace_of_the_slowest_group_it_pools():
     assert source.startswith("the suite's groups on this CPU")
     assert suite_rate.slowest_seed_steps_per_s is None
     assert suite_rate.at_slowest().seed_steps_per_s == suite_rate.seed_steps_per_s
+
+
+def test_a_shape_run_only_on_another_cpu_is_priced_there_scaled_by_the_two_cpus_worst_ratio():
+    small, mid, big = (("batch_size", 32),), (("batch_size", 64),), (("batch_size", 256),)
+
+    def row(name, shape, *runs):  # runs: (model, wall seconds) of 2 trials x 1000 steps
+        return _planned_row(name, [{"trials": [2 * i, 2 * i + 1], "device": _cpu(model),
+                                    "wall_time_s": wall} for i, (model, wall) in enumerate(runs)],
+                            shape=shape)
+
+    # This CPU ("here") ran batch 32 at half the other's speed and batch 64 at 0.8 of it;
+    # batch 256 ran only there, at 400 seed-steps/s.
+    rows = [row("a", small, ("here", 2.0), ("there", 1.0)),
+            row("b", mid, ("here", 2.5), ("there", 2.0)),
+            row("c", big, ("there", 5.0)), _planned_row("fresh", [], shape=big)]
+    assert progress.model_ratio(rows, "here", "there") == (pytest.approx(0.5), 2)
+    assert progress.model_ratio(rows, "here", "nowhere") is None
+    rate, source = progress.rate_for(rows[-1], rows, "here")
+    assert (rate.model, rate.seed_steps_per_s) == ("here", pytest.approx(200.0))
+    assert "on there, times 0.50" in source and "2 shape(s) both ran" in source
+    # Not the pooled rate of this CPU's other shapes (4000 seed-steps in 4.5 s).
+    assert progress.measured_rate(rows, "cpu", "here").seed_steps_per_s == pytest.approx(4000 / 4.5)
+    # Where this CPU ran nothing to compare by: the slowest CPU that ran the suite.
+    rate, source = progress.rate_for(rows[-1], rows[2:], "here")
+    assert source == "the suite's groups on the slowest CPU that ran them (there)"
