@@ -48,6 +48,9 @@ setting:
     critic's L2. Without the critic's L2, the one change the bridge names as what stops
     learning, it learns dm_control's own swing-up reward at the pole's 0.01 s step. That
     deviation is the setting; every other field is Table 4.1 and the author's code.
+  # The budgets were read off the pilot's first two trials, all it had when the full
+  # production began; its later trials are shown, and do not move a budget.
+  budget_trials: 2
   experiments: [baseline, batch_norm_canonical, batch_norm_ddpg_paper, no_target_network,
                 no_replay, sparse_k1_warmup10k, sparse_k4_warmup10k, sparse_k4_warmup50k,
                 sparse_k4_warmup100k, reward_shift, noise_sb3_reading, dqn,

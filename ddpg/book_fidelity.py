@@ -713,6 +713,18 @@ def _setting_pilot(registry: Registry, rows: list[PilotRow]) -> PilotRow | None:
     return None if row is None or row.result is None else row
 
 
+def budget_returns(registry: Registry, row: PilotRow) -> np.ndarray:
+    """The setting pilot's test returns (trials, evaluations) that its budgets are read
+    off: those of its first `Setting.budget_trials` trials where the setting names a
+    number, else all stored. Trials added later still show in its curve; they do not move
+    a budget."""
+    returns = trial_returns(row.result)
+    count = registry.setting.budget_trials
+    if count is None:
+        return returns
+    return returns[[i for i, trial in enumerate(row.result.trials) if trial < count]]
+
+
 def setting_budgets(registry: Registry, rows: list[PilotRow]) -> dict[str, int]:
     """The budget the rule of `ddpg.budgets` gives each experiment of the recorded setting
     that runs on the setting pilot's own reward: where that pilot's median curve has
@@ -730,7 +742,7 @@ def setting_budgets(registry: Registry, rows: list[PilotRow]) -> dict[str, int]:
         e = registry.resolve(name, "full")
         if e.task.reward != row.experiment.task.reward:
             continue
-        curve = budgets.settling(row.result.eval_steps, trial_returns(row.result),
+        curve = budgets.settling(row.result.eval_steps, budget_returns(registry, row),
                                  getattr(e.agent, "warmup_steps", 0))
         out[name] = budgets.MAX_BUDGET if curve.still_moving else curve.budget
     return out
@@ -778,14 +790,37 @@ def setting_budget_sentence(registry: Registry, rows: list[PilotRow]) -> str:
         by_budget.setdefault(budget, []).append(name)
     parts = [f"{budget:,} steps for {', '.join(names)}" for budget, names in sorted(by_budget.items())]
     rest = [n for n in registry.setting.experiments if n not in wanted]
-    curve = budgets.settling(row.result.eval_steps, trial_returns(row.result),
+    curve = budgets.settling(row.result.eval_steps, budget_returns(registry, row),
                              row.experiment.agent.warmup_steps)
     moving = (f"The chosen pilot's curve is {curve.sentence()}, so the rule caps the setting "
               f"at its most, {budgets.MAX_BUDGET:,} steps per trial, and a longer budget would "
               "have to be shown to pay. " if curve.still_moving else "")
-    return (moving + "Read off the chosen pilot's curve, the budget rule gives " + "; ".join(parts)
+    count = registry.setting.budget_trials
+    which = (f" (its first {count} trials, as experiments.yaml's setting names: those "
+             "stored when the full production began)" if count is not None else "")
+    return (moving + f"Read off the chosen pilot's curve{which}, the budget rule gives "
+            + "; ".join(parts)
             + (f"; {', '.join(rest)} run on a reward of their own and keep their declared budgets"
-               if rest else "") + ".")
+               if rest else "") + "." + _later_trials_sentence(registry, row))
+
+
+def _later_trials_sentence(registry: Registry, row: PilotRow) -> str:
+    """What the rule reads off all the setting pilot's stored trials, where more are stored
+    than the budgets were read from: a check on those budgets, which it leaves as they are."""
+    from ddpg import budgets
+
+    count = registry.setting.budget_trials
+    stored = len(row.result.trials)
+    if count is None or stored <= count:
+        return ""
+    curve = budgets.settling(row.result.eval_steps, trial_returns(row.result),
+                             row.experiment.agent.warmup_steps)
+    gives = (f"the budget must exceed the pilot's {budgets.MAX_BUDGET:,}" if curve.still_moving
+             else f"{curve.budget:,} steps")
+    return (f" Read off all {stored} of its trials stored now, its curve is {curve.state()}: "
+            f"{gives}, for the experiments on its reward with its warm-up. The budgets stay "
+            "as read, since a budget moved after the production began would make every full "
+            "result of the setting another config.")
 
 
 def setting_check(registry: Registry, rows: list[PilotRow]) -> str:

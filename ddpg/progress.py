@@ -427,5 +427,6 @@ def summary_line(rows: list[Progress], profile: str, known: tuple[Progress, ...]
         hours = sorted((hours_left(rows, r.model, known), r.model) for r in rates)
         line += (" (about " + "; ".join(f"{h:.1f} h on the CPU {model}" for h, model in hours)
                  + ", each experiment at the speed of its own stored groups there, else of "
-                   "those of its batch size and networks, else of the suite's)")
+                   "those of its batch size and networks there or, scaled, on another CPU, "
+                   "else of the suite's)")
     return line

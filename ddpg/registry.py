@@ -100,6 +100,10 @@ class Setting(NamedTuple):
     pilot: str
     reason: str
     experiments: tuple[str, ...]
+    # The budgets are read off the pilot's first `budget_trials` trials (None: all stored).
+    # A budget is part of every config it sets: read off a pilot that grows, it would move
+    # with each trial added, and each move would make every full result another config.
+    budget_trials: int | None = None
 
 
 class Registry:
@@ -172,8 +176,16 @@ class Registry:
         reward parameters merge where both name the same reward; an experiment of another
         algorithm takes the task alone)."""
         where = "setting"
-        if not isinstance(spec, dict) or set(spec) != {"pilot", "reason", "experiments"}:
-            raise self._error(where, "needs exactly pilot, reason and experiments")
+        if (not isinstance(spec, dict) or not {"pilot", "reason", "experiments"} <= set(spec)
+                or set(spec) - {"pilot", "reason", "experiments", "budget_trials"}):
+            raise self._error(where, "needs pilot, reason and experiments (and optionally "
+                                     "budget_trials), nothing else")
+        budget_trials = spec.get("budget_trials")
+        if budget_trials is not None and (isinstance(budget_trials, bool)
+                                          or not isinstance(budget_trials, int)
+                                          or budget_trials < 1):
+            raise self._error(f"{where}: budget_trials",
+                              f"must be a whole number >= 1, got {budget_trials!r}")
         pilot = spec["pilot"]
         if pilot not in self.experiments:
             raise self._error(f"{where}: pilot", f"unknown experiment {pilot!r}; allowed: "
@@ -211,7 +223,7 @@ class Registry:
             same = own.get("algorithm") == base.get("algorithm")
             overrides = {**(base_over if same else {}), **(own.get("overrides") or {})}
             self.experiments[name] = {**own, "task": task, "overrides": overrides}
-        return Setting(pilot, spec["reason"].strip(), tuple(names))
+        return Setting(pilot, spec["reason"].strip(), tuple(names), budget_trials)
 
     def _expand_bridge(self, name: str, spec) -> list["BridgePoint"]:
         """A bridge declares a stock experiment (one that learns), the changes that lead

@@ -187,6 +187,22 @@ def test_the_settings_budgets_come_from_its_pilots_curve_by_the_rule():
     assert fid.setting_budgets(registry, rows) == {same: budgets.MAX_BUDGET}
     assert fid.setting_budget_sentence(registry, rows).startswith(
         "The chosen pilot's curve is still moving at the end")
+    # Budgets read off the first two trials, which settle, while the later two still rise:
+    # the later ones are reported and move nothing.
+    settled = np.repeat(climb[None, :, None], 2, 0).repeat(2, 2)
+    result.metrics["test_returns"] = np.concatenate(
+        [settled, 10.0 * result.metrics["test_returns"][2:]])
+    registry.setting = Setting(pilot, "a reason.", (same, "sparse_k1_warmup10k"), budget_trials=2)
+    assert fid.setting_budgets(registry, rows) == {same: 250_000}
+    sentence = fid.setting_budget_sentence(registry, rows)
+    assert sentence.startswith("Read off the chosen pilot's curve (its first 2 trials, as "
+                               "experiments.yaml's setting names: those stored when the full "
+                               "production began), the budget rule gives 250,000 steps for")
+    assert " Read off all 4 of its trials stored now, its curve is still moving at the end" in sentence
+    assert "the budget must exceed the pilot's 1,000,000" in sentence
+    # No more trials stored than the budgets were read from: nothing more to say.
+    registry.setting = Setting(pilot, "a reason.", (same,), budget_trials=4)
+    assert "Read off all" not in fid.setting_budget_sentence(registry, rows)
     registry.setting = None
     assert fid.setting_budgets(registry, rows) == {} and fid.setting_budget_sentence(registry, rows) == ""
 

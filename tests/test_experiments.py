@@ -171,7 +171,10 @@ def test_the_setting_is_the_base_of_the_experiments_it_lists(tmp_path):
     path.write_text(SETTING_YAML)
     registry = Registry(path)
     assert registry.setting == ("pilot", "the first candidate on which Table 4.1 learns",
-                                ("plain", "shifted", "sparse", "discrete"))
+                                ("plain", "shifted", "sparse", "discrete"), None)
+    path.write_text(SETTING_YAML.replace("  pilot: pilot\n", "  pilot: pilot\n  budget_trials: 2\n"))
+    budgets_from = Registry(path)
+    assert budgets_from.setting.budget_trials == 2
     pilot = registry.resolve("pilot", "smoke")
     plain = registry.resolve("plain", "smoke")
     assert plain.task == pilot.task and plain.agent == pilot.agent
@@ -230,7 +233,11 @@ def test_an_experiment_that_names_no_reward_takes_the_pilots_with_its_parameters
     (lambda y: y.replace("[plain, shifted, sparse, discrete]", "[]"),
      "setting: experiments: must be a non-empty list"),
     (lambda y: y.replace("  reason: the first candidate on which Table 4.1 learns\n", ""),
-     "setting: needs exactly pilot, reason and experiments"),
+     r"setting: needs pilot, reason and experiments \(and optionally budget_trials\)"),
+    (lambda y: y.replace("  pilot: pilot\n", "  pilot: pilot\n  budget_trials: 0\n"),
+     "setting: budget_trials: must be a whole number >= 1, got 0"),
+    (lambda y: y.replace("  pilot: pilot\n", "  pilot: pilot\n  budget_trials: two\n"),
+     "setting: budget_trials: must be a whole number >= 1, got 'two'"),
 ])
 def test_a_bad_setting_names_its_field(tmp_path, edit, message):
     path = tmp_path / "experiments.yaml"

@@ -93,7 +93,8 @@ def test_the_summary_line_adds_up_the_rows_it_is_given():
     assert progress.summary_line(rows, "full") == (
         "full: 1 of 3 experiments complete, 12 of 30 trials stored, 18,000 seed-steps to "
         "train (about 5.0 h on the CPU x, each experiment at the speed of its own stored groups "
-        "there, else of those of its batch size and networks, else of the suite's)")
+        "there, else of those of its batch size and networks there or, scaled, on another "
+        "CPU, else of the suite's)")
     assert progress.summary_line(rows[:1], "full") == (
         "full: 1 of 1 experiments complete, 10 of 10 trials stored, 0 seed-steps to train")
 
@@ -114,7 +115,7 @@ def test_each_cpu_model_gets_its_own_rate_fastest_first():
     assert progress.summary_line(rows, "full").endswith(
         "5,405,000 seed-steps to train (about 0.8 h on the CPU x; 3.0 h on the CPU slow, each "
         "experiment at the speed of its own stored groups there, else of those of its batch "
-        "size and networks, else of the suite's)")
+        "size and networks there or, scaled, on another CPU, else of the suite's)")
 
 
 def test_the_summary_line_lists_the_models_by_their_hours_for_what_remains():
@@ -128,7 +129,7 @@ def test_the_summary_line_lists_the_models_by_their_hours_for_what_remains():
     assert progress.summary_line([a, b], "full").endswith(
         "360,000 seed-steps to train (about 0.1 h on the CPU q; 1.0 h on the CPU p, each "
         "experiment at the speed of its own stored groups there, else of those of its batch "
-        "size and networks, else of the suite's)")
+        "size and networks there or, scaled, on another CPU, else of the suite's)")
 
 
 def test_the_evaluation_chapter_shows_every_experiment_of_the_full_profile():
