@@ -9,7 +9,8 @@ update ratio on the same dm_control task. Prints each figure, its ratio to the p
 fraction of the FLOP bound (a large float32 matmul measured in the same run), what one
 update's large matrix products take alone at their shapes (a ceiling for one seed), one
 MJX step with and without the early-exit line search, peak memory and an estimate of the
-full profile's wall time; records them in benchmarks/results/throughput_<platform>.json.
+full profile's wall time; records them in benchmarks/results/throughput_<platform>_<model>.json
+(each processor model its own record).
 
     python benchmarks/throughput.py [--steps 2000] [--seeds 10] [--skip-peer]
 """
@@ -26,7 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ddpg import manifest
+from ddpg import manifest, throughput
 from ddpg.config import DDPGConfig
 from ddpg.ddpg_agent import make_ddpg
 from ddpg.experiments import load_registry
@@ -289,7 +290,7 @@ def main(argv=None) -> int:
               "peak_memory_gib": peak_gib, "steps": args.steps, "seeds": args.seeds,
               "device": device, "packages": manifest.package_versions(), "git_commit": commit,
               "started": started, "finished": manifest.now(), "command": " ".join(sys.argv)}
-    write_json_atomic(HERE / "results" / f"throughput_{device['platform']}.json", record)
+    write_json_atomic(throughput.record_path(device), record)  # this processor's own record
     return 0
 
 

@@ -14,7 +14,7 @@ import os
 import jax
 import numpy as np
 
-from ddpg import analysis_run, runner, store, throughput
+from ddpg import analysis_run, manifest, runner, store, throughput
 from ddpg.host_loop import evaluate_dm, greedy_action
 from ddpg.outputs import restore_params
 from ddpg.registry import (CODE_VERSION, REPO_ROOT, BridgePoint, Experiment, Registry,
@@ -42,8 +42,11 @@ _LEARNING_STEP_S = 0.0025    # per seed, batch 32, 400-300 networks
 
 def _recorded_learning_step_s(seeds: int) -> float | None:
     """Seconds per seed-step after the warm-up, from the throughput benchmark recorded for
-    this platform (`ddpg.throughput`), if there is one."""
-    rate = throughput.learning_rate(throughput.record(jax.default_backend()), seeds)
+    this platform and processor (`ddpg.throughput.record`: the slowest of the platform
+    where this processor has none), if there is one."""
+    device = manifest.device_description()
+    rec = throughput.record(device["platform"], store.processor_model(device))
+    rate = throughput.learning_rate(rec, seeds)
     return 1.0 / rate if rate else None
 
 
