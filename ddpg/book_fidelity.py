@@ -792,12 +792,14 @@ def setting_budget_sentence(registry: Registry, rows: list[PilotRow]) -> str:
     rest = [n for n in registry.setting.experiments if n not in wanted]
     curve = budgets.settling(row.result.eval_steps, budget_returns(registry, row),
                              row.experiment.agent.warmup_steps)
-    moving = (f"The chosen pilot's curve is {curve.sentence()}, so the rule caps the setting "
-              f"at its most, {budgets.MAX_BUDGET:,} steps per trial, and a longer budget would "
-              "have to be shown to pay. " if curve.still_moving else "")
     count = registry.setting.budget_trials
     which = (f" (its first {count} trials, as experiments.yaml's setting names: those "
              "stored when the full production began)" if count is not None else "")
+    moving = (f"The chosen pilot's curve{which} is {curve.sentence()}, so the rule caps the "
+              f"setting at its most, {budgets.MAX_BUDGET:,} steps per trial, and a longer "
+              "budget would have to be shown to pay. " if curve.still_moving else "")
+    if moving:
+        which = ""  # said once
     return (moving + f"Read off the chosen pilot's curve{which}, the budget rule gives "
             + "; ".join(parts)
             + (f"; {', '.join(rest)} run on a reward of their own and keep their declared budgets"
