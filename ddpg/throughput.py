@@ -34,12 +34,16 @@ def records() -> dict[str, dict]:
     return out
 
 
+def _of_platform(platform: str) -> list[dict]:
+    return [r for r in records().values() if (r.get("device") or {}).get("platform") == platform]
+
+
 def record(platform: str, model: str | None = None) -> dict | None:
     """A record of `platform`: the newest of `model` where one is recorded; with no model
     named, the newest of the platform; with a model named that has none, the slowest of
     the platform (`best_fast_path_rate`), so that an estimate for a processor never
     measured is not a hopeful one. None where the platform has no record."""
-    mine = [r for r in records().values() if (r.get("device") or {}).get("platform") == platform]
+    mine = _of_platform(platform)
     if model is not None:
         same = [r for r in mine if processor_model(r.get("device")) == model]
         if same:
@@ -50,7 +54,7 @@ def record(platform: str, model: str | None = None) -> dict | None:
 
 def fastest(platform: str) -> dict | None:
     """The record of `platform` whose best fast-path figure is the highest (None: none)."""
-    mine = [r for r in records().values() if (r.get("device") or {}).get("platform") == platform]
+    mine = _of_platform(platform)
     return max(mine, key=lambda r: best_fast_path_rate(r) or 0.0, default=None)
 
 
