@@ -722,7 +722,12 @@ def budget_returns(registry: Registry, row: PilotRow) -> np.ndarray:
     count = registry.setting.budget_trials
     if count is None:
         return returns
-    return returns[[i for i, trial in enumerate(row.result.trials) if trial < count]]
+    rows = [i for i, trial in enumerate(row.result.trials) if trial < count]
+    if len(rows) < count:
+        raise ValueError(f"setting: budget_trials: the budgets are read off trials 0-{count - 1} "
+                         f"of {row.experiment.name}, but its stored trials are "
+                         f"{list(row.result.trials)}")
+    return returns[rows]
 
 
 def setting_budgets(registry: Registry, rows: list[PilotRow]) -> dict[str, int]:

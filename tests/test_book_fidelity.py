@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from ddpg import analysis, book_fidelity as fid
+from ddpg import analysis, book_fidelity as fid, store
 from ddpg.experiments import ExperimentResult, load_registry
 from ddpg.measures import trial_returns
 
@@ -203,6 +203,10 @@ def test_the_settings_budgets_come_from_its_pilots_curve_by_the_rule():
     # No more trials stored than the budgets were read from: nothing more to say.
     registry.setting = Setting(pilot, "a reason.", (same,), budget_trials=4)
     assert "Read off all" not in fid.setting_budget_sentence(registry, rows)
+    # Budgets read off trials that are not stored: an error naming the field, not a guess.
+    registry.setting = Setting(pilot, "a reason.", (same,), budget_trials=5)
+    with pytest.raises(ValueError, match=r"setting: budget_trials: .* trials 0-4 of .* \[0, 1, 2, 3\]"):
+        fid.setting_budgets(registry, rows)
     registry.setting = None
     assert fid.setting_budgets(registry, rows) == {} and fid.setting_budget_sentence(registry, rows) == ""
 
@@ -212,6 +216,21 @@ def test_experiments_yaml_gives_the_setting_the_budgets_of_its_rule():
     registry = load_registry()
     wanted = fid.setting_budgets(registry, fid.pilot_rows(registry=registry))
     assert {name: registry.resolve(name, "full").run.total_steps for name in wanted} == wanted
+
+
+def test_the_budgets_trials_are_those_stored_before_the_full_production_began():
+    """What the book says of `budget_trials`, checked on the committed manifests: every
+    pilot trial the budgets are read from finished before any full group of the setting
+    started, so the budgets were the rule's when those results were made."""
+    registry = load_registry()
+    count = registry.setting.budget_trials
+    pilot = store.inspect(registry.resolve(registry.setting.pilot, "pilot")).result
+    read = [g for g in pilot.groups if any(t < count for t in g["trials"])]
+    assert sorted(t for g in read for t in g["trials"] if t < count) == list(range(count))
+    started = [g["started"] for name in registry.setting.experiments
+               if (found := store.inspect(registry.resolve(name, "full")).result) is not None
+               for g in found.groups]
+    assert started and max(g["finished"] for g in read) < min(started)
 
 
 def test_the_pilot_choice_follows_its_rule():
