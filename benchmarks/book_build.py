@@ -8,14 +8,16 @@ names (the smoke profile, a minute or so per experiment).
 It prints the build's wall time, each page's execution time (jupyter-cache's own
 record) and what the results held when it ran; with --record it writes
 benchmarks/results/book_build_<platform>.json, which benchmarks/write_results.py renders.
-A build beside other work is slower, and the record says how busy the machine was: the
-load average before and after. The build must pass `scripts/check_book.py`, or nothing is
+A build beside other work is slower, and the record says how much other work there was:
+the machine's busy core-seconds over the build (Linux's /proc/stat) less the build's own
+(its processes' CPU time), per second of the build. The build must pass `scripts/check_book.py`, or nothing is
 recorded.
 """
 from __future__ import annotations
 
 import argparse
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -69,24 +71,60 @@ def committed_results(into: Path) -> Path:
     return into
 
 
-def build(out: Path, profile: str) -> tuple[float, int]:
-    """Build the book into `out` (a fresh cache there) and check it; (seconds, check's rc)."""
+def machine_busy_seconds() -> float | None:
+    """Core-seconds the machine's cores have spent busy since boot, every process's: user,
+    nice, system and interrupts of /proc/stat's first line (not idle, I/O wait, or time a
+    hypervisor gave to other machines); None where there is no /proc/stat."""
+    try:
+        fields = Path("/proc/stat").read_text().split("\n", 1)[0].split()
+    except OSError:
+        return None
+    if not fields or fields[0] != "cpu":
+        return None
+    ticks = [int(f) for f in fields[1:]]
+    user, nice, system, _idle, _iowait, irq, softirq = (ticks + [0] * 7)[:7]
+    return (user + nice + system + irq + softirq) / os.sysconf("SC_CLK_TCK")
+
+
+def own_busy_seconds() -> float:
+    """CPU time of this process's finished children and theirs (the build, its notebook
+    kernels), in core-seconds."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def other_cores_busy(machine: tuple[float | None, float | None], own: tuple[float, float],
+                     seconds: float) -> float | None:
+    """How many cores other work kept busy, on average over `seconds` of wall time: the
+    machine's busy core-seconds (before, after) less the build's own (before, after);
+    None where the machine's are not known."""
+    if machine[0] is None or machine[1] is None or seconds <= 0:
+        return None
+    other = (machine[1] - machine[0]) - (own[1] - own[0])
+    return max(other, 0.0) / seconds
+
+
+def build(out: Path, profile: str) -> tuple[float, int, float | None]:
+    """Build the book into `out` (a fresh cache there) and check it: (seconds, check's rc,
+    cores other work kept busy meanwhile, `other_cores_busy`)."""
     env = dict(os.environ, **{PROFILE_ENV: profile,
                               "DDPG_RESULTS": str(committed_results(out / "results"))})
     bin_dir = Path(sys.executable).parent
     log = out / "build.log"
+    machine, own = machine_busy_seconds(), own_busy_seconds()
     started = time.perf_counter()
     with open(log, "w") as f:
         rc = subprocess.run([str(bin_dir / "jupyter-book"), "build", str(ROOT / "book"),
                              "--path-output", str(out)], stdout=f, stderr=subprocess.STDOUT,
                             env=env, cwd=ROOT).returncode
     seconds = time.perf_counter() - started
+    other = other_cores_busy((machine, machine_busy_seconds()), (own, own_busy_seconds()), seconds)
     if rc:
         print(log.read_text()[-3000:])
         raise SystemExit(f"the book build failed (exit {rc}); nothing recorded")
     check = subprocess.run([sys.executable, str(ROOT / "scripts" / "check_book.py"),
                             str(out / "_build" / "html"), "--log", str(log)], env=env, cwd=ROOT)
-    return seconds, check.returncode
+    return seconds, check.returncode, other
 
 
 def command() -> str:
@@ -106,12 +144,13 @@ def main(argv=None) -> int:
     held = suites_held()
     load_before = os.getloadavg()
     with tempfile.TemporaryDirectory(prefix="book_build_") as tmp:
-        seconds, check_rc = build(Path(tmp), profile)
+        seconds, check_rc, other = build(Path(tmp), profile)
         pages = page_seconds(Path(tmp) / "_build" / ".jupyter_cache")
     load_after = os.getloadavg()
     print(f"device: {describe_device(manifest.device_description())}")
     print(f"book ({profile} profile): {seconds / 60:.1f} min in all; load average "
-          f"{load_before[0]:.1f} before, {load_after[0]:.1f} after")
+          f"{load_before[0]:.1f} before, {load_after[0]:.1f} after"
+          + ("" if other is None else f"; other work kept {other:.2f} cores busy meanwhile"))
     for name, s in pages.items():
         print(f"  {name:>16}: {s:7.1f} s")
     for p, h in held.items():
@@ -126,7 +165,8 @@ def main(argv=None) -> int:
         write_json_atomic(HERE / "results" / f"book_build_{device['platform']}.json", {
             "profile": profile, "seconds": seconds, "page_execution_seconds": pages,
             "results_held": held, "load_average_before": load_before[0],
-            "load_average_after": load_after[0], "device": device, "git_commit": commit,
+            "load_average_after": load_after[0], "other_cores_busy": other,
+            "device": device, "git_commit": commit,
             "started": started, "finished": manifest.now(), "command": command()})
     return 0
 

@@ -98,20 +98,37 @@ def throughput_section(record: dict) -> str:
     return "\n".join(lines)
 
 
+# Other processes' average use of the cores over a book build from which the build counts
+# as shared: below a tenth of a core, what else ran took too little CPU to slow it much.
+OTHER_WORK_CORES = 0.1
+
+
 def book_build_section(record: dict) -> str:
     """The whole book's build from an empty notebook cache (`benchmarks/book_build.py`)."""
     device = record["device"]
     cores = int(device["cpu_count"])
-    busy = max(record["load_average_before"], record["load_average_after"])
+    other = record.get("other_cores_busy")
+    if other is None:
+        # An older record (or no /proc/stat) has only the 1-minute load averages, which
+        # count the build's own processes and lag the work before it: the figures, no verdict.
+        company = (f"The 1-minute load average was {record['load_average_before']:.1f} as it "
+                   f"began and {record['load_average_after']:.1f} as it ended, on {cores} "
+                   "cores, the build's own work included; whether other work shared the "
+                   "machine was not recorded.")
+    elif other >= OTHER_WORK_CORES:
+        company = (f"Other work shared the machine: it kept {other:.2f} of its {cores} cores "
+                   "busy on average over the build (the machine's busy CPU time less the "
+                   "build's own), so a build alone is faster.")
+    else:
+        company = (f"Nothing else worked beside it: other processes kept {other:.2f} of the "
+                   f"{cores} cores busy on average (the machine's busy CPU time less the "
+                   "build's own).")
     lines = [f"## The book's build from the committed results ({device['platform']})", "",
              f"`jupyter-book build book/` on the {record['profile']} profile as a fresh clone "
              "runs it: every chapter executed from an empty notebook cache, each figure "
              "loading its committed result, or running the smoke fallback where none is "
              f"committed. It took {record['seconds'] / 60:.1f} min in all and passed "
-             "`scripts/check_book.py`. "
-             + (f"Other work shared the machine (load average up to {busy:.1f} on {cores} "
-                "cores), so a build alone is faster." if busy >= 0.5 * cores else
-                f"The machine was otherwise idle (load average at most {busy:.1f})."), "",
+             "`scripts/check_book.py`. " + company, "",
              "| page | execution (s) |", "|---|---|"]
     pages = sorted(record["page_execution_seconds"].items(), key=lambda kv: -kv[1])
     lines += [f"| {page} | {sec:.0f} |" for page, sec in pages]
