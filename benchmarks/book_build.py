@@ -10,8 +10,10 @@ record) and what the results held when it ran; with --record it writes
 benchmarks/results/book_build_<platform>.json, which benchmarks/write_results.py renders.
 A build beside other work is slower, and the record says how much other work there was:
 the machine's busy core-seconds over the build (Linux's /proc/stat) less the build's own
-(its processes' CPU time), per second of the build. The build must pass `scripts/check_book.py`, or nothing is
-recorded.
+(its processes' CPU time), per second of the build. The measure errs toward "shared": a
+process of the build that nobody waits for, or, in a container whose /proc/stat is the
+host's, another container's work, counts as other work. The build must pass
+`scripts/check_book.py`, or nothing is recorded.
 """
 from __future__ import annotations
 
@@ -118,7 +120,8 @@ def build(out: Path, profile: str) -> tuple[float, int, float | None]:
                              "--path-output", str(out)], stdout=f, stderr=subprocess.STDOUT,
                             env=env, cwd=ROOT).returncode
     seconds = time.perf_counter() - started
-    other = other_cores_busy((machine, machine_busy_seconds()), (own, own_busy_seconds()), seconds)
+    other = other_cores_busy((machine, machine_busy_seconds()), (own, own_busy_seconds()),
+                             seconds)
     if rc:
         print(log.read_text()[-3000:])
         raise SystemExit(f"the book build failed (exit {rc}); nothing recorded")
