@@ -115,14 +115,12 @@ def book_build_section(record: dict) -> str:
                    f"began and {record['load_average_after']:.1f} as it ended, on {cores} "
                    "cores, the build's own work included; whether other work shared the "
                    "machine was not recorded.")
-    elif other >= OTHER_WORK_CORES:
-        company = (f"Other work shared the machine: it kept {other:.2f} of its {cores} cores "
-                   "busy on average over the build (the machine's busy CPU time less the "
-                   "build's own), so a build alone is faster.")
     else:
-        company = (f"Nothing else worked beside it: other processes kept {other:.2f} of the "
-                   f"{cores} cores busy on average (the machine's busy CPU time less the "
-                   "build's own).")
+        measured = (f"{other:.2f} of its {cores} cores busy on average over the build (the "
+                    "machine's busy CPU time less the build's own)")
+        company = (f"Other work shared the machine: it kept {measured}, so a build alone is "
+                   "faster." if other >= OTHER_WORK_CORES else
+                   f"Nothing else worked beside it: other processes kept {measured}.")
     lines = [f"## The book's build from the committed results ({device['platform']})", "",
              f"`jupyter-book build book/` on the {record['profile']} profile as a fresh clone "
              "runs it: every chapter executed from an empty notebook cache, each figure "

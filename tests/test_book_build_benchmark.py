@@ -1,7 +1,10 @@
 """The book-build benchmark's helpers and its section of RESULTS.md (the build itself is
 what the benchmark times; it is not run here)."""
+import subprocess
 import sys
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "benchmarks"))
@@ -38,7 +41,7 @@ def test_the_section_orders_pages_by_time_and_says_whether_other_work_shared_the
     assert "Other work shared the machine: it kept 0.80 of its 2 cores busy on average" in text
     assert "- full: 12 of 15 experiments complete, 120 of 150 trials; nothing stored for dqn" in text
     alone = write_results.book_build_section(_record(1.6, other=0.03))
-    assert "Nothing else worked beside it: other processes kept 0.03 of the 2 cores" in alone
+    assert "Nothing else worked beside it: other processes kept 0.03 of its 2 cores" in alone
     assert "shared" not in alone
 
 
@@ -60,11 +63,8 @@ def test_a_childs_cpu_time_counts_as_the_builds_own_and_as_the_machines():
     """The measure's two clocks, on a real child process that spins for 0.4 s of CPU: the
     build's own time (its finished children's) grows by that, and the machine's busy time
     (/proc/stat, every process) by at least that, so the child is not counted as other work."""
-    import subprocess
-
     machine, own = book_build.machine_busy_seconds(), book_build.own_busy_seconds()
     if machine is None:
-        import pytest
         pytest.skip("no /proc/stat here")
     subprocess.run([sys.executable, "-c", "import time\nt = time.process_time()\n"
                     "while time.process_time() - t < 0.4: pass"], check=True)
