@@ -203,10 +203,41 @@ def learning_measures(result: ExperimentResult) -> dict:
     return {"final": returns[:, -1], "first_above": first, "learned": returns[:, -1] > LEARNED_RETURN}
 
 
+def steps_to_learn(result: ExperimentResult) -> float:
+    """The median over trials of the step at which a trial first tests above LEARNED_RETURN,
+    a trial that never does counting as beyond the budget (inf). Unlike a median over the
+    trials that passed, it cannot make a point that leaves most trials stuck look fast: with
+    half its trials stuck or more, the point is beyond the budget."""
+    first = learning_measures(result)["first_above"]
+    return float(np.median(np.where(np.isfinite(first), first, np.inf)))
+
+
+def _steps_text(steps: float) -> str:
+    return "beyond the budget" if np.isinf(steps) else f"{steps:,.0f} steps"
+
+
+def slowdown_sentence(end: BridgeRow, points: list[BridgeRow]) -> str:
+    """How much later than its end each point's trials first pass the threshold (by
+    `steps_to_learn`), slowest first, with the factor where both get there in the budget."""
+    base = steps_to_learn(end.result)
+    spacing = int(np.diff(end.result.eval_steps[:2])[0]) if len(end.result.eval_steps) > 1 else 0
+    parts = []
+    for row in sorted(points, key=lambda r: (steps_to_learn(r.result), r.change), reverse=True):
+        steps = steps_to_learn(row.result)
+        factor = (f" (x{steps / base:.1f})" if np.isfinite(steps) and np.isfinite(base) and base > 0
+                  else "")
+        parts.append(f"{row.change} {_steps_text(steps)}{factor}")
+    return (f"By the median step at which a trial first tests above the threshold (a trial "
+            f"that never does counts as beyond the budget; tests every {spacing:,} steps), the "
+            f"stock end gets there at {_steps_text(base)}, and with one Table 4.1 value, slowest "
+            f"first: " + ", ".join(parts) + ".")
+
+
 def bridge_findings(rows: list[BridgeRow]) -> str:
     """What the bridge's stored points say so far, as sentences built from them: at the
     Table 4.1 end, which single stock value (if any) makes it learn and which moves the
-    returns most; at the stock end, which single Table 4.1 value breaks learning."""
+    returns most; at the stock end, which single Table 4.1 value breaks learning and how much
+    each slows it."""
     def median(row):
         return float(np.median(learning_measures(row.result)["final"]))
 
@@ -262,7 +293,10 @@ def bridge_findings(rows: list[BridgeRow]) -> str:
                         + (" brings" if len(breakers) == 1 else " bring")
                         + " the median below the threshold" if breakers
                         else "none brings the median below the threshold"))
-        parts.append(text + ".")
+        text += "."
+        if points:
+            text += " " + slowdown_sentence(end, points)
+        parts.append(text)
     if not parts:
         return "No point of the bridge has run yet."
     return " ".join(parts)

@@ -88,8 +88,31 @@ def test_the_bridge_findings_are_read_from_its_points():
     # 100/90/80/95 against 800/900/74/850: 24 of the 70 splits are as far apart.
     assert ("of the 1 of 1 single Table 4.1 values run there, tau_1e-3 (median 92, p = 0.34) "
             "brings the median below the threshold") in text  # complete: no "partly"
+    # Halfway, 400/450/37/425 are above 400 for two trials: the end gets there at the
+    # median of 100k, 100k, 200k and never; tau_1e-3 never does.
+    assert ("the stock end gets there at 150,000 steps, and with one Table 4.1 value, slowest "
+            "first: tau_1e-3 beyond the budget.") in text
     assert fid.bridge_findings([row("thesis", "x", "bridge_thesis-x", None)]) == \
         "No point of the bridge has run yet."
+
+
+def test_steps_to_learn_counts_a_trial_that_never_passes_as_beyond_the_budget():
+    def row(change, finals):
+        name = "bridge_stock" + (f"+{change}" if change else "")
+        return fid.BridgeRow("stock", change, name, _bridge_result(name, finals))
+
+    end = row(None, [900.0, 900.0, 900.0, 74.0])        # 100k, 100k, 100k, never
+    slow = row("tau_1e-3", [900.0, 700.0, 700.0, 74.0])  # 100k, 200k, 200k, never
+    stuck = row("batch_32", [900.0, 900.0, 74.0, 74.0])  # half never: beyond the budget
+    assert fid.steps_to_learn(end.result) == 100_000
+    assert fid.steps_to_learn(slow.result) == 200_000
+    # A median over the passing trials alone would give batch_32 100k, faster than tau_1e-3.
+    assert fid.steps_to_learn(stuck.result) == np.inf
+    assert fid.slowdown_sentence(end, [slow, stuck]) == (
+        "By the median step at which a trial first tests above the threshold (a trial that "
+        "never does counts as beyond the budget; tests every 100,000 steps), the stock end gets "
+        "there at 100,000 steps, and with one Table 4.1 value, slowest first: batch_32 beyond "
+        "the budget, tau_1e-3 200,000 steps (x2.0).")
 
 
 def test_the_critic_estimates_and_the_l2_sentence_come_from_the_stored_metrics():
