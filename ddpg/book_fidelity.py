@@ -217,8 +217,9 @@ def _steps_text(steps: float) -> str:
 
 
 def slowdown_sentence(end: BridgeRow, points: list[BridgeRow]) -> str:
-    """How much later than its end each point's trials first pass the threshold (by
-    `steps_to_learn`), slowest first, with the factor where both get there in the budget."""
+    """How much later than the stock end each of its points' trials first pass the
+    threshold (by `steps_to_learn`), slowest first, with the factor where both get there
+    within the budget."""
     base = steps_to_learn(end.result)
     spacing = int(np.diff(end.result.eval_steps[:2])[0]) if len(end.result.eval_steps) > 1 else 0
     parts = []
