@@ -222,12 +222,10 @@ def slowdown_sentence(end: BridgeRow, points: list[BridgeRow]) -> str:
     within the budget."""
     base = steps_to_learn(end.result)
     spacing = int(np.diff(end.result.eval_steps[:2])[0]) if len(end.result.eval_steps) > 1 else 0
-    parts = []
-    for row in sorted(points, key=lambda r: (steps_to_learn(r.result), r.change), reverse=True):
-        steps = steps_to_learn(row.result)
-        factor = (f" (x{steps / base:.1f})" if np.isfinite(steps) and np.isfinite(base) and base > 0
-                  else "")
-        parts.append(f"{row.change} {_steps_text(steps)}{factor}")
+    timed = sorted(((steps_to_learn(r.result), r.change) for r in points), reverse=True)
+    parts = [f"{change} {_steps_text(steps)}"
+             + (f" (x{steps / base:.1f})" if np.isfinite(steps) and np.isfinite(base) and base > 0
+                else "") for steps, change in timed]
     return (f"By the median step at which a trial first tests above the threshold (a trial "
             f"that never does counts as beyond the budget; tests every {spacing:,} steps), the "
             f"stock end gets there at {_steps_text(base)}, and with one Table 4.1 value, slowest "
