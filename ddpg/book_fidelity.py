@@ -194,6 +194,27 @@ def bridge_rows(name: str = "bridge", profile: str = "pilot",
     return rows
 
 
+def bridge_status(rows: list[BridgeRow]) -> str:
+    """How far the bridge has run: how many points hold all their trials, some, or none
+    (damaged counted apart)."""
+    full = [r for r in rows if r.result is not None and r.result.complete]
+    some = [r for r in rows if r.result is not None and not r.result.complete]
+    damaged = [r for r in rows if r.result is None and r.problem]
+    if len(full) == len(rows):
+        return f"All {len(rows)} points of the bridge have all their trials stored"
+    counts = [f"{len(full)} of the bridge's {len(rows)} points have all their trials stored"]
+    if some:
+        counts.append(f"{len(some)} {'has' if len(some) == 1 else 'have'} some of them ("
+                      + ", ".join(f"{r.experiment} {len(r.result.trials)} of "
+                                  f"{r.result.trials_declared}" for r in some) + ")")
+    if damaged:
+        counts.append(f"{len(damaged)} {'is' if len(damaged) == 1 else 'are'} damaged")
+    unrun = len(rows) - len(full) - len(some) - len(damaged)
+    if unrun:
+        counts.append(f"{unrun} {'has' if unrun == 1 else 'have'} not run yet")
+    return "So far " + ", ".join(counts[:-1]) + (" and " if len(counts) > 1 else "") + counts[-1]
+
+
 def learning_measures(result: ExperimentResult) -> dict:
     """Per trial: final test return, and the first evaluation step above LEARNED_RETURN
     (nan if never)."""

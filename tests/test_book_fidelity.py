@@ -94,6 +94,16 @@ def test_the_bridge_findings_are_read_from_its_points():
             "first: tau_1e-3 beyond the budget.") in text
     assert fid.bridge_findings([row("thesis", "x", "bridge_thesis-x", None)]) == \
         "No point of the bridge has run yet."
+    assert fid.bridge_status(rows) == (
+        "So far 4 of the bridge's 6 points have all their trials stored, 1 has some of them "
+        "(bridge_thesis-tau_1e-3 2 of 4) and 1 has not run yet")
+    damaged = rows[:3] + [fid.BridgeRow("thesis", "critic_l2", "bridge_thesis-critic_l2", None,
+                                        "bad checksum")]
+    assert fid.bridge_status(damaged) == (
+        "So far 2 of the bridge's 4 points have all their trials stored, 1 has some of them "
+        "(bridge_thesis-tau_1e-3 2 of 4) and 1 is damaged")
+    assert fid.bridge_status([rows[0], rows[2]]) == \
+        "All 2 points of the bridge have all their trials stored"
 
 
 def test_steps_to_learn_counts_a_trial_that_never_passes_as_beyond_the_budget():
