@@ -194,6 +194,12 @@ def bridge_rows(name: str = "bridge", profile: str = "pilot",
     return rows
 
 
+def _trial_counts(rows: list[BridgeRow], label, unit: str = "") -> str:
+    """"LABEL k of n, ..." for stored points: how many of its declared trials each holds."""
+    return ", ".join(f"{label(r)} {len(r.result.trials)} of {r.result.trials_declared}{unit}"
+                     for r in rows)
+
+
 def bridge_status(rows: list[BridgeRow]) -> str:
     """How far the bridge has run: how many points hold all their trials, some, or none
     (damaged counted apart)."""
@@ -204,9 +210,8 @@ def bridge_status(rows: list[BridgeRow]) -> str:
         return f"All {len(rows)} points of the bridge have all their trials stored"
     counts = [f"{len(full)} of the bridge's {len(rows)} points have all their trials stored"]
     if some:
-        counts.append(f"{len(some)} {'has' if len(some) == 1 else 'have'} some of them ("
-                      + ", ".join(f"{r.experiment} {len(r.result.trials)} of "
-                                  f"{r.result.trials_declared}" for r in some) + ")")
+        counts.append(f"{len(some)} {'has' if len(some) == 1 else 'have'} some of them "
+                      f"({_trial_counts(some, lambda r: r.experiment)})")
     if damaged:
         counts.append(f"{len(damaged)} {'is' if len(damaged) == 1 else 'are'} damaged")
     unrun = len(rows) - len(full) - len(some) - len(damaged)
@@ -276,8 +281,7 @@ def bridge_findings(rows: list[BridgeRow]) -> str:
         if not partial:
             return ""
         return (f" ({len(partial)} of them only partly: "
-                + ", ".join(f"{r.change} {len(r.result.trials)} of {r.result.trials_declared} "
-                            "trials" for r in partial) + ")")
+                f"{_trial_counts(partial, lambda r: r.change, ' trials')})")
 
     parts = []
     end, points, total = ends("thesis")
