@@ -54,7 +54,8 @@ setting:
   experiments: [baseline, batch_norm_canonical, batch_norm_ddpg_paper, no_target_network,
                 no_replay, sparse_k1_warmup10k, sparse_k4_warmup10k, sparse_k4_warmup50k,
                 sparse_k4_warmup100k, reward_shift, noise_sb3_reading, dqn,
-                sparse_k4_warmup10k_freed]
+                sparse_k4_warmup10k_freed, sparse_k1_warmup10k_freed, sparse_k4_warmup50k_freed,
+                sparse_k4_warmup100k_freed]
 
 experiments:
   baseline:
@@ -209,6 +210,34 @@ experiments:
     title: "Sparse reward, k = 4, warm-up 10,000, with a leaky critic and the actor kept off its tanh's tails"
     algorithm: ddpg
     overrides: {warmup_steps: 10000, critic_activation: leaky_relu, actor_saturation_penalty: 1.0}
+    task: {reward: sparse, reward_params: {magnitude: 4.0, threshold: 0.01}}
+    budget: 1000000
+
+  # The rest of the sparse family with the same two remedies at the same values, so that
+  # Figures 5.6, 5.8 and 5.9's questions (does k matter, does a longer warm-up) are asked
+  # of agents whose actors and critics do not die. Each shares its seeds with the
+  # experiment of Table 4.1's agent that it frees.
+  sparse_k1_warmup10k_freed:
+    figure: "remedy for 5.6"
+    title: "Sparse reward, k = 1, warm-up 10,000, with a leaky critic and the actor kept off its tanh's tails"
+    algorithm: ddpg
+    overrides: {warmup_steps: 10000, critic_activation: leaky_relu, actor_saturation_penalty: 1.0}
+    task: {reward: sparse, reward_params: {magnitude: 1.0, threshold: 0.01}}
+    budget: 1000000
+
+  sparse_k4_warmup50k_freed:
+    figure: "remedy for 5.8"
+    title: "Sparse reward, k = 4, warm-up 50,000, with a leaky critic and the actor kept off its tanh's tails"
+    algorithm: ddpg
+    overrides: {warmup_steps: 50000, critic_activation: leaky_relu, actor_saturation_penalty: 1.0}
+    task: {reward: sparse, reward_params: {magnitude: 4.0, threshold: 0.01}}
+    budget: 1000000
+
+  sparse_k4_warmup100k_freed:
+    figure: "remedy for 5.9"
+    title: "Sparse reward, k = 4, warm-up 100,000, with a leaky critic and the actor kept off its tanh's tails"
+    algorithm: ddpg
+    overrides: {warmup_steps: 100000, critic_activation: leaky_relu, actor_saturation_penalty: 1.0}
     task: {reward: sparse, reward_params: {magnitude: 4.0, threshold: 0.01}}
     budget: 1000000
 
