@@ -13,15 +13,15 @@ $(BIN)/.installed: pyproject.toml
 	$(BIN)/python -m pip install --quiet -e ".[dev,book]"
 	touch $@
 
-# tests/test_store.py runs in a process of its own: in one process after the rest of the
+# tests/experiments/test_store.py runs in a process of its own: in one process after the rest of the
 # suite, XLA aborted while compiling one of its programs (four full runs out of four, the
 # same test; the file alone always passes). The rest runs in one worker per core
 # (pytest-xdist), a file to a worker, since most of its time is XLA compiling tiny agents
 # on one thread; the slowest tests are listed at the end.
 TEST_WORKERS ?= auto
 test: $(BIN)/.installed
-	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile --durations=15 --ignore=tests/test_store.py
-	$(BIN)/python -m pytest -q tests/test_store.py
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile --durations=15 --ignore=tests/experiments/test_store.py
+	$(BIN)/python -m pytest -q tests/experiments/test_store.py
 
 test-slow: $(BIN)/.installed
 	$(BIN)/python -m pytest -q --run-slow

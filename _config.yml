@@ -22,8 +22,8 @@ sphinx:
   # offline.
   extra_extensions:
     - sphinx-mathjax-offline
-    # The notebook client waits for every output of a cell, or fails (ddpg/book_build.py).
-    - ddpg.book_build
+    # The notebook client waits for every output of a cell, or fails (ddpg/book/build.py).
+    - ddpg.book.build
   config:
     nb_execution_raise_on_error: true
     # Import-time chatter (GLFW without a display, MJX's optional warp) is not content.

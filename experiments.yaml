@@ -1,5 +1,5 @@
 # Every experiment the book shows. A chapter asks for one by name through
-# ddpg.experiments.run_or_load(name, profile); nothing else starts a training run.
+# ddpg.experiments.loading.run_or_load(name, profile); nothing else starts a training run.
 #
 # Per experiment: figure (the thesis figure it reproduces), title, algorithm (ddpg|dqn),
 # overrides (fields of DDPGConfig / DQNConfig; all others keep Table 4.1's defaults),
@@ -9,9 +9,9 @@
 # are stored; and with literal (default false), whether it ignores the `setting` below.
 #
 # An optional top-level `setting` (pilot, reason, experiments) records the task setting of
-# the thesis's experiments once the pilot rule (ddpg.book_fidelity.pilot_choice) has chosen
+# the thesis's experiments once the pilot rule (ddpg.book.pilots.pilot_choice) has chosen
 # it: the pilot's task and agent overrides become the base of every listed experiment,
-# whose own fields win (ddpg.registry.Registry._apply_setting), in every profile but a
+# whose own fields win (ddpg.experiments.registry.Registry._apply_setting), in every profile but a
 # literal one.
 
 profiles:
@@ -38,7 +38,7 @@ profiles:
     literal: true
 
 # The task setting of the thesis's experiments, chosen by the pilot rule
-# (ddpg.book_fidelity.pilot_choice; the fidelity chapter shows the curves).
+# (ddpg.book.pilots.pilot_choice; the fidelity chapter shows the curves).
 setting:
   pilot: pilot_swingup_no_critic_l2
   reason: >-
@@ -56,6 +56,27 @@ setting:
                 sparse_k4_warmup100k, reward_shift, noise_sb3_reading, dqn,
                 sparse_k4_warmup10k_freed, sparse_k1_warmup10k_freed, sparse_k4_warmup50k_freed,
                 sparse_k4_warmup100k_freed]
+
+# What the book reads, which the library needs to know too (`python -m ddpg status --book`,
+# `ddpg.experiments.progress.book_suites`): the profile it shows by default and the one it
+# falls back to, the evaluation chapter's experiments (in `plan`'s order: the thesis's
+# figures first, the comparisons that explain them after), the remedies among them (they
+# change the thesis's agent to test why a figure came out as it did, and are kept out of
+# what the book says of the thesis's settings as a whole), the experiments declared for
+# the evaluation whose trials are still being run (`status --book` and `plan` list them
+# with the rest; no chapter reads them yet), and the fidelity chapter's pilots (in the
+# pilot profile, with the bridge's points).
+book:
+  profile: full
+  fallback: smoke
+  evaluation: [baseline, batch_norm_canonical, batch_norm_ddpg_paper, no_target_network,
+               no_replay, sparse_k1_warmup10k, sparse_k4_warmup10k, sparse_k4_warmup50k,
+               sparse_k4_warmup100k, reward_shift, noise_sb3_reading, baseline_literal, dqn,
+               sb3_defaults, sparse_k4_warmup10k_freed]
+  remedies: [sparse_k4_warmup10k_freed]
+  pending: [sparse_k1_warmup10k_freed, sparse_k4_warmup50k_freed, sparse_k4_warmup100k_freed]
+  pilots: [pilot_thesis_reward_0.05s, pilot_spin_feasible, sparse_k4_warmup100k]
+  deviation_pilots: [pilot_thesis_reward_0.05s_no_critic_l2, pilot_swingup_no_critic_l2]
 
 experiments:
   baseline:
@@ -257,7 +278,7 @@ experiments:
     task: {reward: swingup, observation: dm_control}
     budget: 50000
 
-# A bridge expands into experiments of its own (ddpg.experiments.Registry._expand_bridge):
+# A bridge expands into experiments of its own (ddpg.experiments.loading.Registry._expand_bridge):
 # NAME_stock, NAME_stock+CHANGE, NAME_thesis (every change) and NAME_thesis-CHANGE (that
 # change undone), each with the bridge's budget; run them in the pilot profile.
 bridges:
@@ -284,7 +305,7 @@ bridges:
     pairs:
       - [critic_l2, tau_1e-3]
 
-# Analyses of the task itself, without learning (python -m ddpg analyse NAME; ddpg.analysis).
+# Analyses of the task itself, without learning (python -m ddpg analyse NAME; ddpg.experiments.analyses).
 analyses:
   reward_objective:
     kind: reward_objective
@@ -312,7 +333,7 @@ analyses:
   # 100k steps of four full-profile trials of sparse_k4_warmup10k (a seed's run does not
   # depend on its budget, so these are those trials' first steps; most have pinned by
   # then), and evaluates each final critic on a grid of actions at the states of one fresh
-  # episode of its actor (ddpg.critic_ranking).
+  # episode of its actor (ddpg.experiments.critic_ranking).
   critic_ranking_sparse_k4:
     kind: critic_ranking
     title: Which action the sparse reward's critics rank highest

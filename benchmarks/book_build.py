@@ -29,10 +29,10 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(ROOT))
-from ddpg import manifest, progress  # noqa: E402
-from ddpg.book_results import DEFAULT_PROFILE, PROFILE_ENV  # noqa: E402
-from ddpg.jobs import describe_device  # noqa: E402
-from ddpg.store import write_json_atomic  # noqa: E402
+from ddpg.experiments import manifest, progress  # noqa: E402
+from ddpg.book.results import DEFAULT_PROFILE, PROFILE_ENV  # noqa: E402
+from ddpg.experiments.manifest import device_label  # noqa: E402
+from ddpg.experiments.store import write_json_atomic  # noqa: E402
 
 
 def suites_held() -> dict[str, dict]:
@@ -150,7 +150,7 @@ def main(argv=None) -> int:
         seconds, check_rc, other = build(Path(tmp), profile)
         pages = page_seconds(Path(tmp) / "_build" / ".jupyter_cache")
     load_after = os.getloadavg()
-    print(f"device: {describe_device(manifest.device_description())}")
+    print(f"device: {device_label(manifest.device_description())}")
     print(f"book ({profile} profile): {seconds / 60:.1f} min in all; load average "
           f"{load_before[0]:.1f} before, {load_after[0]:.1f} after"
           + ("" if other is None else f"; other work kept {other:.2f} cores busy meanwhile"))

@@ -30,12 +30,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ddpg import manifest
-from ddpg.config import to_dict
-from ddpg.experiments import load_registry
-from ddpg.run_config import RunConfig
-from ddpg.store import write_json_atomic
-from ddpg.train import train
+from ddpg.experiments import manifest
+from ddpg.agents.config import to_dict
+from ddpg.experiments.registry import load_registry
+from ddpg.training.run_config import RunConfig
+from ddpg.experiments.store import write_json_atomic
+from ddpg.training.train import train
 
 # The settings live in one place: the experiment `sb3_defaults` of experiments.yaml (which
 # the book also shows, trained on the fast path). Here they run on the host loop.

@@ -27,15 +27,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ddpg import manifest, throughput
-from ddpg.config import DDPGConfig
-from ddpg.ddpg_agent import make_ddpg
-from ddpg.experiments import load_registry
-from ddpg.fast_loop import make_functions, seed_keys
-from ddpg.parallel import seed_layout
-from ddpg.host_loop import train_dm_control
-from ddpg.run_config import RunConfig
-from ddpg.store import write_json_atomic
+from ddpg.agents.config import DDPGConfig
+from ddpg.agents.ddpg import make_ddpg
+from ddpg.experiments import manifest, throughput
+from ddpg.experiments.registry import load_registry
+from ddpg.experiments.store import write_json_atomic
+from ddpg.training.dm_control_loop import train_dm_control
+from ddpg.training.mjx_loop import make_functions
+from ddpg.training.run_config import RunConfig
+from ddpg.training.seed_layout import seed_keys, seed_layout
 from tasks.cartpole_mjx import CartPoleMJX
 from tasks.config import TaskConfig
 
@@ -118,7 +118,7 @@ def env_step_seconds(steps: int = 2000, rounds: int = 7) -> dict[str, float]:
     MJX's own line search and with the early exit. The two alternate, round after round,
     and each keeps its best round: this machine's speed drifts by tens of percent within
     a minute, and alternating keeps the drift out of the comparison."""
-    from ddpg import noise
+    from ddpg.agents import noise
 
     programs = {}
     for name, fast in (("mjx_linesearch", False), ("early_exit", True)):
@@ -177,7 +177,7 @@ def host_loop_rate(steps: int) -> float:
     train_dm_control(agent, TASK, run)
     elapsed = time.perf_counter() - start
     # The run also tests the policy twice (one 1000-step episode each); take that out.
-    from ddpg.host_loop import evaluate_dm, greedy_action
+    from ddpg.training.dm_control_loop import evaluate_dm, greedy_action
 
     state, greedy = agent.init(jax.random.PRNGKey(0)), greedy_action(agent)
     evaluate_dm(agent, state, TASK, 1, 0, greedy)

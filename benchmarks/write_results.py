@@ -13,7 +13,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
-from ddpg import throughput  # noqa: E402  (the one reader of the throughput records)
+from ddpg.experiments import throughput  # noqa: E402  (the one reader of the throughput records)
 
 SB3_REFERENCE = """Compare with stable-baselines3's own figures at the same settings, quoted (not
 measured here) in the docstring of `benchmarks/crosscheck_sb3_defaults.py`: there, two of
@@ -88,7 +88,7 @@ def throughput_section(record: dict) -> str:
               "each update waiting on the last; at that size XLA's CPU matmul reaches a small "
               "fraction of the large-matrix rate, and a second core has little to take until "
               "there is a second seed. Several seeds are spread over the cores (one JAX device "
-              "per core, `ddpg.parallel`), each device running its seeds one after another, "
+              "per core, `ddpg.training.seed_layout`), each device running its seeds one after another, "
               "which is what the fast_path_N_seeds row measures; the vmap rows are the "
               "alternatives, measured in the same run: vmapped within each device (what an "
               "accelerator gets), and all vmapped on one device (the layout before).", "",
@@ -146,12 +146,12 @@ def book_build_section(record: dict) -> str:
 def production_section() -> str:
     """The speed the committed trial groups were made at, per profile, compute shape and
     processor model, from the results' own manifests (nothing run here)."""
-    from ddpg import progress
+    from ddpg.experiments import progress
 
     lines = ["## Production throughput, from the committed results", "",
              "Seed-steps per second of wall time over every stored trial group of one compute "
              "shape on one processor model, read from the results' manifests "
-             "(`ddpg.progress.production_rates`, the rate `python -m ddpg plan` estimates "
+             "(`ddpg.experiments.progress.production_rates`, the rate `python -m ddpg plan` estimates "
              "with). Training, evaluation and checkpoints are all in it, and whatever shared "
              "the machine: some groups ran beside the test suite or a book build. It is the "
              "speed the results were made at, not a benchmark.", "",

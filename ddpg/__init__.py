@@ -17,6 +17,6 @@ from ddpg import jax_setup
 # a no-op once JAX has started.
 jax_setup.configure()
 
-from ddpg.config import DDPGConfig, DQNConfig  # noqa: E402
+from ddpg.agents.config import DDPGConfig, DQNConfig  # noqa: E402
 
 __all__ = ["DDPGConfig", "DQNConfig"]

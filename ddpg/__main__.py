@@ -1,5 +1,5 @@
 import sys
 
-from ddpg.cli import main
+from ddpg.cli.main import main
 
 sys.exit(main())

@@ -1,7 +1,7 @@
 """What JAX is told before it starts, once, when `ddpg` is imported.
 
 - One CPU device per core (or $DDPG_CPU_DEVICES), so that the seeds of a run can use
-  every core (`ddpg.parallel`). An explicit --xla_force_host_platform_device_count in
+  every core (`ddpg.training.seed_layout`). An explicit --xla_force_host_platform_device_count in
   XLA_FLAGS wins.
 - A persistent compilation cache (or $DDPG_COMPILATION_CACHE; ``off`` disables it),
   since compiling the MJX step dominates short runs: a program compiled once, by a test,

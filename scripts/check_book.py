@@ -29,7 +29,7 @@ CUT_CELL = re.compile(r"<t[dh][^>]*>([^<]*)\.\.\.</t[dh]>")
 # What the build's log says when a value a chapter computed did not reach its page: the
 # page shows the sentence with a gap, and the build still succeeds. By default nbclient
 # waits 4 s after a cell ends for its outputs, then drops the rest of a cell's glued values
-# and says so only in its log; the book's extension (ddpg/book_build.py) makes it wait and
+# and says so only in its log; the book's extension (ddpg/book/build.py) makes it wait and
 # fail instead, and this check catches any other way a key goes missing.
 MISSING_GLUE = re.compile(r"(\S+?\.md):(\d+): WARNING: No key '([^']+)' found in glue data")
 SMOKE_PAGES = ("evaluation.html", "summary.html")
@@ -53,7 +53,7 @@ def problems(html_dir: Path, smoke: bool) -> list[str]:
         for kept in CUT_CELL.findall(text):
             what = f"a cell cut at {kept.strip()!r}" if kept.strip() else "rows or columns hidden"
             found.append(f"{page.name}: a table cut short by pandas, {what} (the chapter "
-                         "should call ddpg.report.show_tables_whole)")
+                         "should call ddpg.book.tables.show_tables_whole)")
         # A page with formulas must load MathJax, and the copy served with the book.
         if 'class="math' in text and not re.search(r'<script[^>]*src="_static/mathjax/', text):
             found.append(f"{page.name}: has formulas but does not load the MathJax copy "

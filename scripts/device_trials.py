@@ -52,8 +52,8 @@ def parse_names(names, default_profile: str, registry) -> list[tuple[str, str]]:
 
 def book_experiments(registry) -> list[tuple[str, str]]:
     """What the book reads, as (profile, name): the full profile's experiments first, then
-    the pilot profile's (`ddpg.progress.book_suites`)."""
-    from ddpg import progress
+    the pilot profile's (`ddpg.experiments.progress.book_suites`)."""
+    from ddpg.experiments import progress
 
     return [(profile, name) for profile, suite in progress.book_suites(registry).items()
             for name in suite]
@@ -62,7 +62,7 @@ def book_experiments(registry) -> list[tuple[str, str]]:
 def stored_trials(experiment) -> set[int]:
     """The trials of this exact config and code version in the store that DDPG_RESULTS
     names now (none for a stale or damaged result)."""
-    from ddpg import store
+    from ddpg.experiments import store
 
     found = store.inspect(experiment).result
     return set() if found is None else set(found.trials)
@@ -102,7 +102,7 @@ def listed_trials(listing: dict, experiment) -> set[int]:
 def pending_groups(seeds, have, size: int) -> list[tuple[int, ...]]:
     """The seeds not in `have`, in order, cut into groups of at most `size` (`plan.chunks`,
     as `python -m ddpg plan` cuts them)."""
-    from ddpg import plan
+    from ddpg.experiments import plan
 
     return plan.chunks(tuple(s for s in seeds if s not in have), size)
 
@@ -110,7 +110,7 @@ def pending_groups(seeds, have, size: int) -> list[tuple[int, ...]]:
 class Estimate:
     """Seconds a group will take, from the groups run so far in this command.
 
-    Experiments of one compute shape (`ddpg.progress.cost_shape`: algorithm, control step,
+    Experiments of one compute shape (`ddpg.experiments.progress.cost_shape`: algorithm, control step,
     batch size, networks) run at about one speed; how the shapes compare on a given device
     is not known before it runs them, so a shape not run yet is priced at the slowest rate
     seen, plus its compilation."""
@@ -135,8 +135,9 @@ class Estimate:
 
 
 def run(args) -> int:
-    from ddpg import manifest, progress, runner, store
-    from ddpg.registry import load_registry
+    from ddpg.experiments import manifest, progress, runner
+    from ddpg.experiments.trials import format_trials
+    from ddpg.experiments.registry import load_registry
 
     registry = load_registry()
     if args.list_stored:
@@ -161,7 +162,7 @@ def run(args) -> int:
     if args.dry_run:
         for e in experiments:
             for group in pending_groups(e.run.seeds, here[(e.profile, e.name)], args.group_size):
-                print(f"would run {e.profile}/{e.name} trials {store.format_trials(group)}: "
+                print(f"would run {e.profile}/{e.name} trials {format_trials(group)}: "
                       f"{len(group) * e.run.total_steps:,} seed-steps")
         return 0
     out = Path(args.out).resolve()
@@ -178,7 +179,7 @@ def run(args) -> int:
             if expected is not None and expected > left:
                 # A later experiment's groups may be shorter (a pilot's 200k steps).
                 print(f"skip: {experiment.name} [{experiment.profile}] trials "
-                      f"{store.format_trials(group)} would take about {expected:.0f} s, "
+                      f"{format_trials(group)} would take about {expected:.0f} s, "
                       f"{left:.0f} s are left")
                 break
             start = time.monotonic()
@@ -191,7 +192,7 @@ def run(args) -> int:
                         "wall_time_s": round(wall, 1),
                         "seed_steps_per_s": round(seed_steps / wall, 1)})
             print(f"done {experiment.name} [{experiment.profile}] trials "
-                  f"{store.format_trials(group)} in {wall:.0f} s "
+                  f"{format_trials(group)} in {wall:.0f} s "
                   f"({seed_steps / wall:,.0f} seed-steps/s)", flush=True)
             pack(args.pack_to or out, out, log, manifest)
     print(f"nothing left to run; {len(log)} groups packed")
@@ -220,7 +221,7 @@ def pack(to: Path, out: Path, log: list, manifest) -> None:
 
 def unpack(args) -> int:
     """Merge the packed groups into this checkout's store (python -m ddpg merge)."""
-    from ddpg import cli
+    from ddpg.cli import main as cli
 
     with tempfile.TemporaryDirectory() as tmp:
         with tarfile.open(args.unpack, "r:gz") as tar:

@@ -10,7 +10,7 @@ thousands of tiny kernels per environment step, a large share of a step on the C
 
 `early_exit` is the same loop as a `lax.while_loop`: the same body applied the same
 number of times, in the same order, so the physics is bit-identical (tested in
-tests/test_tasks.py); it cannot be differentiated in reverse mode, which nothing here
+tests/tasks/test_tasks.py); it cannot be differentiated in reverse mode, which nothing here
 needs. `mjx_step` applies it to one `mjx.step` while that step is traced, and leaves MJX
 alone otherwise; if MJX no longer has the function this replaces, `mjx_step` is plain
 `mjx.step`.

@@ -5,7 +5,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import pytest
 import yaml
 
-from ddpg.registry import REPO_ROOT, load_registry
+from ddpg.experiments.registry import REPO_ROOT, load_registry
 
 
 def pytest_addoption(parser):
@@ -19,6 +19,40 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if "slow" in item.keywords:
             item.add_marker(skip)
+
+
+def tiny_yaml(*, seeds: int, steps: int, eval_every: int, hidden: int, batch_size: int,
+              replay_capacity: int, warmup_steps: int, episode_length: int,
+              other_profile: str = "", dqn: bool = False) -> str:
+    """An experiments.yaml of tiny networks and short episodes, for tests that run the
+    whole pipeline in seconds: a smoke profile (and `other_profile`, a YAML mapping, if
+    given), the DDPG experiment ``tiny`` and, with `dqn`, the DQN experiment ``tiny_dqn``."""
+    text = f"""
+profiles:
+  smoke: {{seeds: {seeds}, steps: {steps}, eval_every: {eval_every}, eval_episodes: 1}}
+"""
+    if other_profile:
+        text += f"  other: {other_profile}\n"
+    text += f"""experiments:
+  tiny:
+    figure: "test"
+    algorithm: ddpg
+    overrides: {{actor_hidden: [{hidden}, {hidden}], critic_hidden: [{hidden}, {hidden}],
+                batch_size: {batch_size}, replay_capacity: {replay_capacity},
+                warmup_steps: {warmup_steps}}}
+    task: {{episode_length: {episode_length}}}
+    budget: {steps}
+"""
+    if dqn:
+        text += f"""  tiny_dqn:
+    figure: "test"
+    algorithm: dqn
+    overrides: {{hidden: [{hidden}], batch_size: {batch_size}, replay_capacity: {replay_capacity},
+                warmup_steps: {warmup_steps}}}
+    task: {{episode_length: {episode_length}}}
+    budget: {steps}
+"""
+    return text
 
 
 @pytest.fixture

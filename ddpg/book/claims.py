@@ -1,0 +1,396 @@
+"""The thesis's claims as data: each claim's text, the experiments it rests on, its
+thresholds, and the rule that decides it; the rule's sentence is built from the same
+numbers the rule uses, so the two cannot drift apart."""
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable
+
+import numpy as np
+
+from ddpg.book.formatting import whole
+from ddpg.book.measures import (FULL_FORCE, FinalComparison, as_of, compare_final_returns,
+                                final_outcomes, late_balance_share, late_evaluations, pinned,
+                                pinned_over_training, stays_pinned, trial_returns,
+                                upright_band_steps)
+from ddpg.book.results import DEFAULT_PROFILE, Shown
+from ddpg.experiments.store import ExperimentResult
+
+# The thresholds of the rules.
+CONSISTENT = 0.8      # "learns consistently": this share of trials balances at the end
+SWINGS = 0.5          # "swings up": at least this share of trials gets the pole upright
+FAILS = 0.2           # "fails to balance" / "learns nothing": at most this share balances
+SPARSE_GAIN_STEPS = 10  # "learns nothing": less gain than this many upright steps' reward
+
+
+@dataclasses.dataclass(frozen=True)
+class Claim:
+    """One claim of the thesis's evaluation and the rule this book decides it by."""
+
+    text: str
+    experiments: tuple[str, ...]
+    rule: str
+    check: Callable[[dict[str, Shown]], tuple[bool, str]]  # -> (holds, what was measured)
+    # What may explain a verdict of "not reproduced" on this book's setting: hypotheses
+    # pointing at what the fidelity chapter computes, never numbers of a run.
+    if_not: str = ""
+
+
+def _median(shown: Shown) -> float:
+    return float(np.median(final_outcomes(shown.result)["return"]))
+
+
+def _fraction(shown: Shown, key: str) -> float:
+    return float(np.mean(final_outcomes(shown.result)[key]))
+
+
+def _sparse_magnitude(shown: Shown) -> float:
+    return float(shown.result.experiment.task.reward_params.get("magnitude", 1.0))
+
+
+def _initial_median(shown: Shown) -> float:
+    return float(np.median(trial_returns(shown.result)[:, 0]))
+
+
+def _consistent(name):
+    def check(s):
+        b = _fraction(s[name], "balances")
+        return b >= CONSISTENT, f"{b:.0%} of trials balance"
+    return check
+
+
+def _batch_norm(s):
+    parts, ok = [], True
+    for name in ("batch_norm_canonical", "batch_norm_ddpg_paper"):
+        u, b = _fraction(s[name], "swings_up"), _fraction(s[name], "balances")
+        ok &= u >= SWINGS and b <= FAILS
+        parts.append(f"{name.removeprefix('batch_norm_')}: {u:.0%} swing up, {b:.0%} balance")
+    return ok, "; ".join(parts)
+
+
+def _worse(name):
+    def check(s):
+        c = compare_final_returns(s[name].result, s["baseline"].result)
+        q25, m = float(np.percentile(c.reference, 25)), float(np.median(c.variant))
+        # The rank-sum p-value says how surely the two groups of trials differ at all; it
+        # is reported beside the rule, which it does not change.
+        return m < q25, (f"median {whole(m)} vs reference lower quartile {whole(q25)} "
+                         f"({c.test_text()})")
+    return check
+
+
+def _sparse_nothing(s):
+    x = s["sparse_k1_warmup10k"]
+    gain, b = _median(x) - _initial_median(x), _fraction(x, "balances")
+    return gain < SPARSE_GAIN_STEPS * _sparse_magnitude(x) and b <= FAILS, \
+        f"median gain {whole(gain)} over the initial policy, {b:.0%} balance"
+
+
+def _more_in_band(before: str, after: str, label_before: str, label_after: str):
+    """A sparse claim that `after` learns more than `before`, in the units the sparse reward
+    pays for: median steps in its upright band in the last test episode. Not the return (over
+    k where k differs): the action cost is not scaled by k, and an actor pinned at a rail
+    (-30, the whole episode's cost) against one that does nothing (0) differs by it alone,
+    neither having reached the goal."""
+    def check(s):
+        a, b = (float(np.median(upright_band_steps(s[name].result))) for name in (before, after))
+        return b > a, (f"median steps in the upright band in the last test episode: "
+                       f"{whole(b)} ({label_after}) vs {whole(a)} ({label_before})")
+    return check
+
+
+_k4_helps = _more_in_band("sparse_k1_warmup10k", "sparse_k4_warmup10k", "k = 1", "k = 4")
+_warmup_helps = _more_in_band("sparse_k4_warmup10k", "sparse_k4_warmup50k", "10k", "50k")
+
+
+def _bias_helps(s):
+    # Which of the two is the thesis's "zero start" is read off the data, not the name: the
+    # one whose initial policy scores nearer zero. Under a setting whose reward is already
+    # about zero while the pole hangs, the declared shift is the negative one instead.
+    zero, biased = sorted((s["baseline"], s["reward_shift"]), key=lambda x: abs(_initial_median(x)))
+    fz, fb = _fraction(zero, "balances"), _fraction(biased, "balances")
+    # How surely the two differ at all, beside the rule: the final returns with each
+    # reward's shift taken out (exact: every episode runs the full length) are on one scale.
+    c = compare_final_returns(biased.result, zero.result)
+    return fb > fz, (f"{fb:.0%} of trials balance with the negative start "
+                     f"({biased.result.experiment.name}, initial median "
+                     f"{whole(_initial_median(biased))}) "
+                     f"vs {fz:.0%} with the zero start ({zero.result.experiment.name}, "
+                     f"{whole(_initial_median(zero))}); final returns without the shift, "
+                     f"{c.medians_text()}")
+
+
+_WORSE = "median final return below the reference's lower quartile"
+
+CLAIMS = (
+    Claim("The reference (handcrafted reward, no batch normalization) learns to swing up "
+          "and balance, consistently", ("baseline",),
+          f"at least {CONSISTENT:.0%} of trials balance at the last evaluation",
+          _consistent("baseline"),
+          if_not=("Beyond the setting (the fidelity chapter's reward analysis and pilots): a rule "
+                  "that reads one last episode per trial counts against the claim a policy that "
+                  "holds the pole at most evaluations and drops it at some; the evaluation "
+                  "chapter's later-half share of held episodes shows how often that happens. "
+                  "And Table 4.1's values were the thesis's for its own pole, whose model (its "
+                  "cartpole.xml) is not given and may differ from dm_control's.")),
+    Claim("Batch normalization (either placement) swings up but fails to balance",
+          ("batch_norm_canonical", "batch_norm_ddpg_paper"),
+          f"each placement: at least {SWINGS:.0%} of trials swing up, at most {FAILS:.0%} "
+          "balance", _batch_norm,
+          if_not=("Batch normalization here uses the minibatch's statistics in updates and the "
+                  "running averages when acting; the thesis does not say which it acted with, and "
+                  "its agents' failure to balance may have come from that, or from its reward. On "
+                  "this setting either placement may learn, or fail before it swings up: the "
+                  "evaluation chapter counts the trials whose actor saturated, pushing the cart "
+                  "at full force against one rail through their test episode, and follows them "
+                  "through training: how often a saturated actor stayed saturated, and on how "
+                  "many of its states its gradient through the tanh is exactly zero.")),
+    Claim("Without target networks the agent does worse", ("no_target_network", "baseline"),
+          _WORSE, _worse("no_target_network"),
+          if_not=("Table 4.1's tau of 1e-3 makes value spread slowly (the bridge's tau_1e-3 "
+                  "points show what the slow target updates cost on this pole): without target "
+                  "networks the targets move at once, which within one budget can help as much as "
+                  "their instability hurts.")),
+    Claim("Without experience replay the agent does worse", ("no_replay", "baseline"),
+          _WORSE, _worse("no_replay"),
+          if_not=("Training on the last minibatch of transitions makes the updates correlated and "
+                  "nearly on-policy, which the claim expects to hurt. If it does not here, the "
+                  "reference may be too variable (its later-half share in the evaluation chapter) "
+                  "for its lower quartile to separate the two.")),
+    Claim("A sparse reward with k = 1 and a 10k warm-up learns nothing", ("sparse_k1_warmup10k",),
+          f"median gain over the initial policy under {SPARSE_GAIN_STEPS} upright steps' "
+          f"reward, at most {FAILS:.0%} balance", _sparse_nothing,
+          if_not=("The sparse reward is the thesis's, but the agent is the setting's, without the "
+                  "critic's L2, which the bridge names as what stops Table 4.1 learning here: the "
+                  "thesis's agent, with the L2, may have learned nothing for that reason as much "
+                  "as for the reward's.")),
+    Claim("Raising the sparse reward to k = 4 helps", ("sparse_k1_warmup10k", "sparse_k4_warmup10k"),
+          "more steps (median) in the reward's upright band in the last test episode with "
+          "k = 4", _k4_helps,
+          if_not=("Adam's steps hardly depend on the loss's scale, so a larger k changes learning "
+                  "mainly against what does not scale with it: with Table 4.1's critic L2, a "
+                  "larger k weakens the L2's pull relative to the TD error, which may be how k = "
+                  "4 helped the thesis. The setting has no L2, and k then matters little beyond "
+                  "the exploration noise reaching the upright reward at all; an actor pinned at a "
+                  "rail (the evaluation chapter's sparse section counts them, and those whose "
+                  "gradient through the tanh is zero) never reaches it, whatever k. That section "
+                  "also counts the trials whose test episodes stopped changing altogether, "
+                  "asks the critics of reruns of k = 4 trials whether their values still depend "
+                  "on the action at all, and trains the same trials for the whole budget with a "
+                  "critic that cannot go flat and an actor kept off its tanh's tails "
+                  "(sparse_k4_warmup10k_freed), which tests that explanation.")),
+    Claim("A longer warm-up (50k rather than 10k) helps", ("sparse_k4_warmup10k", "sparse_k4_warmup50k"),
+          "more steps (median) in the reward's upright band in the last test episode with "
+          "the 50k warm-up", _warmup_helps,
+          if_not=("A longer warm-up fills the memory with the initial policy's transitions; it "
+                  "helps only where those reach the reward region, which the author's noise, "
+                  "correlated over a few steps only, rarely does from the hanging start.")),
+    Claim("With k = 4 and a 100k warm-up the policy is near optimal", ("sparse_k4_warmup100k",),
+          f"at least {CONSISTENT:.0%} of trials balance at the last evaluation",
+          _consistent("sparse_k4_warmup100k"),
+          if_not=("The pilot of this very experiment (with Table 4.1's L2) learned nothing by its "
+                  "end; the setting removes the L2, but the sparse reward's upright region may "
+                  "still lie beyond the exploration's reach from the hanging start on this pole, "
+                  "or, as with the 10k warm-up, the actors may pin at a rail first (the "
+                  "evaluation chapter's sparse section, and its whole run of both remedies).")),
+    Claim("A reward that is negative while the pole hangs learns more consistently than the "
+          "same reward shifted so that the initial policy scores about zero (section 5.1)",
+          ("baseline", "reward_shift"),
+          "a larger share of trials balances at the last evaluation with the reward whose "
+          "initial policy scores further below zero", _bias_helps,
+          if_not=("A constant shift changes no policy's ranking; it changes learning because an "
+                  "episode's last step is stored as terminal (the author's replay memory), so the "
+                  "shifted values depend on the steps left, which the state does not show, and "
+                  "because it moves the targets away from the critic's initial outputs near zero. "
+                  "On a reward already about zero while the pole hangs, the declared shift is the "
+                  "negative start, and both offsets may learn as often as each other.")),
+)
+
+
+def claim_experiments() -> list[str]:
+    """Every experiment some claim rests on, in the order the claims name them."""
+    return list(dict.fromkeys(name for claim in CLAIMS for name in claim.experiments))
+
+
+def later_half_holds(claim: Claim, shown: dict[str, Shown]) -> tuple[int, int]:
+    """At how many of the later half's kept evaluations the claim's rule holds, as a check
+    on a verdict that reads one last episode per trial: the rule applied to its
+    experiments as they stood at each kept evaluation from half their budget on (the
+    last included), the experiments paired from their ends. Returns (holds, evaluations).
+    It decides nothing: the verdict stays the rule's at the last evaluation."""
+    late = {n: late_evaluations(shown[n].result) for n in claim.experiments}
+    count = min(len(v) for v in late.values())
+    holds = 0
+    for i in range(count):
+        then = dict(shown)
+        for n, kept in late.items():
+            then[n] = shown[n]._replace(result=as_of(shown[n].result, int(kept[len(kept) - count + i])))
+        holds += bool(claim.check(then)[0])
+    return holds, count
+
+
+def reproduction_rows(shown: dict[str, Shown]) -> list[dict]:
+    """One row per claim of the thesis: the rule, what was measured, and the verdict.
+
+    The verdict is ``reproduced`` or ``not reproduced`` only when every experiment the
+    claim rests on comes from the full profile; otherwise ``not tested`` (a smoke run is
+    shorter than the warm-up, so it can neither confirm nor refute a claim), with what
+    the rule gives on the data shown. A verdict on results that hold only some of their
+    trials says so: provisional, and how many. Beside it, at how many of the later half's
+    kept evaluations the rule holds (`later_half_holds`)."""
+    rows = []
+    for claim in CLAIMS:
+        holds, measured = claim.check(shown)
+        late, evaluations = later_half_holds(claim, shown)
+        names = claim.experiments
+        profiles = sorted({shown[n].profile for n in names})
+        full = profiles == [DEFAULT_PROFILE]
+        partial = [n for n in names if not shown[n].result.complete]
+        verdict = ("reproduced" if holds else "not reproduced") if full else \
+            f"not tested ({', '.join(profiles)} profile; the rule {'holds' if holds else 'fails'})"
+        if full and partial:
+            counts = ", ".join(f"{len(shown[n].result.trials)} of "
+                               f"{shown[n].result.trials_declared} trials" for n in partial)
+            verdict += f" (provisional: {counts})"
+        # No profile column: a "not tested" verdict names its profiles, and only the full
+        # profile gives any other verdict.
+        rows.append({"claim of the thesis": claim.text, "rule": claim.rule, "measured": measured,
+                     "verdict": verdict,
+                     "rule holds in the later half": f"at {late} of {evaluations} evaluations"})
+    return rows
+
+
+def verdict_tally(rows: list[dict]) -> str:
+    """The verdicts of `reproduction_rows` counted, as a sentence. A provisional verdict (a
+    result that holds only some of its trials) counts with its side, and apart too."""
+    verdicts = [row["verdict"] for row in rows]
+    counts = {side: sum(v.startswith(side) for v in verdicts)
+              for side in ("not reproduced", "not tested", "reproduced")}
+    provisional = sum("(provisional" in v for v in verdicts)
+    sentence = (f"Of the {len(rows)} claims, the results this build had reproduce "
+                f"{counts['reproduced']}, do not reproduce {counts['not reproduced']}, and "
+                f"leave {counts['not tested']} not tested.")
+    if provisional == 0:
+        return sentence + " None of these verdicts is provisional."
+    if provisional == 1:
+        return sentence + (" 1 of these verdicts is provisional: its result holds only "
+                           "some of its trials.")
+    return sentence + (f" {provisional} of these verdicts are provisional: their results "
+                       "hold only some of their trials.")
+
+
+def differing_verdicts(rows: list[dict]) -> str:
+    """Markdown: each claim whose verdict is "not reproduced" (provisional or not), with
+    what the rule measured and what may explain it (`Claim.if_not`); then the claims not
+    tested yet, by name."""
+    if len(rows) != len(CLAIMS):
+        raise ValueError(f"rows: expected one per claim ({len(CLAIMS)}), got {len(rows)}")
+    differ = [f"- **{claim.text}**: {row['verdict']} ({row['measured']}). {claim.if_not}"
+              for claim, row in zip(CLAIMS, rows) if row["verdict"].startswith("not reproduced")]
+    untested = [claim.text for claim, row in zip(CLAIMS, rows)
+                if row["verdict"].startswith("not tested")]
+    parts = ["\n".join(differ) if differ else
+             "No claim tested on full-profile results so far differs from the thesis."]
+    if untested:
+        parts.append(f"Not tested yet ({len(untested)} of {len(rows)}): "
+                     + "; ".join(untested) + ".")
+    return "\n\n".join(parts)
+
+
+def outcome_sentence(shown: Shown) -> str:
+    """What an experiment's stored trials do at the end and over the later half of
+    training, as a sentence (the measures of `ddpg.book.measures`; the caption note says which
+    profile and how many trials)."""
+    result = shown.result
+    outcomes = final_outcomes(result)
+    n = len(outcomes["return"])
+    late = late_balance_share(result)
+    title = result.experiment.title[0].lower() + result.experiment.title[1:]
+    return (f"With {title}, {int(outcomes['balances'].sum())} of {n} trials held the pole "
+            f"through the last quarter of their last test episode (median final return "
+            f"{whole(float(np.median(outcomes['return'])))}); over the later half of training "
+            f"they held it in a median {np.median(late):.0%} of their stored test episodes "
+            f"({late.min():.0%} to {late.max():.0%}). {shown.note}")
+
+
+def comparable(variant: Shown, reference: Shown) -> FinalComparison | None:
+    """The two results' final returns on one scale (`measures.compare_final_returns`), or
+    None where they come from different profiles: other seeds, budgets and evaluations,
+    whose numbers do not compare (a smoke run standing in for a full result)."""
+    if variant.profile != reference.profile:
+        return None
+    return compare_final_returns(variant.result, reference.result)
+
+
+def comparison_sentence(variant: Shown, reference: Shown, change: str) -> str:
+    """What `change` (`variant` against `reference`, run from the same seeds of one profile)
+    does at the end and over the later half, as a sentence: trials balancing, the final
+    returns on one scale with the exact rank-sum test (`measures.compare_final_returns`),
+    and the later-half share of balancing episodes, ending with the variant's caption
+    note (its profile, how many trials, whether the comparison is provisional)."""
+    c = comparable(variant, reference)
+    if c is None:
+        return (f"The comparison with {change} waits for a result of the {reference.profile} "
+                f"profile, whose reference is shown; only the {variant.profile} profile's is "
+                f"stored. {variant.note}")
+    counts = []
+    for shown in (variant, reference):
+        balanced = final_outcomes(shown.result)["balances"]
+        counts.append(f"{int(balanced.sum())} of {len(balanced)}")
+    late_v, late_r = (float(np.median(late_balance_share(s.result))) for s in (variant, reference))
+    return (f"With {change}, {counts[0]} trials held the pole through the last quarter of "
+            f"their last test episode, against {counts[1]} without it; the median final "
+            f"return, with any shift of the reward taken out, is "
+            f"{whole(np.median(c.variant))} against {whole(np.median(c.reference))} "
+            f"({c.test_text()}); over the later half of training they held it in a median "
+            f"{late_v:.0%} of their stored test episodes, against {late_r:.0%}. {variant.note}")
+
+
+def stays_pinned_phrase(stayed: int, was: int) -> str:
+    """`measures.stays_pinned`'s (stayed, pinned) counts, one result's or summed over
+    several, as a clause: how many pinned test episodes that had a later evaluation were
+    followed by a pinned one."""
+    if not was:
+        return "no test episode with a later evaluation was pinned"
+    return (f"{stayed} of the {was} pinned test episodes that had a later evaluation "
+            f"({stayed / was:.0%}) were followed by a pinned one")
+
+
+def stays_pinned_cases(stayed: int, was: int) -> str:
+    """The same counts as "in ___" of a sentence: "42 of 45 cases", or, where no episode
+    had a later one to follow it, a plain "no case" with the reason (not "0 of 0 cases")."""
+    if not was:
+        return "no case (no test episode with a later evaluation was pinned)"
+    return f"{stayed} of {was} cases"
+
+
+def pinned_threshold_sentence(results: dict[str, ExperimentResult],
+                              looser: tuple[float, ...] = (0.98, 0.95)) -> str:
+    """How much the counts of trials pinned at the last evaluation rest on where full force
+    begins (FULL_FORCE): for each looser bound, which results' counts change, as a sentence.
+    An actor whose tanh sits at 0.98-1.0 on every step is as stuck as one at 0.99-1.0."""
+    clauses = []
+    for bound in looser:
+        changed = []
+        for name, result in results.items():
+            now, then = int(pinned(result).sum()), int(pinned(result, full_force=bound).sum())
+            if then != now:
+                changed.append(f"{name} ({now} to {then} of {len(result.trials)})")
+        clauses.append(f"from |a| ≥ {bound:g}, for " + (", ".join(changed) or "no setting"))
+    return (f"How far these counts rest on where full force begins (|a| ≥ {FULL_FORCE:g}): the "
+            "number of trials pinned at the last evaluation changes, with full force "
+            f"{'; '.join(clauses)}.")
+
+
+def pinned_sentence(result: ExperimentResult) -> str:
+    """How a result's trials were pinned at full force one way, as a clause: at the last
+    evaluation, at any stored one, and whether a pinned episode was followed by another."""
+    ever = pinned_over_training(result).any(axis=1)
+    n = len(ever)
+    if not ever.any():
+        return (f"none of the {n} trials was pinned at full force one way at any stored "
+                "evaluation")
+    k = int(ever.sum())
+    return (f"{int(pinned(result).sum())} of {n} trials ended with the actor pinned at full "
+            f"force one way and {k} {'was' if k == 1 else 'were'} pinned at some stored "
+            f"evaluation; " + stays_pinned_phrase(*stays_pinned(result)))

@@ -1,0 +1,259 @@
+"""Outcome measures of a result: test returns per trial, and whether a test episode
+swings the pole up and balances it (read from the named fields of its trajectory)."""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ddpg.book.formatting import whole
+from ddpg.book.significance import rank_sum_p
+from ddpg.experiments.store import ExperimentResult
+from ddpg.training.result import TRAJECTORY_FIELDS
+from tasks.rewards import reward_parameters
+
+ANGLE = TRAJECTORY_FIELDS.index("pole_angle_over_pi")
+ACTION = TRAJECTORY_FIELDS.index("action")
+# The sparse reward's return of an actor at rest (a = 0) from the hanging start: no action
+# cost, and never in the upright band. Only an actor that reaches the goal scores above it.
+SPARSE_REST_RETURN = 0.0
+
+
+def trial_returns(result: ExperimentResult) -> np.ndarray:
+    """(trials, evaluations): each evaluation's test return, averaged over its episodes."""
+    return result.test_returns.mean(axis=-1)
+
+
+UPRIGHT = 0.1  # |s1 / pi| below this (18 degrees) counts as upright
+
+
+def balances(trajectory: np.ndarray, tail: float = 0.25) -> bool:
+    """Whether a test trajectory (steps, [a, s0, s1/pi]) keeps the pole upright over its
+    last `tail` fraction."""
+    last = trajectory[int(len(trajectory) * (1 - tail)):, ANGLE]
+    return bool(np.all(np.abs(last) < UPRIGHT))
+
+
+def swings_up(trajectory: np.ndarray) -> bool:
+    """Whether the pole is upright at some step of a test trajectory."""
+    return bool(np.any(np.abs(trajectory[:, ANGLE]) < UPRIGHT))
+
+
+BOTTOM = 0.9  # |s1 / pi| above this (within 18 degrees of hanging) counts as down
+
+
+def turns_over_top(trajectory: np.ndarray) -> int:
+    """How many times the pole of a test trajectory (steps, [a, s0, s1/pi]) went over the
+    top and came down the other side: a full turn. Read at the steps near hanging only,
+    where the unwrapped angle sits near an odd multiple of pi that counts the turns made so
+    far; a swing that falls back the way it came, a pole balanced upright and jitter at the
+    bottom all leave that count as it was. The stored angle is wrapped to [-1, 1); the pole
+    turns far less than pi between two control steps, so unwrapping it is exact."""
+    return turns(trajectory[:, ANGLE])
+
+
+def turns(angle_over_pi) -> int:
+    """`turns_over_top` of a pole angle over an episode's steps, in units of pi (wrapped to
+    [-1, 1), 0 upright)."""
+    angle = np.asarray(angle_over_pi, float)
+    unwrapped = np.unwrap(np.pi * angle)
+    down = np.abs(angle) > BOTTOM
+    made = np.round((unwrapped[down] / np.pi - 1.0) / 2.0)  # turns made, at each step down
+    return int(np.abs(np.diff(made)).sum())
+
+
+def upright_band(result: ExperimentResult) -> float:
+    """The |s1| (radians) below which a sparse reward pays k: its own `threshold`."""
+    task = result.experiment.task
+    if task.reward != "sparse":
+        raise ValueError(f"upright_band: {result.experiment.name} has reward "
+                         f"{task.reward!r}; allowed: 'sparse'")
+    return float({**reward_parameters("sparse"), **task.reward_params}["threshold"])
+
+
+def upright_band_steps(result: ExperimentResult) -> np.ndarray:
+    """Per trial, the steps of its last stored test episode with the pole inside its sparse
+    reward's upright band (|s1| < threshold, the reward's own parameter): what that reward
+    pays k for. It compares sparse rewards of different k in the same units, which the
+    return divided by k does not: the action cost (0.03 a^2 a step) is not scaled by k, so
+    an actor pinned at a rail, which never reaches the band, scores -30 whatever k is,
+    -7.5 "per k" at k = 4 against -30 at k = 1."""
+    angle = result.test_trajectories[:, -1, :, ANGLE].astype(float) * np.pi
+    return (np.abs(angle) < upright_band(result)).sum(axis=-1)
+
+
+def final_outcomes(result: ExperimentResult) -> dict:
+    """Per trial, at the last evaluation: return, swung up, balanced."""
+    final = result.test_trajectories[:, -1]  # (trials, steps, 3), the first test episode
+    return {"return": trial_returns(result)[:, -1],
+            "swings_up": np.array([swings_up(t) for t in final]),
+            "balances": np.array([balances(t) for t in final])}
+
+
+def reward_offset(result: ExperimentResult) -> float:
+    """What the task's constant reward shift adds to every test return: shift x episode
+    length, exactly, since every episode runs the task's full length."""
+    task = result.experiment.task
+    return float(task.reward_params.get("shift", 0.0)) * task.episode_length
+
+
+def unshifted_final_returns(result: ExperimentResult) -> np.ndarray:
+    """Per trial, the last evaluation's return with the reward's shift taken out
+    (`reward_offset`), on the scale of the same reward unshifted."""
+    return final_outcomes(result)["return"] - reward_offset(result)
+
+
+@dataclasses.dataclass(frozen=True)
+class FinalComparison:
+    """Two experiments' last-evaluation returns per trial, each with its reward's shift
+    taken out (`unshifted_final_returns`), so on one scale, and how surely they differ: the
+    exact rank-sum p-value (`significance.rank_sum_p`). It decides nothing; the claims'
+    rules do, and report it beside."""
+    variant: np.ndarray
+    reference: np.ndarray
+
+    @property
+    def p(self) -> float:
+        return rank_sum_p(self.variant, self.reference)
+
+    def test_text(self) -> str:
+        """The p-value and the trials it rests on, as the book prints them."""
+        return f"rank-sum p = {self.p:.2g}, {len(self.variant)} vs {len(self.reference)} trials"
+
+    def medians_text(self) -> str:
+        """Both medians, the variant's first, with the test beside them."""
+        return (f"median {whole(np.median(self.variant))} vs {whole(np.median(self.reference))} "
+                f"({self.test_text()})")
+
+
+def compare_final_returns(variant: ExperimentResult, reference: ExperimentResult) -> FinalComparison:
+    """`variant`'s final returns beside `reference`'s, on one scale (`FinalComparison`)."""
+    return FinalComparison(unshifted_final_returns(variant), unshifted_final_returns(reference))
+
+
+def late_evaluations(result: ExperimentResult, since: float = 0.5) -> np.ndarray:
+    """The indices into `trajectory_steps` of the kept evaluations from `since` of the
+    budget on; the last evaluation always counts (a result shorter than its budget)."""
+    steps = np.asarray(result.trajectory_steps)
+    late = steps >= since * result.experiment.run.total_steps
+    late[-1] = True
+    return np.flatnonzero(late)
+
+
+def late_balance_share(result: ExperimentResult, since: float = 0.5) -> np.ndarray:
+    """Per trial, the share of its stored test episodes from `since` of training on (the
+    evaluations `late_evaluations` gives) that balance. One last evaluation is a single
+    episode; a policy that keeps changing late in training can balance in it and fall in
+    the next, which this share shows."""
+    return _balances_at(result, late_evaluations(result, since)).mean(axis=1)
+
+
+def late_balanced_counts(result: ExperimentResult, since: float = 0.5) -> list[tuple[int, int]]:
+    """(step, trials that balance) at each kept evaluation from `since` of the budget on."""
+    late = late_evaluations(result, since)
+    counts = _balances_at(result, late).sum(axis=0)
+    return [(int(step), int(n)) for step, n in zip(np.asarray(result.trajectory_steps)[late], counts)]
+
+
+def _balances_at(result: ExperimentResult, kept: np.ndarray) -> np.ndarray:
+    """(trials, len(kept)): whether each trial's stored test episode at each of the kept
+    evaluations `kept` (indices into `trajectory_steps`) balances."""
+    return np.array([[balances(t) for t in trial] for trial in result.test_trajectories[:, kept]],
+                    dtype=bool)
+
+
+def as_of(result: ExperimentResult, kept: int) -> ExperimentResult:
+    """The result as it stood at one of its kept evaluations (an index into
+    `trajectory_steps`): the evaluations after it cut off, so that every measure that
+    reads "the last evaluation" reads that one. The stored arrays are not copied."""
+    kept = range(len(result.trajectory_steps))[kept]  # a negative index counts from the end
+    step = result.trajectory_steps[kept]
+    evaluations = int(np.searchsorted(result.eval_steps, step, side="right"))
+    metrics = dict(result.metrics,
+                   eval_steps=result.eval_steps[:evaluations],
+                   test_returns=result.test_returns[:, :evaluations],
+                   test_trajectories=result.test_trajectories[:, :kept + 1])
+    if "trajectory_steps" in result.metrics:
+        metrics["trajectory_steps"] = result.metrics["trajectory_steps"][:kept + 1]
+    return dataclasses.replace(result, metrics=metrics)
+
+
+def action_change(result: ExperimentResult, evaluation: int = -1) -> np.ndarray:
+    """Per trial, the mean |a_t - a_(t-1)| over the first test episode at one of the kept
+    evaluations (the last by default). Actions lie in [-1, 1]: near 0 is smooth control,
+    near 2 a force switched from rail to rail at every step."""
+    actions = result.test_trajectories[:, evaluation, :, ACTION]
+    return np.abs(np.diff(actions, axis=-1)).mean(axis=-1)
+
+
+FULL_FORCE = 0.99  # |a| at or above this pushes the cart at (nearly) the motor's full force
+PINNED = 0.95      # a test episode at full force at this share of its steps or more
+
+
+def full_force_share(result: ExperimentResult, evaluation: int = -1,
+                     full_force: float = FULL_FORCE) -> np.ndarray:
+    """Per trial, the share of the first test episode's steps (at one of the kept
+    evaluations, the last by default) whose action is at full force in the episode's
+    commoner direction: a >= full_force, or a <= -full_force. A share near 1 is an actor
+    whose output sits at one bound of its tanh whatever the pole does, pushing the cart
+    against one rail; there the tanh's gradient is small or exactly zero
+    (`ddpg.book.forensics.saturation` measures which). A force switched from rail to rail counts only in its commoner direction."""
+    return one_way_share(result.test_trajectories[:, evaluation, :, ACTION], full_force)
+
+
+def one_way_share(actions, full_force: float = FULL_FORCE) -> np.ndarray:
+    """Over the last axis of `actions` (an episode's steps), the share at full force in the
+    commoner direction; `full_force_share` on any array of actions."""
+    actions = np.asarray(actions)
+    return np.maximum((actions >= full_force).mean(axis=-1),
+                      (actions <= -full_force).mean(axis=-1))
+
+
+def pinned(result: ExperimentResult, evaluation: int = -1,
+           full_force: float = FULL_FORCE) -> np.ndarray:
+    """Per trial, whether its test episode pushes at full force one way for at least
+    PINNED of its steps."""
+    return full_force_share(result, evaluation, full_force) >= PINNED
+
+
+def pinned_over_training(result: ExperimentResult) -> np.ndarray:
+    """(trials, kept evaluations): whether each trial's stored test episode at each kept
+    evaluation (`trajectory_steps`) is pinned."""
+    return np.stack([pinned(result, k) for k in range(len(result.trajectory_steps))], axis=1)
+
+
+def stays_pinned(result: ExperimentResult) -> tuple[int, int]:
+    """(stayed, pinned): of the test episodes pinned at a kept evaluation that has a next
+    one, how many were pinned again at the next. Near all of them is an actor that, once
+    at one bound of its tanh, does not come back."""
+    over = pinned_over_training(result)
+    before, after = over[:, :-1], over[:, 1:]
+    return int((before & after).sum()), int(before.sum())
+
+
+def unchanged_since(result: ExperimentResult) -> np.ndarray:
+    """Per trial, the step of the first evaluation from which every later one's test
+    returns (all its episodes, from the same starts each time) equal the last one's to the
+    bit: since then the policy has acted exactly the same on its test episodes, either
+    because its parameters did not move or because only saturated outputs did. The last
+    evaluation's step where the one before it differs."""
+    returns = result.test_returns
+    same = (returns == returns[:, -1:]).all(axis=-1)  # (trials, evaluations)
+    return run_start(same, result.eval_steps)
+
+
+def run_start(mask: np.ndarray, steps) -> np.ndarray:
+    """Per row of a (rows, evaluations) mask whose last entry is True, the step of the
+    first evaluation of the run of Trues that ends at the last one."""
+    if not mask[:, -1].all():
+        raise ValueError("mask: every row must end in True (a run that reaches the last "
+                         "evaluation)")
+    first = mask.shape[1] - np.argmin(mask[:, ::-1], axis=1)
+    first[mask.all(axis=1)] = 0
+    return np.asarray(steps)[first]
+
+
+def unchanged_over_later_half(result: ExperimentResult, since: float = 0.5) -> np.ndarray:
+    """Per trial, whether its test episodes stayed the same to the bit from `since` of the
+    budget on (`unchanged_since`)."""
+    return unchanged_since(result) <= since * result.experiment.run.total_steps

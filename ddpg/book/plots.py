@@ -1,0 +1,155 @@
+"""The book's figures of results: learning curves in the layout of the thesis's Figures 5.2
+to 5.9, and test trajectories as its Figure 5.1."""
+from __future__ import annotations
+
+import numpy as np
+
+from ddpg.book.measures import pinned_over_training, trial_returns
+from ddpg.book.results import Shown
+from ddpg.training.result import TRAJECTORY_FIELDS
+
+# Colours of the thesis's Figure 5.1, per trajectory field: action blue, cart position
+# green, angle red.
+TRAJECTORY_STYLE = {"action": ("tab:blue", "action a"),
+                    "cart_position": ("tab:green", "cart position $s_0$"),
+                    "pole_angle_over_pi": ("tab:red", "pole angle $s_1/\\pi$")}
+
+
+def plot_returns(ax, shown: Shown, colour: str = "tab:blue", label: str | None = None):
+    """Mean test return over trials (line) and interquartile range (band) against steps,
+    the warm-up shaded: the layout of the thesis's Figures 5.2 to 5.9."""
+    result = shown.result
+    steps = result.eval_steps
+    returns = trial_returns(result)
+    q25, q75 = np.percentile(returns, [25, 75], axis=0)
+    ax.fill_between(steps, q25, q75, color=colour, alpha=0.3, lw=0,
+                    label=None if label else "interquartile range")
+    ax.plot(steps, returns.mean(0), color="black" if label is None else colour,
+            label=label or "mean")
+    warmup = getattr(result.experiment.agent, "warmup_steps", 0)
+    if warmup:
+        ax.axvspan(0, min(warmup, steps[-1]), color="0.85", zorder=0,
+                   label=None if label else "warm-up")
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("test return")
+    ax.set_xlim(0, steps[-1])
+
+
+def pinned_figure(named: list[tuple[str, Shown]]):
+    """The share of trials whose test episode is pinned (`measures.pinned`) at each kept
+    evaluation, one line per (label, result): when each setting's actors saturate, and
+    whether they come back. A share, not a count, so that a partial result reads alike."""
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import PercentFormatter
+
+    fig, ax = plt.subplots(figsize=(6.4, 3.4))
+    for k, (label, shown) in enumerate(named):
+        result = shown.result
+        share = pinned_over_training(result).mean(axis=0)
+        # Each line is drawn thinner than the one before, so that lines which coincide (two
+        # settings that never saturate) both stay visible.
+        widen = len(named) - 1 - k
+        ax.plot(result.trajectory_steps, share, marker="o", lw=1.2 + 0.7 * widen,
+                ms=2.5 + widen, label=f"{label} ({len(result.trials)} trials)")
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("trials pinned at full force")
+    ax.yaxis.set_major_formatter(PercentFormatter(1.0))
+    ax.set_ylim(-0.03, 1.03)
+    ax.legend(fontsize=7, loc="upper left")
+    fig.tight_layout()
+    return fig
+
+
+def returns_figure(shown: Shown, title: str):
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 3.4))
+    plot_returns(ax, shown)
+    ax.set_title(title, fontsize=10)
+    ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def _plot_trajectory(ax, trajectory: np.ndarray, control_timestep: float):
+    time = np.arange(len(trajectory)) * control_timestep
+    for k, field in enumerate(TRAJECTORY_FIELDS):
+        values = trajectory[:, k].astype(float)
+        if field == "pole_angle_over_pi":  # wraps at +-1 (hanging): break the line there
+            values[1:][np.abs(np.diff(values)) > 1.0] = np.nan
+        colour, label = TRAJECTORY_STYLE[field]
+        ax.plot(time, values, color=colour, lw=1, label=label)
+    ax.set_xlabel("time (s)")
+    ax.set_ylim(-1.05, 1.05)
+
+
+def final_episodes_figure(result, columns: int = 5):
+    """The last test episode of every stored trial, side by side in rows of `columns`: how
+    each trial ends (holding the pole, spinning it, or leaving it down)."""
+    import matplotlib.pyplot as plt
+
+    n = len(result.trials)
+    rows, cols = -(-n // columns), min(n, columns)
+    fig, axes = plt.subplots(rows, cols, figsize=(2.4 * cols, 2.5 * rows), sharey=True,
+                             squeeze=False)
+    for ax, trial, trajectory in zip(axes.flat, result.trials, result.test_trajectories[:, -1]):
+        _plot_trajectory(ax, trajectory, result.experiment.task.control_timestep)
+        ax.set_title(f"trial {trial}", fontsize=9)
+    for ax in list(axes.flat)[n:]:
+        ax.set_axis_off()
+    axes[0, 0].legend(fontsize=6, loc="lower left")
+    fig.tight_layout()
+    return fig
+
+
+def trajectories_figure(shown: Shown, trial: int | None = None, points: int = 4):
+    """Test trajectories of one stored trial (its number; the first stored by default) at `points`
+    evaluations spread over training, among those whose trajectories are kept: the action,
+    the cart position and the normalised pole angle (the thesis's Figure 5.1)."""
+    import matplotlib.pyplot as plt
+
+    result = shown.result
+    trial = result.trials[0] if trial is None else trial
+    steps = result.trajectory_steps
+    chosen = np.unique(np.linspace(0, len(steps) - 1, points).round().astype(int))
+    fig, axes = plt.subplots(1, len(chosen), figsize=(2.6 * len(chosen), 2.6), sharey=True)
+    axes = np.atleast_1d(axes)
+    for ax, index in zip(axes, chosen):
+        trajectory = result.test_trajectories[result.trials.index(trial), index]
+        _plot_trajectory(ax, trajectory, result.experiment.task.control_timestep)
+        ax.set_title(f"after {int(steps[index]):,} steps", fontsize=9)
+    axes[0].legend(fontsize=7, loc="lower left")
+    fig.tight_layout()
+    return fig
+
+
+def paired_trials_figure(named: list[tuple[str, Shown]], trials, rest: float | None = None):
+    """One panel per result (title, Shown), each with a line per named trial: the same
+    trial (seed) in the same colour in every panel, so that a run can be followed from one
+    agent to the other (a panel whose result lacks a trial leaves it out); the warm-up
+    shaded and, where given, the return of an actor at rest dotted."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(named), figsize=(5 * len(named), 3.4), sharey=True,
+                             squeeze=False)
+    colours = plt.get_cmap("tab10")
+    for ax, (title, shown) in zip(axes[0], named):
+        result = shown.result
+        returns = trial_returns(result)
+        for i, trial in enumerate(trials):
+            if trial not in result.trials:  # a result not yet holding every trial
+                continue
+            ax.plot(result.eval_steps, returns[result.trials.index(trial)],
+                    color=colours(i % 10), lw=1, label=f"trial {trial}")
+        warmup = getattr(result.experiment.agent, "warmup_steps", 0)
+        if warmup:
+            ax.axvspan(0, min(warmup, result.eval_steps[-1]), color="0.85", zorder=0)
+        if rest is not None:
+            ax.axhline(rest, color="black", ls=":", lw=1)
+        ax.set_title(title, fontsize=9)
+        ax.set_xlabel("environment steps")
+        ax.set_xlim(0, result.eval_steps[-1])
+    axes[0, 0].set_ylabel("test return")
+    axes[0, -1].legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    return fig

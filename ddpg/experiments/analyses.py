@@ -1,0 +1,213 @@
+"""Declared analyses: specified in experiments.yaml under ``analyses``, run once with
+``python -m ddpg analyse NAME`` (`ddpg.experiments.analysis_run`), stored under
+results/analysis/NAME/ with a manifest, and loaded by the book through
+`ddpg.experiments.loading.load_analysis`. This module only resolves and validates them.
+
+``reward_objective`` asks of the task itself (no learning), for every reward, discount and
+control step it lists, whether the optimum of the discounted objective swings the pole up
+(`tasks.objective`).
+
+``critic_ranking`` asks a learner's critic which action it ranks highest where its actor
+acts. A stored result keeps only what acts (`ddpg.training.outputs.NETWORKS`), so that
+cannot be read from it. The analysis trains the named trials of the experiment's
+full-profile config for `steps` steps (a seed's run does not depend on the budget: its
+first `steps` steps are the full trial's, which the stored test returns let a reader
+check), or that config with agent fields changed (``overrides``: the same seeds with one
+thing different, a remedy tried). It then runs each final actor for one episode from a
+start no training run used (`ddpg.training.run_config.fresh_start_seed`), and on every
+state evaluates the critic, in inference mode, on a grid of actions over [-1, 1] and on
+the actor's own action (`ddpg.experiments.analysis_run.critic_values`).
+`ddpg.book.forensics.dead_critics` reads what it stored.
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+
+from ddpg.agents.config import DDPGConfig
+from ddpg.hashing import Declared
+from tasks import objective
+from tasks.config import TaskConfig
+from tasks.rewards import make_reward
+
+# Bumped whenever the search or the scoring changes what a stored result would hold.
+ANALYSIS_VERSION = 1
+KINDS = ("reward_objective", "critic_ranking")
+SPEC_FIELDS = ("kind", "title", "control_timesteps", "episode_seconds", "discounts", "rewards",
+               "search", "seed")
+
+
+@dataclasses.dataclass(frozen=True)
+class Analysis(Declared):
+    """One resolved reward_objective analysis: its settings and their hash."""
+
+    command_verb = "analyse"
+
+    name: str
+    title: str
+    control_timesteps: tuple[float, ...]
+    episode_seconds: float
+    discounts: tuple[float, ...]
+    rewards: tuple[tuple[str, tuple[tuple[str, float], ...]], ...]
+    search: objective.SearchConfig
+    seed: int
+
+    def config_dict(self) -> dict:
+        return {"analysis": self.name, "version": ANALYSIS_VERSION,
+                "control_timesteps": list(self.control_timesteps),
+                "episode_seconds": self.episode_seconds, "discounts": list(self.discounts),
+                "rewards": [{"reward": r, "params": dict(p)} for r, p in self.rewards],
+                "search": dataclasses.asdict(self.search), "seed": self.seed}
+
+
+    def task(self, control_timestep: float) -> TaskConfig:
+        return TaskConfig(control_timestep=control_timestep,
+                          episode_length=int(round(self.episode_seconds / control_timestep)))
+
+    def settings(self) -> list[objective.Setting]:
+        """Rewards outermost, discounts innermost: index = reward * len(discounts) + gamma."""
+        return [objective.Setting(r, dict(p), g) for r, p in self.rewards for g in self.discounts]
+
+
+def resolve(name: str, spec: Any, where: str, registry=None):
+    """Validate one entry of ``analyses``; errors name the field and what it allows. A
+    ``critic_ranking`` analysis names an experiment, which `registry` resolves."""
+    def error(field, message):
+        return ValueError(f"{where}: analysis {name!r}: {field}: {message}")
+
+    if not isinstance(spec, dict):
+        raise error("(entry)", "must be a mapping")
+    if spec.get("kind") == "critic_ranking":
+        if registry is None:
+            raise error("experiment", "a critic_ranking analysis needs the registry that "
+                                      "declares its experiment")
+        return resolve_critic_ranking(name, spec, where, registry)
+    for key in spec:
+        if key not in SPEC_FIELDS:
+            raise error(key, f"unknown field; allowed: {', '.join(SPEC_FIELDS)}")
+    for key in SPEC_FIELDS:
+        if key not in spec and key not in ("title", "search", "seed"):
+            raise error(key, "missing")
+    if spec["kind"] not in KINDS:
+        raise error("kind", f"unknown {spec['kind']!r}; allowed: {', '.join(KINDS)}")
+    steps = spec["control_timesteps"]
+    if not isinstance(steps, list) or not steps:
+        raise error("control_timesteps", "must be a non-empty list of seconds")
+    for step in steps:
+        try:
+            task = TaskConfig(control_timestep=step)
+        except ValueError as e:
+            raise error("control_timesteps", str(e)) from None
+        ratio = spec["episode_seconds"] / task.control_timestep
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise error("episode_seconds", f"must be a whole number of control steps of {step} s")
+    discounts = spec["discounts"]
+    if not isinstance(discounts, list) or not discounts or not all(
+            isinstance(g, (int, float)) and 0 < g <= 1 for g in discounts):
+        raise error("discounts", f"must be a non-empty list of numbers in (0, 1], got {discounts!r}")
+    rewards = []
+    for entry in spec["rewards"] or []:
+        if not isinstance(entry, dict) or "reward" not in entry or set(entry) - {"reward", "params"}:
+            raise error("rewards", f"each entry needs reward (and optional params), got {entry!r}")
+        params = entry.get("params") or {}
+        try:
+            make_reward(entry["reward"], params)
+        except ValueError as e:
+            raise error("rewards", str(e)) from None
+        rewards.append((entry["reward"], tuple(sorted((k, float(v)) for k, v in params.items()))))
+    if not rewards:
+        raise error("rewards", "must list at least one reward")
+    search_spec = spec.get("search") or {}
+    fields = {f.name for f in dataclasses.fields(objective.SearchConfig)}
+    for key in search_spec:
+        if key not in fields:
+            raise error("search", f"unknown field {key!r}; allowed: {', '.join(sorted(fields))}")
+    search = objective.SearchConfig(**search_spec)
+    if search.elites >= search.population or search.elites < 2:
+        raise error("search", "elites must be at least 2 and fewer than population")
+    return Analysis(name=name, title=str(spec.get("title", name)),
+                    control_timesteps=tuple(float(s) for s in steps),
+                    episode_seconds=float(spec["episode_seconds"]),
+                    discounts=tuple(float(g) for g in discounts), rewards=tuple(rewards),
+                    search=search, seed=int(spec.get("seed", 0)))
+
+
+# Bumped whenever the measurement changes what a stored result would hold.
+CRITIC_RANKING_VERSION = 1
+CRITIC_RANKING_FIELDS = ("kind", "title", "experiment", "overrides", "steps", "trials", "actions")
+CRITIC_RANKING_PROFILE = "full"  # the config whose first steps are rerun
+
+
+@dataclasses.dataclass(frozen=True)
+class CriticRanking(Declared):
+    """One resolved critic_ranking analysis."""
+
+    command_verb = "analyse"
+
+    name: str
+    title: str
+    experiment: Any   # ddpg.experiments.registry.Experiment, its run cut to `steps` and `trials`
+                      # (and its agent changed by the spec's `overrides`, if any)
+    steps: int
+    trials: tuple[int, ...]
+    actions: int      # grid points over [-1, 1], odd so that rest (a = 0) is one
+
+    def config_dict(self) -> dict:
+        return {"analysis": self.name, "kind": "critic_ranking", "version": CRITIC_RANKING_VERSION,
+                "experiment": self.experiment.config_dict(), "actions": self.actions}
+
+
+    @property
+    def grid(self) -> np.ndarray:
+        return np.linspace(-1.0, 1.0, self.actions, dtype=np.float32)
+
+
+def resolve_critic_ranking(name: str, spec: dict, where: str, registry) -> CriticRanking:
+    """Validate one ``critic_ranking`` entry of ``analyses``; errors name the field."""
+    def error(field, message):
+        return ValueError(f"{where}: analysis {name!r}: {field}: {message}")
+
+    for key in spec:
+        if key not in CRITIC_RANKING_FIELDS:
+            raise error(key, f"unknown field; allowed: {', '.join(CRITIC_RANKING_FIELDS)}")
+    for key in ("experiment", "steps", "trials", "actions"):
+        if key not in spec:
+            raise error(key, "missing")
+    if spec["experiment"] not in registry.experiments:
+        raise error("experiment", f"unknown {spec['experiment']!r}; allowed: "
+                                  f"{', '.join(registry.names)}")
+    experiment = registry.resolve(spec["experiment"], CRITIC_RANKING_PROFILE)
+    if not isinstance(experiment.agent, DDPGConfig):
+        raise error("experiment", f"must be a DDPG experiment (a critic to ask), got "
+                                  f"{experiment.algorithm} for {spec['experiment']!r}")
+    steps, trials, actions = spec["steps"], spec["trials"], spec["actions"]
+    run = experiment.run
+    if (not isinstance(steps, int) or isinstance(steps, bool) or steps < run.eval_every
+            or steps % run.eval_every or steps > run.total_steps):
+        raise error("steps", f"must be a multiple of the experiment's eval_every "
+                             f"({run.eval_every}) up to its budget ({run.total_steps}), "
+                             f"got {steps!r}")
+    if (not isinstance(trials, list) or not trials or len(set(trials)) != len(trials)
+            or not all(isinstance(t, int) and not isinstance(t, bool) and t in run.seeds
+                       for t in trials)):
+        raise error("trials", f"must be a list of distinct trials of the full profile "
+                              f"(0-{max(run.seeds)}), got {trials!r}")
+    if not isinstance(actions, int) or isinstance(actions, bool) or actions < 3 or actions % 2 == 0:
+        raise error("actions", f"must be an odd integer >= 3 (the grid holds a = 0), got {actions!r}")
+    overrides = spec.get("overrides") or {}
+    allowed = [f.name for f in dataclasses.fields(DDPGConfig)]
+    if not isinstance(overrides, dict):
+        raise error("overrides", f"must map fields of the agent to values, got {overrides!r}")
+    for key in overrides:
+        if key not in allowed:
+            raise error("overrides", f"unknown agent field {key!r}; allowed: {', '.join(allowed)}")
+    try:
+        agent = dataclasses.replace(experiment.agent, **overrides)
+    except (TypeError, ValueError) as failure:
+        raise error("overrides", str(failure)) from None
+    cut = dataclasses.replace(experiment, agent=agent,
+                              run=dataclasses.replace(run, total_steps=steps, seeds=tuple(trials)))
+    return CriticRanking(name=name, title=str(spec.get("title", name)), experiment=cut,
+                         steps=steps, trials=tuple(trials), actions=actions)

@@ -1,0 +1,134 @@
+"""The door from a chapter to the experiments: `run_or_load`, `load_stored`,
+`load_policy`, `load_policies` and `load_analysis`.
+
+`run_or_load(name, profile)` returns the stored result when the hash of the resolved
+configuration matches (all its trials, or the groups stored so far), runs the experiment
+when that fits the time allowed here, and otherwise stops with the command to run and
+about how long it takes. The registry (`ddpg.experiments.registry`), the runner (`ddpg.experiments.runner`) and
+the store (`ddpg.experiments.store`) do the work; the book reaches results only through here.
+"""
+from __future__ import annotations
+
+
+import jax
+import numpy as np
+
+from ddpg.experiments import analysis_run, runner, store, throughput
+from ddpg.experiments.registry import Experiment, Registry, load_registry
+from ddpg.experiments.store import DamagedResult, ExperimentResult
+from ddpg.experiments.trials import format_trials
+from ddpg.training.dm_control_loop import evaluate_dm, greedy_action
+from ddpg.training.outputs import restore_params
+from ddpg.training.train import make_agent
+from tasks.config import TaskConfig
+
+class ExperimentNotRun(RuntimeError):
+    """No stored result matches, and running it here would take too long."""
+
+
+def load_stored(name: str, profile: str, registry: Registry | None = None) -> ExperimentResult | None:
+    """The stored result of the experiment's current config (all or some of its trials),
+    or None; never runs. Raises DamagedResult when that result cannot be trusted."""
+    return store.load((registry or load_registry()).resolve(name, profile))
+
+
+def run_or_load(name: str, profile: str, registry: Registry | None = None,
+                max_seconds: float | None = None, show_progress: bool = True,
+                fallback: str | None = None) -> ExperimentResult:
+    """The stored result when its config hash matches (partial results included: see
+    `ExperimentResult.complete`); else the run, when it fits the time bound.
+
+    With a `fallback` profile, an experiment with no usable result in `profile` (none
+    stored, or a damaged one) gives the fallback profile's instead, run here if need be,
+    and the result says why (`fallback_from`, `fallback_reason`)."""
+    registry = registry or load_registry()
+    experiment = registry.resolve(name, profile)
+    try:
+        stored = store.load(experiment)
+    except DamagedResult as damage:
+        if fallback is None or fallback == profile:
+            raise
+        return _fallen_back(name, fallback, registry, max_seconds, show_progress, profile,
+                            f"the stored '{profile}' result is damaged ({damage.short}); "
+                            f"{experiment.command} regenerates it")
+    if stored is not None:
+        return stored
+    if fallback is not None and fallback != profile:
+        return _fallen_back(name, fallback, registry, max_seconds, show_progress, profile,
+                            f"no '{profile}' result is stored yet; {experiment.command} "
+                            "produces it")
+    bound = throughput.max_run_seconds() if max_seconds is None else max_seconds
+    estimate = throughput.estimate_seconds(experiment)
+    if estimate > bound:
+        raise ExperimentNotRun(
+            f"experiment {name!r} (profile {profile!r}) has no stored result for its config "
+            f"(hash {experiment.config_hash}); running it here would take about "
+            f"{throughput.format_duration(estimate)}, more than the {throughput.format_duration(bound)} allowed "
+            f"(DDPG_MAX_RUN_MINUTES). Run it first: {experiment.command}")
+    return runner.run_experiment(experiment, show_progress=show_progress)
+
+
+def _fallen_back(name, fallback, registry, max_seconds, show_progress, wanted, reason):
+    result = run_or_load(name, fallback, registry, max_seconds, show_progress)
+    result.fallback_from, result.fallback_reason = wanted, reason
+    return result
+
+
+def load_analysis(name: str, registry: Registry | None = None) -> dict:
+    """The stored result of a declared analysis (it is never run from here: it takes
+    tens of minutes); raises ExperimentNotRun with the command when none matches."""
+    spec = (registry or load_registry()).resolve_analysis(name)
+    stored = analysis_run.load(spec)
+    if stored is None:
+        raise ExperimentNotRun(f"analysis {name!r} has no stored result for its settings "
+                               f"(hash {spec.config_hash}); run it first: {spec.command}")
+    return stored
+
+
+class Policy:
+    """A trained trial's deterministic policy: `policy(obs) -> action` in [-1, 1]."""
+
+    def __init__(self, experiment: Experiment, trial: int, agent, state, act=None):
+        self.experiment, self.trial, self.agent, self.state = experiment, trial, agent, state
+        self._act = act or greedy_action(agent)  # policies of one experiment share it
+        # What the policy reads of the state (`Agent.acting`): the same actions, at a
+        # fraction of the per-call cost of passing the whole state, once per step.
+        self._acting = agent.acting(state)
+
+    def __call__(self, obs):
+        return np.asarray(self._act(self._acting, np.asarray(obs, np.float32)))
+
+    def evaluate(self, episodes: int = 2, seed: int = 0, task: TaskConfig | None = None):
+        """Returns and the first trajectory (a, s0, s1/pi) on the dm_control task."""
+        return evaluate_dm(self.agent, self._acting, task or self.experiment.task, episodes,
+                           seed, greedy=self._act)
+
+
+def load_policy(name: str, profile: str, trial: int = 0, registry: Registry | None = None) -> Policy:
+    """The final policy of one stored trial of an experiment, ready to act and be evaluated."""
+    return load_policies(name, profile, (trial,), registry)[trial]
+
+
+def load_policies(name: str, profile: str, trials: tuple[int, ...] | None = None,
+                  registry: Registry | None = None) -> dict[int, Policy]:
+    """Trial -> final policy, for `trials` (every stored trial by default): the result is
+    read and checked once, and the policies share one agent and one compiled action."""
+    registry = registry or load_registry()
+    experiment = registry.resolve(name, profile)
+    stored = store.load(experiment)
+    if stored is None:
+        raise ExperimentNotRun(f"experiment {name!r} (profile {profile!r}) has no stored result "
+                               f"for its config; run it first: {experiment.command}")
+    trials = stored.trials if trials is None else tuple(trials)
+    for trial in trials:
+        if trial not in stored.trials:
+            raise ValueError(f"trial: must be one of the stored trials "
+                             f"{format_trials(stored.trials)} of {name!r} ({profile}), "
+                             f"got {trial!r}")
+    params = store.read_params(stored)
+    agent = make_agent(experiment.agent, experiment.task)
+    template = agent.init(jax.random.PRNGKey(0))
+    act = greedy_action(agent)
+    return {t: Policy(experiment, t, agent,
+                      restore_params(template, params, stored.trials.index(t)), act)
+            for t in trials}
