@@ -161,6 +161,11 @@ def merge_command(args) -> int:
         raise ValueError(f"merge: {args.folder} holds no results (<profile>/<experiment>/manifest.json)")
     for folder in folders:
         profile, name = folder.parent.name, folder.name
+        if profile not in registry.profiles:
+            # results/analysis/NAME: an analysis is one whole result, not trial groups.
+            print(f"skipped {profile}/{name}: not a profile's experiment (an analysis is "
+                  "copied whole, or run again, not merged)")
+            continue
         experiment = registry.resolve(name, profile)
         merged = store.import_result(experiment, folder)
         print(f"merged {name} [{profile}]: now trials {format_trials(merged.trials)} "
