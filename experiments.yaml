@@ -307,6 +307,23 @@ bridges:
 
 # Analyses of the task itself, without learning (python -m ddpg analyse NAME; ddpg.experiments.analyses).
 analyses:
+  # The thesis's premise for its sparse-reward experiments (section 5.4): poor exploration
+  # "was not the issue in the cart-pole". How often does the warm-up reach the band
+  # |s1| < 0.01? The whole 100k-step warm-up of Figure 5.9's ten trials, replayed exactly
+  # as training ran it (its first 10k and 50k steps are the warm-ups of Figures 5.6 to 5.8
+  # and of the remedies, whose actors and noise are the same), and 20 episodes per trial
+  # of two other explorations: the noise read with dt = 0.01 (stable-baselines3's reading,
+  # the same variance, a correlation time of about 670 steps) and uniform random actions.
+  exploration_reach:
+    kind: exploration_reach
+    title: How often the warm-up's exploration reaches the sparse reward's band
+    experiment: sparse_k4_warmup100k
+    trials: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
+    episodes: 20
+    explorations:
+      sb3_noise: {noise_dt: 0.01}
+      uniform: {warmup_policy: uniform}
+
   reward_objective:
     kind: reward_objective
     title: What the reward asks of the pole

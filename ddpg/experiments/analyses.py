@@ -18,6 +18,14 @@ start no training run used (`ddpg.training.run_config.fresh_start_seed`), and on
 state evaluates the critic, in inference mode, on a grid of actions over [-1, 1] and on
 the actor's own action (`ddpg.experiments.analysis_run.critic_values`).
 `ddpg.book.forensics.dead_critics` reads what it stored.
+
+``exploration_reach`` asks how often the warm-up's exploration brings the pole into the
+sparse reward's band (the premise of the thesis's section 5.4). It replays, exactly as
+training does (the same seeds, the same compiled step, no update), the whole warm-up of
+an experiment's trials, and a number of episodes of each other exploration it names (an
+agent override: the stable-baselines3 reading of the noise, uniform random actions). Per
+episode it keeps the steps in the band, the return, and the pole's closest approach to
+upright; `ddpg.book.forensics.exploration` reads what it stored.
 """
 from __future__ import annotations
 
@@ -34,7 +42,7 @@ from tasks.rewards import make_reward
 
 # Bumped whenever the search or the scoring changes what a stored result would hold.
 ANALYSIS_VERSION = 1
-KINDS = ("reward_objective", "critic_ranking")
+KINDS = ("reward_objective", "critic_ranking", "exploration_reach")
 SPEC_FIELDS = ("kind", "title", "control_timesteps", "episode_seconds", "discounts", "rewards",
                "search", "seed")
 
@@ -79,10 +87,12 @@ def resolve(name: str, spec: Any, where: str, registry=None):
 
     if not isinstance(spec, dict):
         raise error("(entry)", "must be a mapping")
-    if spec.get("kind") == "critic_ranking":
+    if spec.get("kind") in ("critic_ranking", "exploration_reach"):
         if registry is None:
-            raise error("experiment", "a critic_ranking analysis needs the registry that "
+            raise error("experiment", f"a {spec['kind']} analysis needs the registry that "
                                       "declares its experiment")
+        if spec["kind"] == "exploration_reach":
+            return resolve_exploration_reach(name, spec, where, registry)
         return resolve_critic_ranking(name, spec, where, registry)
     for key in spec:
         if key not in SPEC_FIELDS:
@@ -211,3 +221,124 @@ def resolve_critic_ranking(name: str, spec: dict, where: str, registry) -> Criti
                               run=dataclasses.replace(run, total_steps=steps, seeds=tuple(trials)))
     return CriticRanking(name=name, title=str(spec.get("title", name)), experiment=cut,
                          steps=steps, trials=tuple(trials), actions=actions)
+
+
+EXPLORATION_REACH_VERSION = 1
+EXPLORATION_REACH_FIELDS = ("kind", "title", "experiment", "trials", "episodes", "explorations")
+OWN_EXPLORATION = "own"  # the experiment's own warm-up, always measured, whole
+
+
+@dataclasses.dataclass(frozen=True)
+class ExplorationReach(Declared):
+    """One resolved exploration_reach analysis."""
+
+    command_verb = "analyse"
+
+    name: str
+    title: str
+    experiment: Any   # ddpg.experiments.registry.Experiment (full profile): agent, task, seeds
+    trials: tuple[int, ...]
+    episodes: int     # per trial, for each other exploration
+    explorations: tuple[tuple[str, tuple[tuple[str, Any], ...]], ...]  # name, agent overrides
+
+    def config_dict(self) -> dict:
+        return {"analysis": self.name, "kind": "exploration_reach",
+                "version": EXPLORATION_REACH_VERSION,
+                "experiment": self.experiment.config_dict(), "trials": list(self.trials),
+                "episodes": self.episodes,
+                "explorations": [{"name": n, "overrides": dict(o)} for n, o in self.explorations]}
+
+    @property
+    def warmup_steps(self) -> int:
+        return self.experiment.agent.warmup_steps
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The explorations measured: the experiment's own first, then the declared."""
+        return (OWN_EXPLORATION,) + tuple(n for n, _ in self.explorations)
+
+    def agent(self, exploration: str):
+        """The agent config that acts for `exploration`: the experiment's own, or that with
+        the exploration's overrides and a warm-up at least as long as its episodes (no
+        update happens while it is measured; a uniform warm-up acts uniformly throughout)."""
+        base = self.experiment.agent
+        if exploration == OWN_EXPLORATION:
+            return base
+        overrides = dict(dict(self.explorations)[exploration])
+        steps = self.episodes * self.experiment.task.episode_length
+        return dataclasses.replace(base, **overrides,
+                                   warmup_steps=max(base.warmup_steps, steps))
+
+    def steps(self, exploration: str) -> int:
+        """Steps measured per trial: the whole warm-up of the experiment's own exploration
+        (at least `episodes` episodes), `episodes` episodes of any other."""
+        length = self.experiment.task.episode_length
+        if exploration == OWN_EXPLORATION:
+            return max(self.warmup_steps, self.episodes * length)
+        return self.episodes * length
+
+
+def resolve_exploration_reach(name: str, spec: dict, where: str, registry) -> ExplorationReach:
+    """Validate one ``exploration_reach`` entry of ``analyses``; errors name the field."""
+    def error(field, message):
+        return ValueError(f"{where}: analysis {name!r}: {field}: {message}")
+
+    for key in spec:
+        if key not in EXPLORATION_REACH_FIELDS:
+            raise error(key, f"unknown field; allowed: {', '.join(EXPLORATION_REACH_FIELDS)}")
+    for key in ("experiment", "trials", "episodes"):
+        if key not in spec:
+            raise error(key, "missing")
+    if spec["experiment"] not in registry.experiments:
+        raise error("experiment", f"unknown {spec['experiment']!r}; allowed: "
+                                  f"{', '.join(registry.names)}")
+    experiment = registry.resolve(spec["experiment"], CRITIC_RANKING_PROFILE)
+    if not isinstance(experiment.agent, DDPGConfig):
+        raise error("experiment", f"must be a DDPG experiment (its warm-up explores with "
+                                  f"noise), got {experiment.algorithm}")
+    params = dict(experiment.task.reward_params)
+    if experiment.task.reward != "sparse" or params.get("shift", 0.0) != 0.0:
+        raise error("experiment", "must train on the sparse reward without a shift (a step "
+                                  f"is rewarded exactly where it is in the band), got "
+                                  f"{experiment.task.reward!r} with {params}")
+    if experiment.task.observation != "state":
+        raise error("experiment", "must observe the thesis's state (the pole's angle is "
+                                  f"read from it), got observation {experiment.task.observation!r}")
+    trials, episodes = spec["trials"], spec["episodes"]
+    run = experiment.run
+    if (not isinstance(trials, list) or not trials or len(set(trials)) != len(trials)
+            or not all(isinstance(t, int) and not isinstance(t, bool) and t in run.seeds
+                       for t in trials)):
+        raise error("trials", f"must be a list of distinct trials of the full profile "
+                              f"(0-{max(run.seeds)}), got {trials!r}")
+    if not isinstance(episodes, int) or isinstance(episodes, bool) or episodes < 1:
+        raise error("episodes", f"must be a whole number >= 1, got {episodes!r}")
+    declared = spec.get("explorations") or {}
+    if not isinstance(declared, dict):
+        raise error("explorations", f"must map names to agent overrides, got {declared!r}")
+    allowed = [f.name for f in dataclasses.fields(DDPGConfig)]
+    explorations = []
+    for label, overrides in declared.items():
+        if label == OWN_EXPLORATION:
+            raise error("explorations", f"{OWN_EXPLORATION!r} is the experiment's own, "
+                                        "always measured; name the others")
+        if not isinstance(overrides, dict):
+            raise error("explorations", f"{label}: must map agent fields to values")
+        for key in overrides:
+            if key not in allowed:
+                raise error("explorations", f"{label}: unknown agent field {key!r}; "
+                                            f"allowed: {', '.join(allowed)}")
+        try:
+            dataclasses.replace(experiment.agent, **overrides)
+        except (TypeError, ValueError) as failure:
+            raise error("explorations", f"{label}: {failure}") from None
+        explorations.append((label, tuple(sorted(overrides.items()))))
+    reach = ExplorationReach(name=name, title=str(spec.get("title", name)), experiment=experiment,
+                             trials=tuple(trials), episodes=episodes,
+                             explorations=tuple(explorations))
+    for label in reach.names:
+        capacity = reach.agent(label).memory_capacity
+        if reach.steps(label) > capacity:
+            raise error("episodes", f"{reach.steps(label)} steps of {label!r} overflow the "
+                                    f"replay memory ({capacity}), where they are read from")
+    return reach

@@ -1,5 +1,6 @@
 """Running a declared analysis (`ddpg.experiments.analyses`) and storing its result,
-checksummed, under results/analysis/NAME/; and asking a trained critic (`critic_values`)."""
+checksummed, under results/analysis/NAME/; asking a trained critic (`critic_values`);
+and exploring as a warm-up does, learning nothing (`explore_without_learning`)."""
 from __future__ import annotations
 
 import time
@@ -11,7 +12,7 @@ import numpy as np
 from ddpg.agents import networks
 from ddpg.agents.config import DDPGConfig
 from ddpg.experiments import manifest as manifest_lib, store
-from ddpg.experiments.analyses import Analysis, CriticRanking
+from ddpg.experiments.analyses import Analysis, CriticRanking, ExplorationReach
 from ddpg.training import outputs
 from tasks import objective
 
@@ -38,6 +39,8 @@ def run(analysis, show_progress: bool = True) -> dict:
     folder renamed into place: an interrupted run leaves nothing that looks complete)."""
     if isinstance(analysis, CriticRanking):
         return run_critic_ranking(analysis, show_progress)
+    if isinstance(analysis, ExplorationReach):
+        return run_exploration_reach(analysis, show_progress)
     return run_reward_objective(analysis, show_progress)
 
 
@@ -119,6 +122,62 @@ def run_reward_objective(analysis: Analysis, show_progress: bool = True) -> dict
                 r, g = divmod(i, n_g)
                 arrays["hanging_still"][d, r, g] = value
             arrays[f"states_{d}"], arrays[f"actions_{d}"], arrays[f"history_{d}"] = states, actions, history
+    info = {"analysis": analysis.name, "config_hash": analysis.config_hash,
+            "config": analysis.config_dict(),
+            **manifest_lib.run_record(analysis.command, started, time.time() - wall_start)}
+    _write(results_folder(analysis.name), arrays, info)
+    return load(analysis)
+
+
+def explore_without_learning(agent_config, task, trials, steps: int) -> dict[str, np.ndarray]:
+    """Run `steps` steps of each trial's training exactly as `ddpg.training.mjx_loop`
+    does (the same keys, the same compiled chunk, the same resets), with a warm-up at least
+    as long, so that nothing is learned: the replay memory then holds what the warm-up's
+    exploration found. Per trial and episode, (trials, episodes): the return, the control
+    steps in the reward's band (rewarded steps: reward > 0), and the pole's closest
+    approach to upright (the least |s1| and the best cos s1 over the episode)."""
+    from ddpg.training.mjx_loop import make_functions
+    from ddpg.training.run_config import RunConfig
+    from ddpg.training.seed_layout import seed_keys, seed_layout
+    from ddpg.training.train import make_agent
+    from tasks.cartpole_mjx import CartPoleMJX
+
+    if agent_config.warmup_steps < steps:
+        raise ValueError(f"explore_without_learning: warmup_steps ({agent_config.warmup_steps})"
+                         f" must cover the {steps} steps measured, or the agent would learn")
+    agent = make_agent(agent_config, task)
+    run = RunConfig(total_steps=steps, seeds=tuple(trials), eval_every=steps, eval_episodes=1)
+    layout = seed_layout(len(trials))
+    init, chunk, _ = make_functions(agent, CartPoleMJX(task), run, layout)
+    keys = layout.to_devices(np.stack([np.asarray(seed_keys(t)) for t in trials]))
+    carry, (returns, _) = chunk(init(keys[:, :, 0], keys[:, :, 1]), jnp.int32(0))
+    memory = layout.to_seeds(carry.agent.replay.data)   # leaves (trials, capacity, ...)
+    returns = layout.to_seeds(returns)                  # (trials, episodes)
+    episodes = steps // task.episode_length
+    shape = (len(trials), episodes, task.episode_length)
+    angle = np.abs(memory.next_obs[:, :steps, 1]).reshape(shape)  # s1 after each step
+    reward = memory.reward[:, :steps].reshape(shape)
+    return {"returns": returns, "band_steps": (reward > 0).sum(-1).astype(np.int32),
+            "least_angle": angle.min(-1), "best_cos": np.cos(angle).max(-1)}
+
+
+def run_exploration_reach(analysis: ExplorationReach, show_progress: bool = True) -> dict:
+    """Each exploration's episodes from the task's start, with no learning (see
+    `explore_without_learning`): the experiment's own for its whole warm-up, each other
+    for the analysis's episodes; stored as arrays ``<exploration>_<measure>``."""
+    from tqdm.auto import tqdm
+
+    started, wall_start = manifest_lib.now(), time.time()
+    task = analysis.experiment.task
+    arrays = {"trials": np.asarray(analysis.trials), "explorations": np.asarray(analysis.names)}
+    with tqdm(total=sum(analysis.steps(n) for n in analysis.names), unit="step",
+              disable=not show_progress,
+              desc=f"analysis {analysis.name} [{len(analysis.trials)} seeds]") as bar:
+        for name in analysis.names:
+            found = explore_without_learning(analysis.agent(name), task, analysis.trials,
+                                             analysis.steps(name))
+            arrays.update({f"{name}_{key}": value for key, value in found.items()})
+            bar.update(analysis.steps(name))
     info = {"analysis": analysis.name, "config_hash": analysis.config_hash,
             "config": analysis.config_dict(),
             **manifest_lib.run_record(analysis.command, started, time.time() - wall_start)}
