@@ -223,7 +223,7 @@ def resolve_critic_ranking(name: str, spec: dict, where: str, registry) -> Criti
                          steps=steps, trials=tuple(trials), actions=actions)
 
 
-EXPLORATION_REACH_VERSION = 1
+EXPLORATION_REACH_VERSION = 1  # bumped when a stored result would hold other numbers
 EXPLORATION_REACH_FIELDS = ("kind", "title", "experiment", "trials", "episodes", "explorations")
 OWN_EXPLORATION = "own"  # the experiment's own warm-up, always measured, whole
 
@@ -251,6 +251,11 @@ class ExplorationReach(Declared):
     @property
     def warmup_steps(self) -> int:
         return self.experiment.agent.warmup_steps
+
+    @property
+    def chunk_steps(self) -> int:
+        """The steps of one compiled chunk: the experiment's evaluation period, as it ran."""
+        return self.experiment.run.eval_every
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -337,6 +342,9 @@ def resolve_exploration_reach(name: str, spec: dict, where: str, registry) -> Ex
                              trials=tuple(trials), episodes=episodes,
                              explorations=tuple(explorations))
     for label in reach.names:
+        if reach.steps(label) % reach.chunk_steps:
+            raise error("episodes", f"{reach.steps(label)} steps of {label!r} are not whole "
+                                    f"chunks of the experiment's {reach.chunk_steps} (eval_every)")
         capacity = reach.agent(label).memory_capacity
         if reach.steps(label) > capacity:
             raise error("episodes", f"{reach.steps(label)} steps of {label!r} overflow the "

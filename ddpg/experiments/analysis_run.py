@@ -129,10 +129,12 @@ def run_reward_objective(analysis: Analysis, show_progress: bool = True) -> dict
     return load(analysis)
 
 
-def explore_without_learning(agent_config, task, trials, steps: int) -> dict[str, np.ndarray]:
+def explore_without_learning(agent_config, task, trials, steps: int,
+                             chunk_steps: int) -> dict[str, np.ndarray]:
     """Run `steps` steps of each trial's training exactly as `ddpg.training.mjx_loop`
-    does (the same keys, the same compiled chunk, the same resets), with a warm-up at least
-    as long, so that nothing is learned: the replay memory then holds what the warm-up's
+    does (the same keys, the same compiled chunk of `chunk_steps` steps, the same resets;
+    a chunk of another length compiles to other code, whose rounding the chaotic pole
+    amplifies), with a warm-up at least as long, so that nothing is learned: the replay memory then holds what the warm-up's
     exploration found. Per trial and episode, (trials, episodes): the return, the control
     steps in the reward's band (rewarded steps: reward > 0), and the pole's closest
     approach to upright (the least |s1| and the best cos s1 over the episode)."""
@@ -146,13 +148,20 @@ def explore_without_learning(agent_config, task, trials, steps: int) -> dict[str
         raise ValueError(f"explore_without_learning: warmup_steps ({agent_config.warmup_steps})"
                          f" must cover the {steps} steps measured, or the agent would learn")
     agent = make_agent(agent_config, task)
-    run = RunConfig(total_steps=steps, seeds=tuple(trials), eval_every=steps, eval_episodes=1)
+    if steps % chunk_steps:
+        raise ValueError(f"explore_without_learning: {steps} steps are not whole chunks of "
+                         f"{chunk_steps}")
+    run = RunConfig(total_steps=steps, seeds=tuple(trials), eval_every=chunk_steps,
+                    eval_episodes=1)
     layout = seed_layout(len(trials))
     init, chunk, _ = make_functions(agent, CartPoleMJX(task), run, layout)
     keys = layout.to_devices(np.stack([np.asarray(seed_keys(t)) for t in trials]))
-    carry, (returns, _) = chunk(init(keys[:, :, 0], keys[:, :, 1]), jnp.int32(0))
+    carry, returns = init(keys[:, :, 0], keys[:, :, 1]), []
+    for i in range(steps // chunk_steps):
+        carry, (chunk_returns, _) = chunk(carry, jnp.int32(i * chunk_steps))
+        returns.append(layout.to_seeds(chunk_returns))  # (trials, episodes of the chunk)
     memory = layout.to_seeds(carry.agent.replay.data)   # leaves (trials, capacity, ...)
-    returns = layout.to_seeds(returns)                  # (trials, episodes)
+    returns = np.concatenate(returns, axis=1)           # (trials, episodes)
     episodes = steps // task.episode_length
     shape = (len(trials), episodes, task.episode_length)
     angle = np.abs(memory.next_obs[:, :steps, 1]).reshape(shape)  # s1 after each step
@@ -175,7 +184,7 @@ def run_exploration_reach(analysis: ExplorationReach, show_progress: bool = True
               desc=f"analysis {analysis.name} [{len(analysis.trials)} seeds]") as bar:
         for name in analysis.names:
             found = explore_without_learning(analysis.agent(name), task, analysis.trials,
-                                             analysis.steps(name))
+                                             analysis.steps(name), analysis.chunk_steps)
             arrays.update({f"{name}_{key}": value for key, value in found.items()})
             bar.update(analysis.steps(name))
     info = {"analysis": analysis.name, "config_hash": analysis.config_hash,

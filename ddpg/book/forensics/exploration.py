@@ -1,0 +1,155 @@
+"""What the stored ``exploration_reach`` analysis shows (`ddpg.experiments.analyses`): how
+often each exploration brings the pole into the sparse reward's band from the hanging
+start, and how many rewarded transitions each sparse run's replay memory holds when its
+warm-up ends. The second is read off the replayed warm-up, which is checked against each
+run's own stored train returns: a count is given only where they agree.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ddpg.book.formatting import whole
+from ddpg.experiments.analyses import OWN_EXPLORATION
+from ddpg.experiments.store import ExperimentResult
+
+# How the book names each exploration of the analysis.
+LABELS = {OWN_EXPLORATION: "the author's noise (dt = 1, the warm-up's)",
+          "sb3_noise": "the noise read with dt = 0.01 (stable-baselines3)",
+          "uniform": "uniform random actions"}
+
+
+def _label(name: str) -> str:
+    return LABELS.get(name, name)
+
+
+def _threshold(found: dict) -> float:
+    return float(dict(found["analysis"].experiment.task.reward_params)["threshold"])
+
+
+def _episodes(found: dict, name: str) -> np.ndarray:
+    """The episode count each exploration is judged on: the analysis's `episodes` per
+    trial (the warm-up's first, for the experiment's own exploration)."""
+    return np.arange(found["analysis"].episodes)
+
+
+def reach_rows(found: dict) -> list[dict]:
+    """One row per exploration: its episodes, the share that entered the band, the steps
+    in the band per episode (median and mean) and the pole's closest approach to upright
+    (the median over episodes of each episode's least |s1| and best cos s1)."""
+    rows = []
+    for name in found["explorations"]:
+        keep = _episodes(found, str(name))
+        band = found[f"{name}_band_steps"][:, keep]
+        least = found[f"{name}_least_angle"][:, keep]
+        best = found[f"{name}_best_cos"][:, keep]
+        rows.append({"exploration": _label(str(name)), "episodes": int(band.size),
+                     "entered the band": float((band > 0).mean()),
+                     "steps in the band (median)": float(np.median(band)),
+                     "steps in the band (mean)": float(band.mean()),
+                     "least |s1| (median, rad)": float(np.median(least)),
+                     "best cos s1 (median)": float(np.median(best))})
+    return rows
+
+
+def reach_table(found: dict):
+    import pandas as pd
+
+    frame = pd.DataFrame(reach_rows(found)).set_index("exploration")
+    return frame.style.format({"entered the band": "{:.0%}", "steps in the band (median)": "{:.0f}",
+                               "steps in the band (mean)": "{:.2f}",
+                               "least |s1| (median, rad)": "{:.3f}",
+                               "best cos s1 (median)": "{:.4f}"})
+
+
+def warmup_check(found: dict, result: ExperimentResult) -> tuple[np.ndarray, bool]:
+    """For a sparse run: the rewarded transitions in each trial's replay memory at the
+    end of its warm-up (trials,), and whether the replayed warm-up is that run's own (its
+    stored train returns of the warm-up's episodes, at the run's reward magnitude, equal
+    the replayed ones). Raises ValueError where the analysis does not cover the run."""
+    analysis = found["analysis"]
+    experiment = result.experiment
+    length = experiment.task.episode_length
+    episodes = experiment.agent.warmup_steps // length
+    if experiment.agent.warmup_steps > analysis.warmup_steps or length != analysis.experiment.task.episode_length:
+        raise ValueError(f"{experiment.name}: its warm-up of {experiment.agent.warmup_steps} steps "
+                         f"is not inside the analysis's ({analysis.warmup_steps})")
+    where = [list(analysis.trials).index(t) for t in result.trials if t in analysis.trials]
+    trials = [t for t in result.trials if t in analysis.trials]
+    band = found[f"{OWN_EXPLORATION}_band_steps"][where, :episodes]
+    # The returns at the run's own magnitude: each step in the band is paid k.
+    k_analysis = float(dict(analysis.experiment.task.reward_params)["magnitude"])
+    k_run = float(dict(experiment.task.reward_params)["magnitude"])
+    replayed = found[f"{OWN_EXPLORATION}_returns"][where, :episodes] - (k_analysis - k_run) * band
+    stored = result.metrics["train_returns"][[list(result.trials).index(t) for t in trials], :episodes]
+    same = bool(np.allclose(replayed, stored, rtol=0, atol=1e-3))
+    return band.sum(axis=1), same
+
+
+def replay_rows(found: dict, results: dict[str, ExperimentResult]) -> list[dict]:
+    """Per sparse run (name -> stored result): its warm-up, the rewarded transitions in
+    its replay memory when the warm-up ends (median and range over its trials), and
+    whether the replay matched its stored returns."""
+    rows = []
+    for name, result in results.items():
+        counts, same = warmup_check(found, result)
+        rows.append({"run": name, "warm-up": f"{result.experiment.agent.warmup_steps // 1000}k",
+                     "k": whole(dict(result.experiment.task.reward_params)["magnitude"]),
+                     "trials": len(counts),
+                     "rewarded transitions (median)": whole(np.median(counts)) if same else "-",
+                     "(range)": f"{whole(counts.min())}-{whole(counts.max())}" if same else "-",
+                     "replay matches the run": "yes" if same else "no"})
+    return rows
+
+
+REPLAY_COLUMNS = ("run", "warm-up", "k", "trials", "rewarded transitions (median)", "(range)",
+                  "replay matches the run")
+
+
+def replay_table(found: dict, results: dict[str, ExperimentResult]):
+    """`replay_rows` as a table, indexed by run (empty where no full-profile run is shown)."""
+    import pandas as pd
+
+    return pd.DataFrame(replay_rows(found, results), columns=list(REPLAY_COLUMNS)).set_index("run")
+
+
+def reach_figure(found: dict):
+    """The share of episodes whose pole came within x of upright, for each exploration
+    (x on a log scale), with the band's edge marked: where a curve crosses it is the
+    share of episodes that were rewarded at least once."""
+    import matplotlib.pyplot as plt
+
+    threshold = _threshold(found)
+    fig, ax = plt.subplots(figsize=(6.4, 3.4))
+    for name in found["explorations"]:
+        least = np.sort(found[f"{name}_least_angle"][:, _episodes(found, str(name))].ravel())
+        share = np.arange(1, least.size + 1) / least.size
+        ax.step(np.maximum(least, 1e-5), share, where="post", label=_label(str(name)))
+    ax.axvline(threshold, color="black", linestyle=":", linewidth=1)
+    ax.annotate(f"the band, |s1| < {threshold:g}", (threshold, 0.95), xytext=(4, 0),
+                textcoords="offset points", fontsize=8, va="top")
+    ax.set_xscale("log")
+    ax.set_xlim(1e-4, np.pi)
+    ax.set_ylim(0, 1)
+    ax.set_xlabel("closest approach to upright in the episode, least |s1| (rad)")
+    ax.set_ylabel("share of episodes")
+    ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def reach_sentence(found: dict) -> str:
+    """The thesis's premise, measured: how often the warm-up's own exploration is
+    rewarded, against the others."""
+    rows = {r["exploration"]: r for r in reach_rows(found)}
+    own = rows[_label(OWN_EXPLORATION)]
+    share = own["entered the band"]
+    if share == 0:
+        return (f"No episode of {own['exploration']} entered the band in {own['episodes']}: "
+                "the warm-up alone gives the critic no reward to learn from.")
+    others = [r for name, r in rows.items() if name != own["exploration"]]
+    best = max(others, key=lambda r: r["entered the band"]) if others else None
+    text = (f"{share:.0%} of the {own['episodes']} episodes of {own['exploration']} "
+            "entered the band at least once.")
+    if best is not None:
+        text += f" With {best['exploration']}, {best['entered the band']:.0%} did."
+    return text
