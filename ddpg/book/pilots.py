@@ -13,7 +13,7 @@ from ddpg.book.bridge import critic_estimates
 from ddpg.book.formatting import whole
 from ddpg.book.measures import (final_outcomes, late_balance_share, trial_returns,
                                 turns_over_top)
-from ddpg.book.objective import Verdict, verdicts
+from ddpg.book.reward_objective import Verdict, verdicts
 from ddpg.experiments.loading import load_stored
 from ddpg.experiments.registry import Experiment, Registry, load_registry
 from ddpg.experiments.store import DamagedResult, ExperimentResult

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from ddpg.book import bridge, objective, pilots
+from ddpg.book import bridge, pilots, reward_objective
 from ddpg.book.measures import trial_returns
 from ddpg.experiments import analyses as analysis, store
 from ddpg.experiments.registry import load_registry
@@ -28,13 +28,13 @@ def test_critical_spin_weight_is_the_largest_at_which_the_swing_up_wins():
     returns[1, :, 0, 0] = [-20.0, -15.0, -5.0, 20.0]   # 0.05 s: all swing-ups win
     returns[:, :, 1, 0] = -60.0                   # gamma 1: nothing wins
     result = _result(returns)
-    assert objective.critical_spin_weight(result, 0.01, 0.99) == 0.05
-    assert objective.critical_spin_weight(result, 0.05, 0.99) == 0.2
-    assert objective.critical_spin_weight(result, 0.01, 1.0) is None
-    thesis = objective.thesis_reward_verdict(result, 0.01)
+    assert reward_objective.critical_spin_weight(result, 0.01, 0.99) == 0.05
+    assert reward_objective.critical_spin_weight(result, 0.05, 0.99) == 0.2
+    assert reward_objective.critical_spin_weight(result, 0.01, 1.0) is None
+    thesis = reward_objective.thesis_reward_verdict(result, 0.01)
     assert (thesis.swing_up, thesis.never_up, thesis.asks_for_swing_up) == (-80.0, -50.0, False)
-    assert objective.thesis_reward_verdict(result, 0.05).asks_for_swing_up
-    table = objective.verdict_table(result)
+    assert reward_objective.thesis_reward_verdict(result, 0.05).asks_for_swing_up
+    table = reward_objective.verdict_table(result)
     assert len(table) == 2 * 4 * 2
     assert (table["the objective asks for"] == "swing-up").sum() == 3 + 4
 
@@ -345,7 +345,7 @@ def test_the_objective_finding_states_both_steps_and_the_critical_weight():
     returns[..., 1] = -50.0
     returns[0, :, 0, 0] = [-80.0, -45.0, -10.0, 20.0]  # 0.01 s: the thesis's reward loses
     returns[1, :, 0, 0] = [-20.0, -15.0, -5.0, 20.0]   # 0.05 s: it wins
-    text = objective.objective_finding(_result(returns))
+    text = reward_objective.objective_finding(_result(returns))
     assert text == ("At dm_control's 0.01 s step and a discount of 0.99 per step, the thesis's "
                     "reward asks the pole to stay down: the best swing-up found scores -80, the "
                     "best policy that never comes up -50. Lowering the spin weight to 0.05 makes "
