@@ -30,8 +30,8 @@ def _run(name, train_returns, trials=(0, 1)):
 
 
 BAND = [[0, 3, 0] + [0] * 97, [0, 0, 0] + [1] * 97]       # (trials, 100 episodes of 1000)
-COST = 5.0                                                 # the action cost of each episode
-RETURNS = [[4 * b - COST for b in row] for row in BAND]    # at k = 4
+COST = [5.0, 6.5]                                          # each trial's action cost per episode
+RETURNS = [[4 * b - c for b in row] for row, c in zip(BAND, COST)]  # at k = 4
 LEAST = [[3.0, 0.005, 0.2] + [0.5] * 97, [0.02, 0.3, 0.1] + [0.005] * 97]
 
 
@@ -46,18 +46,29 @@ def test_shares_and_steps_in_the_band_are_counted_over_the_declared_episodes():
     assert exploration.reach_sentence(nothing).startswith("No episode of")
 
 
-def test_a_runs_rewarded_transitions_are_counted_where_its_returns_match_the_replay():
+def test_a_runs_rewarded_transitions_are_counted_where_its_returns_are_the_replays():
     found = _found(BAND, RETURNS, LEAST)
     # k = 4, 10k warm-up: its first 10 episodes; k = 1: the same steps paid 1 each.
     k4 = _run("sparse_k4_warmup10k", np.asarray(RETURNS)[:, :10])
-    counts, same = exploration.warmup_check(found, k4)
-    assert same and counts.tolist() == [3, 7]
-    k1 = _run("sparse_k1_warmup10k", (np.asarray(BAND) * 1.0 - COST)[:, :10])
-    counts, same = exploration.warmup_check(found, k1)
-    assert same and counts.tolist() == [3, 7]
+    check = exploration.warmup_check(found, k4)
+    assert check["same_run"] and check["agree"].all() and check["edge_steps"] == 0
+    assert check["counts"].tolist() == [3, 7]
+    k1 = _run("sparse_k1_warmup10k", (np.asarray(BAND) * 1.0 - np.asarray(COST)[:, None])[:, :10])
+    check = exploration.warmup_check(found, k1)
+    assert check["same_run"] and check["agree"].all() and check["counts"].tolist() == [3, 7]
+    # One step on the band's edge rounded the other way in the run: its return is k more.
+    edge = np.asarray(RETURNS)[:, :10].copy()
+    edge[1, 4] += 4.0
+    check = exploration.warmup_check(found, _run("sparse_k4_warmup10k", edge))
+    assert check["same_run"] and check["agree"].tolist() == [True, False]
+    assert check["edge_steps"] == 1
     # Returns that are not those of the replayed warm-up (another seed's, say): no count.
     other = _run("sparse_k4_warmup10k", np.asarray(RETURNS)[::-1, :10])
-    assert not exploration.warmup_check(found, other)[1]
-    rows = exploration.replay_rows(found, {"k4": k4, "other": other})
-    assert rows[0]["rewarded transitions (median)"] == "5" and rows[0]["replay matches the run"] == "yes"
-    assert rows[1]["rewarded transitions (median)"] == "-" and rows[1]["replay matches the run"] == "no"
+    assert not exploration.warmup_check(found, other)["same_run"]
+    rows = exploration.replay_rows(found, {"k4": k4, "edge": _run("sparse_k4_warmup10k", edge),
+                                           "other": other})
+    assert rows[0]["rewarded transitions (median)"] == "5"
+    assert rows[0]["trials whose returns agree"] == "2 of 2"
+    assert rows[1]["trials whose returns agree"] == "1 of 2; 1 step(s) on the band's edge differ"
+    assert rows[2]["rewarded transitions (median)"] == "-"
+    assert rows[2]["trials whose returns agree"] == "none: another run"

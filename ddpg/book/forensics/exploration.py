@@ -2,7 +2,7 @@
 often each exploration brings the pole into the sparse reward's band from the hanging
 start, and how many rewarded transitions each sparse run's replay memory holds when its
 warm-up ends. The second is read off the replayed warm-up, which is checked against each
-run's own stored train returns: a count is given only where they agree.
+run's own stored train returns (`warmup_check`).
 """
 from __future__ import annotations
 
@@ -61,48 +61,65 @@ def reach_table(found: dict):
                                "best cos s1 (median)": "{:.4f}"})
 
 
-def warmup_check(found: dict, result: ExperimentResult) -> tuple[np.ndarray, bool]:
-    """For a sparse run: the rewarded transitions in each trial's replay memory at the
-    end of its warm-up (trials,), and whether the replayed warm-up is that run's own (its
-    stored train returns of the warm-up's episodes, at the run's reward magnitude, equal
-    the replayed ones). Raises ValueError where the analysis does not cover the run."""
+def warmup_check(found: dict, result: ExperimentResult) -> dict:
+    """For a sparse run: the rewarded transitions in each trial's replay memory at the end
+    of its warm-up (``counts``, per trial), and how the replayed warm-up compares with the
+    run's own stored train returns of those episodes, at the run's reward magnitude k.
+
+    The pole's states are the run's (a state that differed at all would soon differ
+    widely: the pole is chaotic), but a program compiled for another run (another warm-up
+    length, another layout of seeds) may round the reward's test |s1| < threshold the
+    other way at a state on the band's very edge. Such a step moves an episode's return
+    by exactly k. ``agree`` marks the trials whose every episode agrees to 1e-3;
+    ``edge_steps`` counts the steps that differ by k; ``same_run`` is false where any
+    episode differs otherwise (not this run's warm-up). Raises ValueError where the
+    analysis does not cover the run's warm-up."""
     analysis = found["analysis"]
     experiment = result.experiment
     length = experiment.task.episode_length
     episodes = experiment.agent.warmup_steps // length
-    if experiment.agent.warmup_steps > analysis.warmup_steps or length != analysis.experiment.task.episode_length:
-        raise ValueError(f"{experiment.name}: its warm-up of {experiment.agent.warmup_steps} steps "
-                         f"is not inside the analysis's ({analysis.warmup_steps})")
-    where = [list(analysis.trials).index(t) for t in result.trials if t in analysis.trials]
+    if (experiment.agent.warmup_steps > analysis.warmup_steps
+            or length != analysis.experiment.task.episode_length):
+        raise ValueError(f"{experiment.name}: its warm-up of {experiment.agent.warmup_steps} "
+                         f"steps is not inside the analysis's ({analysis.warmup_steps})")
     trials = [t for t in result.trials if t in analysis.trials]
+    where = [list(analysis.trials).index(t) for t in trials]
     band = found[f"{OWN_EXPLORATION}_band_steps"][where, :episodes]
-    # The returns at the run's own magnitude: each step in the band is paid k.
     k_analysis = float(dict(analysis.experiment.task.reward_params)["magnitude"])
     k_run = float(dict(experiment.task.reward_params)["magnitude"])
     replayed = found[f"{OWN_EXPLORATION}_returns"][where, :episodes] - (k_analysis - k_run) * band
-    stored = result.metrics["train_returns"][[list(result.trials).index(t) for t in trials], :episodes]
-    same = bool(np.allclose(replayed, stored, rtol=0, atol=1e-3))
-    return band.sum(axis=1), same
+    stored = result.metrics["train_returns"][[list(result.trials).index(t) for t in trials],
+                                             :episodes]
+    gap = stored - replayed
+    steps = np.round(gap / k_run)
+    on_edge = np.abs(gap - k_run * steps) < 1e-3
+    return {"counts": band.sum(axis=1), "agree": np.all(np.abs(gap) < 1e-3, axis=1),
+            "edge_steps": int(np.abs(steps[on_edge]).sum()), "same_run": bool(on_edge.all())}
 
 
 def replay_rows(found: dict, results: dict[str, ExperimentResult]) -> list[dict]:
-    """Per sparse run (name -> stored result): its warm-up, the rewarded transitions in
-    its replay memory when the warm-up ends (median and range over its trials), and
-    whether the replay matched its stored returns."""
+    """Per sparse run (name -> stored result): its warm-up and k, the rewarded transitions
+    in its replay memory when the warm-up ends (median and range over its trials), and
+    how many trials' replayed returns agree with its own (`warmup_check`). No count is
+    given for a run whose returns are not those of the replayed warm-up."""
     rows = []
     for name, result in results.items():
-        counts, same = warmup_check(found, result)
+        check = warmup_check(found, result)
+        counts, agree, same = check["counts"], check["agree"], check["same_run"]
+        agreement = f"{int(agree.sum())} of {len(agree)}"
+        if check["edge_steps"]:
+            agreement += f"; {check['edge_steps']} step(s) on the band's edge differ"
         rows.append({"run": name, "warm-up": f"{result.experiment.agent.warmup_steps // 1000}k",
                      "k": whole(dict(result.experiment.task.reward_params)["magnitude"]),
                      "trials": len(counts),
                      "rewarded transitions (median)": whole(np.median(counts)) if same else "-",
                      "(range)": f"{whole(counts.min())}-{whole(counts.max())}" if same else "-",
-                     "replay matches the run": "yes" if same else "no"})
+                     "trials whose returns agree": agreement if same else "none: another run"})
     return rows
 
 
 REPLAY_COLUMNS = ("run", "warm-up", "k", "trials", "rewarded transitions (median)", "(range)",
-                  "replay matches the run")
+                  "trials whose returns agree")
 
 
 def replay_table(found: dict, results: dict[str, ExperimentResult]):
@@ -132,7 +149,7 @@ def reach_figure(found: dict):
     ax.set_ylim(0, 1)
     ax.set_xlabel("closest approach to upright in the episode, least |s1| (rad)")
     ax.set_ylabel("share of episodes")
-    ax.legend(loc="lower right", fontsize=8)
+    ax.legend(loc="center left", bbox_to_anchor=(0.0, 0.6), fontsize=8, frameon=False)
     fig.tight_layout()
     return fig
 
