@@ -55,7 +55,7 @@ setting:
                 no_replay, sparse_k1_warmup10k, sparse_k4_warmup10k, sparse_k4_warmup50k,
                 sparse_k4_warmup100k, reward_shift, noise_sb3_reading, dqn,
                 sparse_k4_warmup10k_freed, sparse_k1_warmup10k_freed, sparse_k4_warmup50k_freed,
-                sparse_k4_warmup100k_freed]
+                sparse_k4_warmup100k_freed, weight_norm, layer_norm]
 
 # What the book reads, which the library needs to know too (`python -m ddpg status --book`,
 # `ddpg.experiments.progress.book_suites`): the profile it shows by default and the one it
@@ -74,7 +74,8 @@ book:
                sparse_k4_warmup100k, reward_shift, noise_sb3_reading, baseline_literal, dqn,
                sb3_defaults, sparse_k4_warmup10k_freed]
   remedies: [sparse_k4_warmup10k_freed]
-  pending: [sparse_k1_warmup10k_freed, sparse_k4_warmup50k_freed, sparse_k4_warmup100k_freed]
+  pending: [sparse_k1_warmup10k_freed, sparse_k4_warmup50k_freed, sparse_k4_warmup100k_freed,
+            weight_norm, layer_norm]
   pilots: [pilot_thesis_reward_0.05s, pilot_spin_feasible, sparse_k4_warmup100k]
   deviation_pilots: [pilot_thesis_reward_0.05s_no_critic_l2, pilot_swingup_no_critic_l2]
 
@@ -260,6 +261,26 @@ experiments:
     algorithm: ddpg
     overrides: {warmup_steps: 100000, critic_activation: leaky_relu, actor_saturation_penalty: 1.0}
     task: {reward: sparse, reward_params: {magnitude: 4.0, threshold: 0.01}}
+    budget: 1000000
+
+  # The thesis's future work (its section 5.2, citing Salimans and Kingma 2016): weight
+  # normalization as the remedy for batch normalization's noise, and layer normalization,
+  # the field's later answer, each where canonical batch norm is (every hidden layer of
+  # both networks). The claim, written before any result: with no batch statistics there
+  # is no noise between training and testing, so each learns at least as well as the
+  # reference, unlike batch normalization (Figure 5.3).
+  weight_norm:
+    figure: "future work (5.3)"
+    title: Weight normalization on every hidden layer
+    algorithm: ddpg
+    overrides: {batch_norm: weight_norm}
+    budget: 1000000
+
+  layer_norm:
+    figure: "future work (5.3)"
+    title: Layer normalization before every hidden non-linearity
+    algorithm: ddpg
+    overrides: {batch_norm: layer_norm}
     budget: 1000000
 
   sb3_defaults:

@@ -11,7 +11,7 @@ import functools
 import typing
 from typing import Any, Mapping
 
-BATCH_NORM_MODES = ("off", "canonical", "ddpg_paper")
+BATCH_NORM_MODES = ("off", "canonical", "ddpg_paper", "layer_norm", "weight_norm")
 NOISE_KINDS = ("ou", "none")
 WARMUP_POLICIES = ("initial", "uniform")
 TIME_LIMIT_MODES = ("terminal", "bootstrap")
@@ -70,9 +70,12 @@ class DDPGConfig:
         TD target: ``terminal`` (y = r, as the author's replay memory stored it; a constant
         reward shift then changes what is learned) or ``bootstrap`` (y = r + gamma Q', the
         episode merely cut off, as stable-baselines3 treats time limits).
-      batch_norm: ``off``, ``canonical`` (before every hidden non-linearity of both
-        networks) or ``ddpg_paper`` (the state input and every actor layer, and the
-        critic's layers before the action enters).
+      batch_norm: the normalization: ``off``, batch norm ``canonical`` (before every
+        hidden non-linearity of both networks) or ``ddpg_paper`` (the state input and every
+        actor layer, and the critic's layers before the action enters); or, as the thesis's
+        future work proposes for batch norm's noise, ``layer_norm`` (hk.LayerNorm where
+        canonical batch norm is) or ``weight_norm`` (every hidden layer's weights as
+        g v / ||v||, Salimans and Kingma 2016). Not in the thesis: the last two.
     """
 
     batch_size: int = 32

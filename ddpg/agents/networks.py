@@ -53,12 +53,49 @@ def _batch_norm(name):
                         name=name)
 
 
-def _linear(size, name, fan_in):
+def _layer_norm(name):
+    # Over each unit's pre-activations of one sample: no batch statistics, no state.
+    return hk.LayerNorm(axis=-1, create_scale=True, create_offset=True, name=name)
+
+
+class WeightNormLinear(hk.Module):
+    """A linear layer with weight normalization (Salimans and Kingma 2016), w = g v / ||v||
+    per output unit: the direction v and the length g are learned apart. g starts at
+    ||v||, so at initialisation the layer is the plain one (the same v and b, drawn in the
+    same order from the same keys): only the parameterisation changes, not the network."""
+
+    def __init__(self, size, w_init, b_init, name=None):
+        super().__init__(name=name)
+        self.size, self.w_init, self.b_init = size, w_init, b_init
+
+    def __call__(self, x):
+        v = hk.get_parameter("w", [x.shape[-1], self.size], x.dtype, init=self.w_init)
+        g = hk.get_parameter("g", [self.size], x.dtype,
+                             init=lambda shape, dtype: jnp.linalg.norm(v, axis=0).astype(dtype))
+        b = hk.get_parameter("b", [self.size], x.dtype, init=self.b_init)
+        return x @ (v * (g / jnp.linalg.norm(v, axis=0))) + b
+
+
+def _linear(size, name, fan_in, weight_norm=False):
     """A hidden layer, weights and biases U(-1/sqrt(fan_in), 1/sqrt(fan_in)) with the fan-in
-    of the layer (the DDPG paper's rule, and PyTorch's default for nn.Linear)."""
+    of the layer (the DDPG paper's rule, and PyTorch's default for nn.Linear); with
+    `weight_norm`, the same layer parameterised as w = g v / ||v||."""
     limit = fan_in ** -0.5
     init = hk.initializers.RandomUniform(-limit, limit)
+    if weight_norm:
+        return WeightNormLinear(size, w_init=init, b_init=init, name=name)
     return hk.Linear(size, w_init=init, b_init=init, name=name)
+
+
+def _normalise(mode, i, is_training, x, before_action=True):
+    """Hidden layer i's pre-activation, normalised as `mode` says: batch norm (canonical
+    everywhere; ddpg_paper only before the action enters) or layer norm (where canonical
+    batch norm is). Weight normalization acts on the weights instead (`_linear`)."""
+    if mode == "canonical" or (mode == "ddpg_paper" and before_action):
+        return _batch_norm(f"bn_{i}")(x, is_training)
+    if mode == "layer_norm":
+        return _layer_norm(f"ln_{i}")(x)
+    return x
 
 
 def make_actor(hidden=(400, 300), action_size=1, batch_norm="off", final_layer_init=3e-3,
@@ -66,7 +103,11 @@ def make_actor(hidden=(400, 300), action_size=1, batch_norm="off", final_layer_i
     """pi(s | xi): state -> tanh action in [-1, 1]^action_size.
 
     batch_norm ``canonical`` normalises each hidden pre-activation; ``ddpg_paper`` also
-    normalises the state input (the paper: "all layers of the actor"). squash=False returns
+    normalises the state input (the paper: "all layers of the actor"); ``layer_norm``
+    normalises each hidden pre-activation over its units; ``weight_norm`` parameterises
+    each hidden layer's weights as g v / ||v|| (the final layer keeps its plain, small
+    initialisation: its scale sets the initial policy, and normalising it would only
+    reparameterise one small layer). squash=False returns
     the final layer's pre-activation z instead of tanh(z), with the same parameters: how
     deep in the tanh's flat tails an actor sits (`ddpg.book.forensics.saturation`).
     """
@@ -76,9 +117,8 @@ def make_actor(hidden=(400, 300), action_size=1, batch_norm="off", final_layer_i
         if batch_norm == "ddpg_paper":
             x = _batch_norm("bn_input")(x, is_training)
         for i, size in enumerate(hidden):
-            x = _linear(size, f"hidden_{i}", x.shape[-1])(x)
-            if batch_norm != "off":
-                x = _batch_norm(f"bn_{i}")(x, is_training)
+            x = _linear(size, f"hidden_{i}", x.shape[-1], batch_norm == "weight_norm")(x)
+            x = _normalise(batch_norm, i, is_training, x)
             x = jax.nn.relu(x)
         w_init = _final_init(final_layer_init)
         z = hk.Linear(action_size, w_init=w_init, b_init=w_init, name="action")(x)
@@ -102,7 +142,8 @@ def make_critic(hidden=(400, 300), batch_norm="off", final_layer_init=3e-4, acti
     stable-baselines3 and TD3).
 
     batch_norm ``canonical`` normalises every hidden pre-activation; ``ddpg_paper``
-    normalises the state input and the layers before the action enters. With
+    normalises the state input and the layers before the action enters; ``layer_norm``
+    and ``weight_norm`` act on every hidden layer, as canonical batch norm does. With
     `hidden_outputs` the network returns its hidden layers' outputs (after the ReLU), a
     tuple, instead of Q: the same parameters, to see which units are alive. `activation`
     is the hidden non-linearity, a key of `ACTIVATIONS`.
@@ -118,9 +159,8 @@ def make_critic(hidden=(400, 300), batch_norm="off", final_layer_init=3e-4, acti
         for i, size in enumerate(hidden):
             if i == action_layer:
                 x = jnp.concatenate([x, action], axis=-1)  # the action enters here
-            x = _linear(size, f"hidden_{i}", x.shape[-1])(x)
-            if batch_norm == "canonical" or (batch_norm == "ddpg_paper" and i < action_layer):
-                x = _batch_norm(f"bn_{i}")(x, is_training)
+            x = _linear(size, f"hidden_{i}", x.shape[-1], batch_norm == "weight_norm")(x)
+            x = _normalise(batch_norm, i, is_training, x, before_action=i < action_layer)
             x = nonlinearity(x)
             layers.append(x)
         if hidden_outputs:
