@@ -99,7 +99,7 @@ def test_train_help_lists_every_config_field_with_its_default():
                 str(value).lower() if isinstance(value, bool) else str(value)
             assert shown in block, (flag, shown, block)
     # Allowed values are listed for the fields that take a name.
-    assert "[allowed: off, canonical, ddpg_paper]" in text
+    assert "[allowed: off, canonical, ddpg_paper, layer_norm, weight_norm]" in text
     assert "[allowed: terminal, bootstrap]" in text and "[allowed: mjx, dm_control]" in text
 
 
