@@ -147,7 +147,7 @@ def resolve(name: str, spec: Any, where: str, registry=None):
 # Bumped whenever the measurement changes what a stored result would hold.
 CRITIC_RANKING_VERSION = 1
 CRITIC_RANKING_FIELDS = ("kind", "title", "experiment", "overrides", "steps", "trials", "actions")
-CRITIC_RANKING_PROFILE = "full"  # the config whose first steps are rerun
+ANALYSED_PROFILE = "full"  # the profile whose trials an analysis of an experiment reruns
 
 
 @dataclasses.dataclass(frozen=True)
@@ -174,49 +174,67 @@ class CriticRanking(Declared):
         return np.linspace(-1.0, 1.0, self.actions, dtype=np.float32)
 
 
-def resolve_critic_ranking(name: str, spec: dict, where: str, registry) -> CriticRanking:
-    """Validate one ``critic_ranking`` entry of ``analyses``; errors name the field."""
-    def error(field, message):
-        return ValueError(f"{where}: analysis {name!r}: {field}: {message}")
-
+def _resolve_experiment_analysis(spec: dict, fields: tuple[str, ...], required: tuple[str, ...],
+                                 registry, error, purpose: str):
+    """What every analysis of an experiment's trials checks first: its fields, the named
+    DDPG experiment (resolved in `ANALYSED_PROFILE`), and its list of trials. Returns the
+    experiment and the trials; `purpose` says why it must be a DDPG experiment."""
     for key in spec:
-        if key not in CRITIC_RANKING_FIELDS:
-            raise error(key, f"unknown field; allowed: {', '.join(CRITIC_RANKING_FIELDS)}")
-    for key in ("experiment", "steps", "trials", "actions"):
+        if key not in fields:
+            raise error(key, f"unknown field; allowed: {', '.join(fields)}")
+    for key in required:
         if key not in spec:
             raise error(key, "missing")
     if spec["experiment"] not in registry.experiments:
         raise error("experiment", f"unknown {spec['experiment']!r}; allowed: "
                                   f"{', '.join(registry.names)}")
-    experiment = registry.resolve(spec["experiment"], CRITIC_RANKING_PROFILE)
+    experiment = registry.resolve(spec["experiment"], ANALYSED_PROFILE)
     if not isinstance(experiment.agent, DDPGConfig):
-        raise error("experiment", f"must be a DDPG experiment (a critic to ask), got "
+        raise error("experiment", f"must be a DDPG experiment ({purpose}), got "
                                   f"{experiment.algorithm} for {spec['experiment']!r}")
-    steps, trials, actions = spec["steps"], spec["trials"], spec["actions"]
+    trials, seeds = spec["trials"], experiment.run.seeds
+    if (not isinstance(trials, list) or not trials or len(set(trials)) != len(trials)
+            or not all(isinstance(t, int) and not isinstance(t, bool) and t in seeds
+                       for t in trials)):
+        raise error("trials", f"must be a list of distinct trials of the {ANALYSED_PROFILE} "
+                              f"profile (0-{max(seeds)}), got {trials!r}")
+    return experiment, tuple(trials)
+
+
+def _overridden_agent(agent: DDPGConfig, overrides, error, field: str, label: str = ""):
+    """`agent` with `overrides` (a mapping of its fields to values) applied; an error names
+    `field` (and `label`, the entry of it) and what is allowed."""
+    where = f"{label}: " if label else ""
+    allowed = [f.name for f in dataclasses.fields(DDPGConfig)]
+    if not isinstance(overrides, dict):
+        raise error(field, f"{where}must map fields of the agent to values, got {overrides!r}")
+    for key in overrides:
+        if key not in allowed:
+            raise error(field, f"{where}unknown agent field {key!r}; allowed: {', '.join(allowed)}")
+    try:
+        return dataclasses.replace(agent, **overrides)
+    except (TypeError, ValueError) as failure:
+        raise error(field, f"{where}{failure}") from None
+
+
+def resolve_critic_ranking(name: str, spec: dict, where: str, registry) -> CriticRanking:
+    """Validate one ``critic_ranking`` entry of ``analyses``; errors name the field."""
+    def error(field, message):
+        return ValueError(f"{where}: analysis {name!r}: {field}: {message}")
+
+    experiment, trials = _resolve_experiment_analysis(
+        spec, CRITIC_RANKING_FIELDS, ("experiment", "steps", "trials", "actions"), registry,
+        error, "a critic to ask")
+    steps, actions = spec["steps"], spec["actions"]
     run = experiment.run
     if (not isinstance(steps, int) or isinstance(steps, bool) or steps < run.eval_every
             or steps % run.eval_every or steps > run.total_steps):
         raise error("steps", f"must be a multiple of the experiment's eval_every "
                              f"({run.eval_every}) up to its budget ({run.total_steps}), "
                              f"got {steps!r}")
-    if (not isinstance(trials, list) or not trials or len(set(trials)) != len(trials)
-            or not all(isinstance(t, int) and not isinstance(t, bool) and t in run.seeds
-                       for t in trials)):
-        raise error("trials", f"must be a list of distinct trials of the full profile "
-                              f"(0-{max(run.seeds)}), got {trials!r}")
     if not isinstance(actions, int) or isinstance(actions, bool) or actions < 3 or actions % 2 == 0:
         raise error("actions", f"must be an odd integer >= 3 (the grid holds a = 0), got {actions!r}")
-    overrides = spec.get("overrides") or {}
-    allowed = [f.name for f in dataclasses.fields(DDPGConfig)]
-    if not isinstance(overrides, dict):
-        raise error("overrides", f"must map fields of the agent to values, got {overrides!r}")
-    for key in overrides:
-        if key not in allowed:
-            raise error("overrides", f"unknown agent field {key!r}; allowed: {', '.join(allowed)}")
-    try:
-        agent = dataclasses.replace(experiment.agent, **overrides)
-    except (TypeError, ValueError) as failure:
-        raise error("overrides", str(failure)) from None
+    agent = _overridden_agent(experiment.agent, spec.get("overrides") or {}, error, "overrides")
     cut = dataclasses.replace(experiment, agent=agent,
                               run=dataclasses.replace(run, total_steps=steps, seeds=tuple(trials)))
     return CriticRanking(name=name, title=str(spec.get("title", name)), experiment=cut,
@@ -288,19 +306,9 @@ def resolve_exploration_reach(name: str, spec: dict, where: str, registry) -> Ex
     def error(field, message):
         return ValueError(f"{where}: analysis {name!r}: {field}: {message}")
 
-    for key in spec:
-        if key not in EXPLORATION_REACH_FIELDS:
-            raise error(key, f"unknown field; allowed: {', '.join(EXPLORATION_REACH_FIELDS)}")
-    for key in ("experiment", "trials", "episodes"):
-        if key not in spec:
-            raise error(key, "missing")
-    if spec["experiment"] not in registry.experiments:
-        raise error("experiment", f"unknown {spec['experiment']!r}; allowed: "
-                                  f"{', '.join(registry.names)}")
-    experiment = registry.resolve(spec["experiment"], CRITIC_RANKING_PROFILE)
-    if not isinstance(experiment.agent, DDPGConfig):
-        raise error("experiment", f"must be a DDPG experiment (its warm-up explores with "
-                                  f"noise), got {experiment.algorithm}")
+    experiment, trials = _resolve_experiment_analysis(
+        spec, EXPLORATION_REACH_FIELDS, ("experiment", "trials", "episodes"), registry, error,
+        "its warm-up explores with noise")
     params = dict(experiment.task.reward_params)
     if experiment.task.reward != "sparse" or params.get("shift", 0.0) != 0.0:
         raise error("experiment", "must train on the sparse reward without a shift (a step "
@@ -309,34 +317,18 @@ def resolve_exploration_reach(name: str, spec: dict, where: str, registry) -> Ex
     if experiment.task.observation != "state":
         raise error("experiment", "must observe the thesis's state (the pole's angle is "
                                   f"read from it), got observation {experiment.task.observation!r}")
-    trials, episodes = spec["trials"], spec["episodes"]
-    run = experiment.run
-    if (not isinstance(trials, list) or not trials or len(set(trials)) != len(trials)
-            or not all(isinstance(t, int) and not isinstance(t, bool) and t in run.seeds
-                       for t in trials)):
-        raise error("trials", f"must be a list of distinct trials of the full profile "
-                              f"(0-{max(run.seeds)}), got {trials!r}")
+    episodes = spec["episodes"]
     if not isinstance(episodes, int) or isinstance(episodes, bool) or episodes < 1:
         raise error("episodes", f"must be a whole number >= 1, got {episodes!r}")
     declared = spec.get("explorations") or {}
     if not isinstance(declared, dict):
         raise error("explorations", f"must map names to agent overrides, got {declared!r}")
-    allowed = [f.name for f in dataclasses.fields(DDPGConfig)]
     explorations = []
     for label, overrides in declared.items():
         if label == OWN_EXPLORATION:
             raise error("explorations", f"{OWN_EXPLORATION!r} is the experiment's own, "
                                         "always measured; name the others")
-        if not isinstance(overrides, dict):
-            raise error("explorations", f"{label}: must map agent fields to values")
-        for key in overrides:
-            if key not in allowed:
-                raise error("explorations", f"{label}: unknown agent field {key!r}; "
-                                            f"allowed: {', '.join(allowed)}")
-        try:
-            dataclasses.replace(experiment.agent, **overrides)
-        except (TypeError, ValueError) as failure:
-            raise error("explorations", f"{label}: {failure}") from None
+        _overridden_agent(experiment.agent, overrides, error, "explorations", label)
         explorations.append((label, tuple(sorted(overrides.items()))))
     reach = ExplorationReach(name=name, title=str(spec.get("title", name)), experiment=experiment,
                              trials=tuple(trials), episodes=episodes,

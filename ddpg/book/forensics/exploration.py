@@ -22,14 +22,16 @@ def _label(name: str) -> str:
     return LABELS.get(name, name)
 
 
-def _threshold(found: dict) -> float:
+def band_threshold(found: dict) -> float:
+    """The sparse reward's band edge |s1| < threshold, as the analysed run declared it."""
     return float(dict(found["analysis"].experiment.task.reward_params)["threshold"])
 
 
-def _episodes(found: dict, name: str) -> np.ndarray:
-    """The episode count each exploration is judged on: the analysis's `episodes` per
-    trial (the warm-up's first, for the experiment's own exploration)."""
-    return np.arange(found["analysis"].episodes)
+def _judged(found: dict, name: str, measure: str) -> np.ndarray:
+    """(trials, episodes): `measure` of exploration `name` over the episodes every
+    exploration is judged on, the analysis's `episodes` per trial (for the experiment's
+    own, the first of its warm-up)."""
+    return found[f"{name}_{measure}"][:, :found["analysis"].episodes]
 
 
 def reach_rows(found: dict) -> list[dict]:
@@ -38,10 +40,8 @@ def reach_rows(found: dict) -> list[dict]:
     (the median over episodes of each episode's least |s1| and best cos s1)."""
     rows = []
     for name in found["explorations"]:
-        keep = _episodes(found, str(name))
-        band = found[f"{name}_band_steps"][:, keep]
-        least = found[f"{name}_least_angle"][:, keep]
-        best = found[f"{name}_best_cos"][:, keep]
+        band, least, best = (_judged(found, name, m)
+                             for m in ("band_steps", "least_angle", "best_cos"))
         rows.append({"exploration": _label(str(name)), "episodes": int(band.size),
                      "entered the band": float((band > 0).mean()),
                      "steps in the band (median)": float(np.median(band)),
@@ -135,10 +135,10 @@ def reach_figure(found: dict):
     share of episodes that were rewarded at least once."""
     import matplotlib.pyplot as plt
 
-    threshold = _threshold(found)
+    threshold = band_threshold(found)
     fig, ax = plt.subplots(figsize=(6.4, 3.4))
     for name in found["explorations"]:
-        least = np.sort(found[f"{name}_least_angle"][:, _episodes(found, str(name))].ravel())
+        least = np.sort(_judged(found, name, "least_angle").ravel())
         share = np.arange(1, least.size + 1) / least.size
         ax.step(np.maximum(least, 1e-5), share, where="post", label=_label(str(name)))
     ax.axvline(threshold, color="black", linestyle=":", linewidth=1)
