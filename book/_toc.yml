@@ -1,11 +1,21 @@
 format: jb-book
 root: intro
-chapters:
-  - file: foundations
-  - file: deep_rl
-  - file: implementation
-  - file: fidelity
-  - file: evaluation
-  - file: conclusion
-  - file: summary
-  - file: status
+parts:
+  - caption: What the reproduction found
+    chapters:
+      - file: evaluation
+      - file: fidelity
+      - file: summary
+      - file: conclusion
+  - caption: The thesis's background, and the code
+    chapters:
+      - file: foundations
+      - file: deep_rl
+      - file: implementation
+  - caption: Appendix
+    chapters:
+      - file: appendix_saturation
+      - file: appendix_critics
+      - file: appendix_exploration
+      - file: appendix_literal
+      - file: status

@@ -2,6 +2,7 @@
 sentences, and sentences that stand on more than one page.
 
     python scripts/book_metrics.py HTML_DIR [--max-words-outside-appendix N] [--fail-on-repeats]
+                                            [--list-long]
 
 Prose is what a reader reads as sentences: the text of paragraphs (<p>) and list items (<li>)
 in a page's main content (article.bd-article, else <main>, else <body>). Everything else on
@@ -210,6 +211,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("html_dir", type=Path)
     parser.add_argument("--max-words-outside-appendix", type=int, default=None, metavar="N")
     parser.add_argument("--fail-on-repeats", action="store_true")
+    parser.add_argument("--list-long", action="store_true",
+                        help=f"print every sentence of more than {LONG} words, by page")
     args = parser.parse_args(argv)
     pages = read_book(args.html_dir) if args.html_dir.is_dir() else []
     if not pages:
@@ -231,6 +234,11 @@ def main(argv: list[str] | None = None) -> int:
     appendix = [p.name for p in pages if p.appendix]
     print(f"prose words outside the appendix: {outside}"
           f" (appendix pages: {', '.join(appendix) or 'none'})")
+    if args.list_long:
+        for p in pages:
+            for sentence, n in zip(p.sentences, p.lengths):
+                if n > LONG:
+                    print(f"  [{p.name}, {n} words] {sentence}")
     repeats = repeated_sentences(pages)
     print(f"sentences of {REPEAT_MIN}+ words on two or more pages: {len(repeats) or 'none'}")
     for sentence, names in repeats.items():

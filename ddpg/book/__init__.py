@@ -1,6 +1,6 @@
 """What the book's chapters share, in one import: which results they show
 (`ddpg.book.results`), the outcome measures (`ddpg.book.measures`), the plots (`ddpg.book.plots`),
-the algorithm listings (`ddpg.book.listings`), how numbers are written (`ddpg.book.formatting`) and
+the algorithm listings (`ddpg.book.listings`), how numbers are written (`ddpg.book.tables`) and
 the thesis's claims with their rules (`ddpg.book.claims`). Each lives in its own module;
 chapters write ``from ddpg import book``.
 """
@@ -12,7 +12,7 @@ from ddpg.book.claims import (CLAIMS, Claim, claim_experiments, comparable,
                               comparison_sentence, differing_verdicts, later_half_holds, outcome_sentence,
                               pinned_sentence, pinned_threshold_sentence, reproduction_rows, stays_pinned_cases,
                               stays_pinned_phrase, verdict_tally)
-from ddpg.book.formatting import whole
+from ddpg.book.tables import whole
 from ddpg.book.listings import algorithm_html, source_of
 from ddpg.book.measures import (FULL_FORCE, PINNED, UPRIGHT, FinalComparison, action_change,
                                 balances, compare_final_returns, final_outcomes, full_force_share, late_balance_share,

@@ -10,7 +10,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ddpg.book.formatting import signed_whole, whole
+from ddpg.book.tables import signed_whole, whole
 from ddpg.book.measures import trial_returns
 from ddpg.book.significance import rank_sum_p
 from ddpg.experiments.loading import load_stored

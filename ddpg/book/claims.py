@@ -8,7 +8,7 @@ from typing import Callable
 
 import numpy as np
 
-from ddpg.book.formatting import whole
+from ddpg.book.tables import whole
 from ddpg.book.measures import (FULL_FORCE, FinalComparison, as_of, compare_final_returns,
                                 final_outcomes, late_balance_share, late_evaluations, pinned,
                                 pinned_over_training, stays_pinned, trial_returns,
@@ -34,6 +34,9 @@ class Claim:
     # What may explain a verdict of "not reproduced" on this book's setting: hypotheses
     # pointing at what the fidelity chapter computes, never numbers of a run.
     if_not: str = ""
+    figure: str = ""    # the thesis's figure (or section) the claim is read from
+    anchor: str = ""    # the book's figure that shows it: "page#label"
+    measure: str = ""   # what the rule reads, in a few words, for the at-a-glance table
 
 
 def _median(shown: Shown) -> float:
@@ -123,87 +126,77 @@ def _bias_helps(s):
 _WORSE = "median final return below the reference's lower quartile"
 
 CLAIMS = (
-    Claim("The reference (handcrafted reward, no batch normalization) learns to swing up "
-          "and balance, consistently", ("baseline",),
+    Claim("The reference learns to swing up and balance, consistently", ("baseline",),
           f"at least {CONSISTENT:.0%} of trials balance at the last evaluation",
           _consistent("baseline"),
-          if_not=("Beyond the setting (the fidelity chapter's reward analysis and pilots): a rule "
-                  "that reads one last episode per trial counts against the claim a policy that "
-                  "holds the pole at most evaluations and drops it at some; the evaluation "
-                  "chapter's later-half share of held episodes shows how often that happens. "
-                  "And Table 4.1's values were the thesis's for its own pole, whose model (its "
-                  "cartpole.xml) is not given and may differ from dm_control's.")),
+          figure="5.2", anchor="evaluation#fig-baseline", measure="trials balancing at the last test",
+          if_not=("Beyond the setting, which the fidelity chapter derives: the rule reads one last test per "
+                  "trial, so a policy that holds the pole at most tests and drops it at one counts against "
+                  "the claim. The evaluation chapter's later-half share shows how often that happens. And "
+                  "Table 4.1's values were tuned on the thesis's own pole, whose model is not given.")),
     Claim("Batch normalization (either placement) swings up but fails to balance",
           ("batch_norm_canonical", "batch_norm_ddpg_paper"),
           f"each placement: at least {SWINGS:.0%} of trials swing up, at most {FAILS:.0%} "
           "balance", _batch_norm,
-          if_not=("Batch normalization here uses the minibatch's statistics in updates and the "
-                  "running averages when acting; the thesis does not say which it acted with, and "
-                  "its agents' failure to balance may have come from that, or from its reward. On "
-                  "this setting either placement may learn, or fail before it swings up: the "
-                  "evaluation chapter counts the trials whose actor saturated, pushing the cart "
-                  "at full force against one rail through their test episode, and follows them "
-                  "through training: how often a saturated actor stayed saturated, and on how "
-                  "many of its states its gradient through the tanh is exactly zero.")),
+          figure="5.3", anchor="evaluation#fig-batch-norm", measure="trials swinging up and balancing, each placement",
+          if_not=("Updates here normalise with the minibatch's statistics and acting with the running "
+                  "averages; the thesis does not say which it acted with. The DDPG paper's placement pins "
+                  "its actors at a rail before they swing up. Appendix A shows why a pinned actor stays "
+                  "pinned: its tanh passes no gradient.")),
     Claim("Without target networks the agent does worse", ("no_target_network", "baseline"),
           _WORSE, _worse("no_target_network"),
-          if_not=("Table 4.1's tau of 1e-3 makes value spread slowly (the bridge's tau_1e-3 "
-                  "points show what the slow target updates cost on this pole): without target "
-                  "networks the targets move at once, which within one budget can help as much as "
-                  "their instability hurts.")),
+          figure="5.4", anchor="evaluation#fig-no-target", measure="median final return against the reference's lower quartile",
+          if_not=("Table 4.1's tau of 1e-3 makes value spread slowly; the bridge's tau_1e-3 point measures "
+                  "what that costs on this pole. Without target networks the targets move at once. Within "
+                  "one budget that can help as much as their instability hurts.")),
     Claim("Without experience replay the agent does worse", ("no_replay", "baseline"),
           _WORSE, _worse("no_replay"),
-          if_not=("Training on the last minibatch of transitions makes the updates correlated and "
-                  "nearly on-policy, which the claim expects to hurt. If it does not here, the "
-                  "reference may be too variable (its later-half share in the evaluation chapter) "
-                  "for its lower quartile to separate the two.")),
+          figure="5.5", anchor="evaluation#fig-no-replay", measure="median final return against the reference's lower quartile",
+          if_not=("Training on the last minibatch makes the updates correlated and nearly on-policy, which "
+                  "the claim expects to hurt. If it does not here, the reference may be too variable for "
+                  "its lower quartile to separate the two: see its later-half share in the evaluation chapter.")),
     Claim("A sparse reward with k = 1 and a 10k warm-up learns nothing", ("sparse_k1_warmup10k",),
           f"median gain over the initial policy under {SPARSE_GAIN_STEPS} upright steps' "
           f"reward, at most {FAILS:.0%} balance", _sparse_nothing,
-          if_not=("The sparse reward is the thesis's, but the agent is the setting's, without the "
-                  "critic's L2, which the bridge names as what stops Table 4.1 learning here: the "
-                  "thesis's agent, with the L2, may have learned nothing for that reason as much "
-                  "as for the reward's.")),
+          figure="5.6", anchor="evaluation#fig-sparse-k1", measure="gain over the initial policy; trials balancing",
+          if_not=("The sparse reward is the thesis's, but the agent lacks the critic's L2, which the bridge "
+                  "names as what stops Table 4.1 learning here. The thesis's agent, with the L2, may have "
+                  "learned nothing for that reason as much as for the reward's. The twin "
+                  "sparse_k1_warmup10k_freed tests it with both remedies of appendix B.")),
     Claim("Raising the sparse reward to k = 4 helps", ("sparse_k1_warmup10k", "sparse_k4_warmup10k"),
           "more steps (median) in the reward's upright band in the last test episode with "
           "k = 4", _k4_helps,
-          if_not=("Adam's steps hardly depend on the loss's scale, so a larger k changes learning "
-                  "mainly against what does not scale with it: with Table 4.1's critic L2, a "
-                  "larger k weakens the L2's pull relative to the TD error, which may be how k = "
-                  "4 helped the thesis. The setting has no L2, and k then matters little beyond "
-                  "the exploration noise reaching the upright reward at all; an actor pinned at a "
-                  "rail (the evaluation chapter's sparse section counts them, and those whose "
-                  "gradient through the tanh is zero) never reaches it, whatever k. That section "
-                  "also counts the trials whose test episodes stopped changing altogether, "
-                  "asks the critics of reruns of k = 4 trials whether their values still depend "
-                  "on the action at all, and trains the same trials for the whole budget with a "
-                  "critic that cannot go flat and an actor kept off its tanh's tails "
-                  "(sparse_k4_warmup10k_freed), which tests that explanation.")),
+          figure="5.7", anchor="evaluation#fig-sparse-k4", measure="median steps in the upright band, last test",
+          if_not=("The thesis's networks may let the actors pin at a rail and the critics' units die, "
+                  "and then k is not what these runs test: appendices A and B count both. Adam's steps hardly depend on the "
+                  "loss's scale, so k matters mainly against what does not scale with it, such as Table "
+                  "4.1's L2. The sparse_k1_warmup10k_freed and sparse_k4_warmup10k_freed pair asks the "
+                  "question of an agent that survives.")),
     Claim("A longer warm-up (50k rather than 10k) helps", ("sparse_k4_warmup10k", "sparse_k4_warmup50k"),
           "more steps (median) in the reward's upright band in the last test episode with "
           "the 50k warm-up", _warmup_helps,
-          if_not=("A longer warm-up fills the memory with the initial policy's transitions; it "
-                  "helps only where those reach the reward region, which the author's noise, "
-                  "correlated over a few steps only, rarely does from the hanging start.")),
+          figure="5.8", anchor="evaluation#fig-sparse-50k", measure="median steps in the upright band, last test",
+          if_not=("A longer warm-up fills the memory with the initial policy's transitions. It helps only "
+                  "where those reach the reward's band; the evaluation chapter measures how often the "
+                  "author's noise does. With the thesis's networks the actors pin first (appendix B), so the "
+                  "remedied pair sparse_k4_warmup10k_freed and sparse_k4_warmup50k_freed asks it again.")),
     Claim("With k = 4 and a 100k warm-up the policy is near optimal", ("sparse_k4_warmup100k",),
           f"at least {CONSISTENT:.0%} of trials balance at the last evaluation",
           _consistent("sparse_k4_warmup100k"),
-          if_not=("The pilot of this very experiment (with Table 4.1's L2) learned nothing by its "
-                  "end; the setting removes the L2, but the sparse reward's upright region may "
-                  "still lie beyond the exploration's reach from the hanging start on this pole, "
-                  "or, as with the 10k warm-up, the actors may pin at a rail first (the "
-                  "evaluation chapter's sparse section, and its whole run of both remedies).")),
+          figure="5.9", anchor="evaluation#fig-sparse-100k", measure="trials balancing at the last test",
+          if_not=("The pilot of this very experiment, with Table 4.1's L2, learned nothing by its end. "
+                  "Without the L2, the actors may still pin at a rail and the critics go flat, as "
+                  "appendix B finds with the 10k warm-up. sparse_k4_warmup100k_freed runs it with both remedies.")),
     Claim("A reward that is negative while the pole hangs learns more consistently than the "
           "same reward shifted so that the initial policy scores about zero (section 5.1)",
           ("baseline", "reward_shift"),
           "a larger share of trials balances at the last evaluation with the reward whose "
           "initial policy scores further below zero", _bias_helps,
-          if_not=("A constant shift changes no policy's ranking; it changes learning because an "
-                  "episode's last step is stored as terminal (the author's replay memory), so the "
-                  "shifted values depend on the steps left, which the state does not show, and "
-                  "because it moves the targets away from the critic's initial outputs near zero. "
-                  "On a reward already about zero while the pole hangs, the declared shift is the "
-                  "negative start, and both offsets may learn as often as each other.")),
+          figure="section 5.1", anchor="evaluation#fig-shift-noise", measure="trials balancing at the last test",
+          if_not=("A constant shift changes no policy's ranking. It changes learning because an episode's "
+                  "last step is stored as terminal, so the shifted values depend on the steps left, which "
+                  "the state does not show. It also moves the targets away from the critic's initial "
+                  "outputs near zero.")),
 )
 
 
@@ -229,33 +222,70 @@ def later_half_holds(claim: Claim, shown: dict[str, Shown]) -> tuple[int, int]:
     return holds, count
 
 
-def reproduction_rows(shown: dict[str, Shown]) -> list[dict]:
-    """One row per claim of the thesis: the rule, what was measured, and the verdict.
+# How a claim's setting is named: the reward and what the fidelity chapter found decisive,
+# the critic's L2 and the control step. Read off the experiment that ran, never typed.
+REWARD_NAMES = {"handcrafted": "the thesis's reward", "sparse": "the sparse reward",
+                "swingup": "dm_control's swing-up reward",
+                "swingup_sparse": "dm_control's sparse swing-up reward"}
+
+
+def setting_label(experiment) -> str:
+    """What an experiment ran on, from its resolved config: its reward (with k and any
+    shift), whether the critic had Table 4.1's L2, and the control step."""
+    task, agent = experiment.task, experiment.agent
+    reward = REWARD_NAMES.get(task.reward, task.reward)
+    if task.reward == "sparse":
+        reward += f" (k = {float(task.reward_params.get('magnitude', 1.0)):g})"
+    if task.reward_params.get("shift"):
+        reward += f" shifted by {float(task.reward_params['shift']):+g}"
+    parts = [reward]
+    l2 = getattr(agent, "critic_weight_decay", None)  # DQN has no critic of that name
+    if l2 is not None:
+        parts.append("with the critic's L2" if l2 else "no critic L2")
+    parts.append(f"{task.control_timestep:g} s step")
+    return ", ".join(parts)
+
+
+def claim_label(claim: Claim, shown: dict[str, Shown]) -> str:
+    """The claim as the summary names it: its text, then the setting its first experiment
+    ran on (`setting_label`), so that no label names a setting its run did not have."""
+    return f"{claim.text} (on {setting_label(shown[claim.experiments[0]].result.experiment)})"
+
+
+def decide(claim: Claim, shown: dict[str, Shown]) -> tuple[str, str]:
+    """The claim's verdict on these results, and what its rule measured.
 
     The verdict is ``reproduced`` or ``not reproduced`` only when every experiment the
     claim rests on comes from the full profile; otherwise ``not tested`` (a smoke run is
     shorter than the warm-up, so it can neither confirm nor refute a claim), with what
     the rule gives on the data shown. A verdict on results that hold only some of their
-    trials says so: provisional, and how many. Beside it, at how many of the later half's
-    kept evaluations the rule holds (`later_half_holds`)."""
+    trials says so: provisional, and how many."""
+    holds, measured = claim.check(shown)
+    names = claim.experiments
+    profiles = sorted({shown[n].profile for n in names})
+    full = profiles == [DEFAULT_PROFILE]
+    partial = [n for n in names if not shown[n].result.complete]
+    verdict = ("reproduced" if holds else "not reproduced") if full else \
+        f"not tested ({', '.join(profiles)} profile; the rule {'holds' if holds else 'fails'})"
+    if full and partial:
+        counts = ", ".join(f"{len(shown[n].result.trials)} of "
+                           f"{shown[n].result.trials_declared} trials" for n in partial)
+        verdict += f" (provisional: {counts})"
+    return verdict, measured
+
+
+def reproduction_rows(shown: dict[str, Shown]) -> list[dict]:
+    """One row per claim of the thesis: the claim with its setting, the rule, what was
+    measured, the verdict (`decide`), and at how many of the later half's kept
+    evaluations the rule holds (`later_half_holds`)."""
     rows = []
     for claim in CLAIMS:
-        holds, measured = claim.check(shown)
+        verdict, measured = decide(claim, shown)
         late, evaluations = later_half_holds(claim, shown)
-        names = claim.experiments
-        profiles = sorted({shown[n].profile for n in names})
-        full = profiles == [DEFAULT_PROFILE]
-        partial = [n for n in names if not shown[n].result.complete]
-        verdict = ("reproduced" if holds else "not reproduced") if full else \
-            f"not tested ({', '.join(profiles)} profile; the rule {'holds' if holds else 'fails'})"
-        if full and partial:
-            counts = ", ".join(f"{len(shown[n].result.trials)} of "
-                               f"{shown[n].result.trials_declared} trials" for n in partial)
-            verdict += f" (provisional: {counts})"
         # No profile column: a "not tested" verdict names its profiles, and only the full
         # profile gives any other verdict.
-        rows.append({"claim of the thesis": claim.text, "rule": claim.rule, "measured": measured,
-                     "verdict": verdict,
+        rows.append({"claim of the thesis": claim_label(claim, shown), "rule": claim.rule,
+                     "measured": measured, "verdict": verdict,
                      "rule holds in the later half": f"at {late} of {evaluations} evaluations"})
     return rows
 

@@ -12,7 +12,7 @@ import numpy as np
 
 from ddpg.book import measures
 from ddpg.book.bridge import critic_estimates
-from ddpg.book.formatting import whole
+from ddpg.book.tables import whole
 from ddpg.book.pilots import (HANGING_Q_TOLERANCE, hanging_return,
                               replay_value_of_constant_reward, trials_phrase, verdict_for)
 from ddpg.experiments.loading import ExperimentNotRun, load_analysis, load_policies

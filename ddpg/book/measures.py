@@ -6,7 +6,7 @@ import dataclasses
 
 import numpy as np
 
-from ddpg.book.formatting import whole
+from ddpg.book.tables import whole
 from ddpg.book.significance import rank_sum_p
 from ddpg.experiments.store import ExperimentResult
 from ddpg.training.result import TRAJECTORY_FIELDS
@@ -257,3 +257,22 @@ def unchanged_over_later_half(result: ExperimentResult, since: float = 0.5) -> n
     """Per trial, whether its test episodes stayed the same to the bit from `since` of the
     budget on (`unchanged_since`)."""
     return unchanged_since(result) <= since * result.experiment.run.total_steps
+
+
+def outcome_rows(named: list[tuple[str, ExperimentResult]]) -> list[dict[str, str]]:
+    """One row per (label, result) for a section's table: at the last evaluation how many
+    trials swing up, balance and end pinned at a rail, the median final return, and over
+    the later half the median share of test episodes that balance."""
+    rows = []
+    for label, result in named:
+        o = final_outcomes(result)
+        n = len(o["return"])
+        rows.append({
+            "run": label,
+            "swing up": f"{int(o['swings_up'].sum())}/{n}",
+            "balance at the end": f"{int(o['balances'].sum())}/{n}",
+            "balance, later half": f"{float(np.median(late_balance_share(result))):.0%}",
+            "pinned at a rail": f"{int(pinned(result).sum())}/{n}",
+            "median final return": whole(float(np.median(o["return"]))),
+        })
+    return rows

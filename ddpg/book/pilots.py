@@ -10,7 +10,7 @@ import numpy as np
 
 from ddpg.agents.config import DDPGConfig
 from ddpg.book.bridge import critic_estimates
-from ddpg.book.formatting import whole
+from ddpg.book.tables import whole
 from ddpg.book.measures import (final_outcomes, late_balance_share, trial_returns,
                                 turns_over_top)
 from ddpg.book.reward_objective import Verdict, verdicts

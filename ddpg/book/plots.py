@@ -15,24 +15,65 @@ TRAJECTORY_STYLE = {"action": ("tab:blue", "action a"),
                     "pole_angle_over_pi": ("tab:red", "pole angle $s_1/\\pi$")}
 
 
-def plot_returns(ax, shown: Shown, colour: str = "tab:blue", label: str | None = None):
-    """Mean test return over trials (line) and interquartile range (band) against steps,
-    the warm-up shaded: the layout of the thesis's Figures 5.2 to 5.9."""
+def steps_label(x, _position=None) -> str:
+    """An axis's environment steps as "200k" or "1M", with no offset label."""
+    if abs(x) >= 1e6:
+        return f"{x / 1e6:g}M"
+    return f"{x / 1e3:g}k" if abs(x) >= 1e3 else f"{x:g}"
+
+
+def steps_axis(ax) -> None:
+    """Label the x axis in environment steps, as "200k"."""
+    from matplotlib.ticker import FuncFormatter
+
+    ax.xaxis.set_major_formatter(FuncFormatter(steps_label))
+    ax.set_xlabel("environment steps")
+
+
+def plot_returns(ax, shown: Shown, colour: str = "tab:blue", label: str | None = None,
+                 line: tuple[float, str] | None = None):
+    """Median test return over trials (line) and interquartile range (band) against steps,
+    the warm-up shaded: the layout of the thesis's Figures 5.2 to 5.9, with the median the
+    text quotes. `line` (value, label) draws a dotted reference, such as hanging still."""
     result = shown.result
     steps = result.eval_steps
     returns = trial_returns(result)
-    q25, q75 = np.percentile(returns, [25, 75], axis=0)
+    q25, q50, q75 = np.percentile(returns, [25, 50, 75], axis=0)
     ax.fill_between(steps, q25, q75, color=colour, alpha=0.3, lw=0,
                     label=None if label else "interquartile range")
-    ax.plot(steps, returns.mean(0), color="black" if label is None else colour,
-            label=label or "mean")
+    ax.plot(steps, q50, color="black" if label is None else colour, label=label or "median")
     warmup = getattr(result.experiment.agent, "warmup_steps", 0)
     if warmup:
-        ax.axvspan(0, min(warmup, steps[-1]), color="0.85", zorder=0,
+        ax.axvspan(0, min(warmup, steps[-1]), color="0.9", zorder=0,
                    label=None if label else "warm-up")
-    ax.set_xlabel("environment steps")
+    if line is not None:
+        ax.axhline(line[0], color="0.3", ls=":", lw=1, label=line[1])
+    steps_axis(ax)
     ax.set_ylabel("test return")
     ax.set_xlim(0, steps[-1])
+
+
+def legend_below(fig, ax, columns: int = 4) -> None:
+    """One legend for the figure, under its panels, so that it covers no data."""
+    handles, labels = ax.get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=columns, fontsize=8, frameon=False)
+
+
+def families_figure(title: str, pairs: list[tuple[str, Shown]], line=None):
+    """One thesis figure with both families' curves (label, Shown) in one panel: the
+    thesis's agent and the one with the remedies, each as median and interquartile range."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 3.6))
+    colours = ("tab:blue", "tab:orange", "tab:green")
+    for (label, shown), colour in zip(pairs, colours):
+        plot_returns(ax, shown, colour=colour, label=label)
+    if line is not None:
+        ax.axhline(line[0], color="0.3", ls=":", lw=1, label=line[1])
+    ax.set_title(title, fontsize=10)
+    fig.tight_layout(rect=(0, 0.1, 1, 1))
+    legend_below(fig, ax, columns=3)
+    return fig
 
 
 def pinned_figure(named: list[tuple[str, Shown]]):
@@ -51,7 +92,7 @@ def pinned_figure(named: list[tuple[str, Shown]]):
         widen = len(named) - 1 - k
         ax.plot(result.trajectory_steps, share, marker="o", lw=1.2 + 0.7 * widen,
                 ms=2.5 + widen, label=f"{label} ({len(result.trials)} trials)")
-    ax.set_xlabel("environment steps")
+    steps_axis(ax)
     ax.set_ylabel("trials pinned at full force")
     ax.yaxis.set_major_formatter(PercentFormatter(1.0))
     ax.set_ylim(-0.03, 1.03)
@@ -60,14 +101,15 @@ def pinned_figure(named: list[tuple[str, Shown]]):
     return fig
 
 
-def returns_figure(shown: Shown, title: str):
+def returns_figure(shown: Shown, title: str, line=None):
+    """One experiment's test return, median and interquartile range, the legend below."""
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6.4, 3.4))
-    plot_returns(ax, shown)
+    fig, ax = plt.subplots(figsize=(6.4, 3.6))
+    plot_returns(ax, shown, line=line)
     ax.set_title(title, fontsize=10)
-    ax.legend(loc="lower right", fontsize=8)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.1, 1, 1))
+    legend_below(fig, ax)
     return fig
 
 
@@ -83,7 +125,7 @@ def _plot_trajectory(ax, trajectory: np.ndarray, control_timestep: float):
     ax.set_ylim(-1.05, 1.05)
 
 
-def final_episodes_figure(result, columns: int = 5):
+def final_episodes_figure(result, columns: int = 4):
     """The last test episode of every stored trial, side by side in rows of `columns`: how
     each trial ends (holding the pole, spinning it, or leaving it down)."""
     import matplotlib.pyplot as plt
@@ -97,8 +139,10 @@ def final_episodes_figure(result, columns: int = 5):
         ax.set_title(f"trial {trial}", fontsize=9)
     for ax in list(axes.flat)[n:]:
         ax.set_axis_off()
-    axes[0, 0].legend(fontsize=6, loc="lower left")
-    fig.tight_layout()
+    for ax in axes[:, 0]:
+        ax.set_ylabel("state and action")
+    fig.tight_layout(rect=(0, 0.08, 1, 1))
+    legend_below(fig, axes[0, 0], columns=3)
     return fig
 
 
@@ -117,9 +161,11 @@ def trajectories_figure(shown: Shown, trial: int | None = None, points: int = 4)
     for ax, index in zip(axes, chosen):
         trajectory = result.test_trajectories[result.trials.index(trial), index]
         _plot_trajectory(ax, trajectory, result.experiment.task.control_timestep)
-        ax.set_title(f"after {int(steps[index]):,} steps", fontsize=9)
-    axes[0].legend(fontsize=7, loc="lower left")
-    fig.tight_layout()
+        ax.set_title(f"after {steps_label(int(steps[index]))} steps", fontsize=9)
+    axes[0].set_ylabel("state and action")
+    # The legend below the panels: inside one, the action's trace hid the states'.
+    fig.tight_layout(rect=(0, 0.12, 1, 1))
+    legend_below(fig, axes[0], columns=3)
     return fig
 
 
@@ -147,9 +193,9 @@ def paired_trials_figure(named: list[tuple[str, Shown]], trials, rest: float | N
         if rest is not None:
             ax.axhline(rest, color="black", ls=":", lw=1)
         ax.set_title(title, fontsize=9)
-        ax.set_xlabel("environment steps")
+        steps_axis(ax)
         ax.set_xlim(0, result.eval_steps[-1])
     axes[0, 0].set_ylabel("test return")
-    axes[0, -1].legend(fontsize=7, loc="lower right")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.14, 1, 1))
+    legend_below(fig, axes[0, -1], columns=5)
     return fig

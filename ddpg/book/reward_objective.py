@@ -7,7 +7,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ddpg.book.formatting import whole
+from ddpg.book.tables import whole
 from tasks import objective
 from tasks.rewards import reward_parameters
 

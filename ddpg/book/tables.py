@@ -1,4 +1,5 @@
-"""Tables and sentences for the book, computed from the code (never typed)."""
+"""Tables and sentences for the book, computed from the code (never typed), and how the
+book writes a number it computed (`whole`, `signed_whole`)."""
 from __future__ import annotations
 
 import re
@@ -8,6 +9,20 @@ import jax.numpy as jnp
 
 from ddpg.agents import networks, noise
 from ddpg.agents.config import DDPGConfig
+
+def whole(x: float) -> str:
+    """A return in whole units, never "-0": a sparse reward's returns sit just below zero
+    (an actor that does almost nothing pays a little action cost), and "-0" next to "0"
+    would read as a difference that is not there."""
+    return f"{int(round(float(x)))}"
+
+
+def signed_whole(x: float) -> str:
+    """A difference of returns in whole units with its sign ("+452", "-12"), and a plain
+    "0" where it rounds to nothing: "+0" or "-0" would claim a direction that is not there."""
+    n = int(round(float(x)))
+    return f"{n:+d}" if n else "0"
+
 
 # (row label of the thesis's Table 4.1, config field, note)
 TABLE_4_1_ROWS = [

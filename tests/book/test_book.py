@@ -337,6 +337,12 @@ def test_every_claim_says_what_may_explain_a_verdict_against_it():
         p.change for points in registry.bridges.values() for p in points if p.change}
     toc = (Path(__file__).parents[2] / "book" / "_toc.yml").read_text()
     chapters = set(re.findall(r"(?:file|root): (\w+)", toc))
+    appendices = {}
+    for name in chapters:
+        title = (Path(__file__).parents[2] / "book" / f"{name}.md").read_text()
+        found = re.search(r"^# Appendix ([A-Z]):", title, re.M)
+        if found:
+            appendices[found.group(1)] = name
     sent_to = 0
     for claim in book.CLAIMS:
         assert len(claim.if_not) > 80, claim.text
@@ -345,6 +351,11 @@ def test_every_claim_says_what_may_explain_a_verdict_against_it():
         cited = set(re.findall(r"the (\w+) chapter", claim.if_not))
         assert cited <= chapters, (claim.text, cited - chapters)
         sent_to += len(cited)
+        # "appendix B", "appendices A and B": each letter is an appendix page's title.
+        for letters in re.findall(r"appendi(?:x|ces) ([A-Z](?: and [A-Z])*)", claim.if_not):
+            for letter in letters.split(" and "):
+                assert letter in appendices, (claim.text, letter, appendices)
+                sent_to += 1
     assert sent_to and {"fidelity", "evaluation"} <= chapters
 
 
@@ -354,7 +365,7 @@ def test_a_return_is_written_in_whole_units_and_never_as_minus_zero():
 
 
 def test_a_difference_of_returns_carries_its_sign_unless_it_rounds_to_nothing():
-    from ddpg.book.formatting import signed_whole
+    from ddpg.book.tables import signed_whole
     assert [signed_whole(x) for x in (452.3, -11.6, 0.4, -0.4, np.float32(-0.0))] == [
         "+452", "-12", "0", "0", "0"]
 

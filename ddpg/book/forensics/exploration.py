@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ddpg.book.formatting import whole
+from ddpg.book.tables import whole
 from ddpg.experiments.analyses import OWN_EXPLORATION
 from ddpg.experiments.store import ExperimentResult
 

@@ -1,0 +1,296 @@
+"""The findings at a glance: one row per figure of the thesis's evaluation, then the book's
+own comparisons. Each claim is decided by its rule (`ddpg.book.claims`) on up to three
+settings: the thesis's text taken literally, the chosen setting, and the chosen setting
+with both remedies of the sparse reward's dead critics. Each reason is a typed sentence
+template filled from the stored results; no number or verdict is typed.
+"""
+from __future__ import annotations
+
+import dataclasses
+import html
+from typing import Callable
+
+import numpy as np
+
+from ddpg.book.claims import CLAIMS, Claim, decide
+from ddpg.book.tables import whole
+from ddpg.book.measures import (final_outcomes, late_balance_share, pinned, trial_returns,
+                                upright_band_steps)
+from ddpg.book.results import EVALUATION_EXPERIMENTS, Shown, book_profile, results
+from ddpg.book import reward_objective
+from ddpg.experiments.loading import ExperimentNotRun, load_analysis, load_stored
+from ddpg.experiments.registry import load_registry
+
+REASON_WORDS = 25  # a reason longer than this is not read at a glance
+
+# The thesis's text on this pole: only the reference is run so (the fidelity chapter shows
+# why the chosen setting departs from it).
+LITERAL = {"baseline": "baseline_literal"}
+# An experiment with both remedies (leaky critic, saturation cost) is its name plus this.
+REMEDIED = "_freed"
+
+COLUMNS = ("Table 4.1, literally", "chosen setting", "with both remedies")
+NOT_RUN = "not run"
+
+
+def counterparts(claim: Claim, mapping: dict[str, str]) -> dict[str, str] | None:
+    """The claim's experiments renamed to a column's, or None unless all of them have one."""
+    if all(n in mapping for n in claim.experiments):
+        return {n: mapping[n] for n in claim.experiments}
+    return None
+
+
+def remedied_names(registry=None) -> dict[str, str]:
+    """Each declared experiment whose remedied twin is declared too, mapped to that twin."""
+    declared = (registry or load_registry()).declared
+    return {n: n + REMEDIED for n in declared if n + REMEDIED in declared}
+
+
+def load_shown(names, profile: str | None = None) -> dict[str, Shown]:
+    """The results the table reads. The evaluation chapter's experiments come through
+    `results` (a smoke run stands in where the profile's is missing); any other, declared
+    but pending, only where stored, since this table never starts a run."""
+    profile = profile or book_profile()
+    shown = {}
+    for name in dict.fromkeys(names):
+        if name in EVALUATION_EXPERIMENTS:
+            shown[name] = results(name, profile)
+            continue
+        stored = load_stored(name, profile)
+        if stored is not None and stored.trials:
+            shown[name] = Shown(stored, profile, profile)
+    return shown
+
+
+def needed(registry=None) -> list[str]:
+    """Every experiment the table may read, its claims' and their counterparts'."""
+    freed = remedied_names(registry)
+    names = [n for c in CLAIMS for n in c.experiments]
+    names += [LITERAL[n] for n in names if n in LITERAL]
+    names += [freed[n] for n in names if n in freed]
+    return names + [n for _, names_, _ in OTHERS for n in names_]
+
+
+def column_verdict(claim: Claim, shown: dict[str, Shown], mapping: dict[str, str] | None) -> str:
+    """The claim's verdict with its experiments swapped for a column's; ``not run`` where
+    the column has no counterpart of each (None) or they are not all stored."""
+    if mapping is None or not all(m in shown for m in mapping.values()):
+        return NOT_RUN
+    swapped = {**shown, **{n: shown[m] for n, m in mapping.items()}}
+    return decide(claim, swapped)[0]
+
+
+# Reasons: each a template over the stored results, at most REASON_WORDS words.
+
+def _count(mask) -> str:
+    mask = np.asarray(mask, bool)
+    return f"{int(mask.sum())}/{len(mask)}"
+
+
+def _balance(s: Shown) -> str:
+    return _count(final_outcomes(s.result)["balances"])
+
+
+def _pins(s: Shown) -> str:
+    return _count(pinned(s.result))
+
+
+def _in_band(s: Shown) -> str:
+    return _count(upright_band_steps(s.result) > 0)
+
+
+def _reference(s, objective=None):
+    late = float(np.median(late_balance_share(s["baseline"].result)))
+    chosen = (f"Chosen setting: {_balance(s['baseline'])} balance at the end, "
+              f"{late:.0%} of later-half tests.")
+    literal = s.get("baseline_literal")
+    if literal is None:
+        return chosen
+    why = ""
+    if objective is not None:
+        why = (": its objective prefers the swing-up" if objective.asks_for_swing_up else
+               ": its objective prefers never swinging up")
+    return f"Thesis's text: {_balance(literal)} balance{why}. " + chosen
+
+
+def _batch_norm(s):
+    parts = []
+    for name, label in (("batch_norm_canonical", "Canonical"),
+                        ("batch_norm_ddpg_paper", "DDPG paper's")):
+        o = final_outcomes(s[name].result)
+        parts.append(f"{label}: {_count(o['swings_up'])} swing up, {_count(o['balances'])} "
+                     f"balance, {_pins(s[name])} pin.")
+    return " ".join(parts)
+
+
+def _worse(name):
+    def reason(s):
+        m = float(np.median(final_outcomes(s[name].result)["return"]))
+        r = float(np.median(final_outcomes(s["baseline"].result)["return"]))
+        return (f"Median final return {whole(m)} against the reference's {whole(r)}; "
+                f"{_pins(s[name])} actors end pinned at a rail.")
+    return reason
+
+
+def _sparse(name):
+    """A sparse claim on one experiment: where its actors end, with and without the remedies."""
+    def reason(s):
+        text = (f"Thesis's agent: {_pins(s[name])} actors end pinned at a rail, "
+                f"{_in_band(s[name])} reach the band.")
+        freed = s.get(name + REMEDIED)
+        if freed is not None:
+            text += f" With both remedies: {_in_band(freed)} reach it."
+        return text
+    return reason
+
+
+def _band_median(s: Shown) -> str:
+    return whole(float(np.median(upright_band_steps(s.result))))
+
+
+def _sparse_pair(before, after, label_before, label_after):
+    """A sparse claim that `after` beats `before`: the band's steps, with the remedies too."""
+    def reason(s):
+        text = (f"Thesis's agent ({label_after}): {_pins(s[after])} pinned at a rail, "
+                f"{_in_band(s[after])} in the band.")
+        freed = [s.get(n + REMEDIED) for n in (before, after)]
+        if None not in freed:
+            text += (f" Remedies: median band steps {_band_median(freed[1])} ({label_after}), "
+                     f"{_band_median(freed[0])} ({label_before}).")
+        return text
+    return reason
+
+
+def _shift(s):
+    # Which start is the zero one is read off the data, as the claim's rule does.
+    zero, negative = sorted((s["baseline"], s["reward_shift"]),
+                            key=lambda x: abs(float(np.median(trial_returns(x.result)[:, 0]))))
+    return (f"{_balance(negative)} balance with the reward negative while the pole hangs, "
+            f"{_balance(zero)} with the one near zero.")
+
+
+REASONS: dict[str, Callable] = {
+    "5.2": _reference, "5.3": _batch_norm, "5.4": _worse("no_target_network"),
+    "5.5": _worse("no_replay"), "5.6": _sparse("sparse_k1_warmup10k"),
+    "5.7": _sparse_pair("sparse_k1_warmup10k", "sparse_k4_warmup10k", "k=1", "k=4"),
+    "5.8": _sparse_pair("sparse_k4_warmup10k", "sparse_k4_warmup50k", "10k", "50k"),
+    "5.9": _sparse("sparse_k4_warmup100k"), "section 5.1": _shift,
+}
+
+
+def _beside_ddpg(name, what):
+    def reason(s):
+        m = float(np.median(final_outcomes(s[name].result)["return"]))
+        r = float(np.median(final_outcomes(s["baseline"].result)["return"]))
+        return (f"{what}: {_balance(s[name])} balance, median final return {whole(m)}; "
+                f"the reference: {_balance(s['baseline'])}, {whole(r)}.")
+    return reason
+
+
+def _cross_check(s):
+    return (f"Stock settings on dm_control's reward: {_balance(s['sb3_defaults'])} balance; "
+            "a defect in the agent would show here.")
+
+
+# The book's own comparisons, not claims of the thesis: (what it is, its experiments, reason).
+OTHERS = (
+    ("DQN with discretised forces, beside DDPG", ("dqn", "baseline"),
+     _beside_ddpg("dqn", "DQN")),
+    ("The noise read with a 0.01 s step (stable-baselines3)", ("noise_sb3_reading", "baseline"),
+     _beside_ddpg("noise_sb3_reading", "That noise")),
+    ("Stable-baselines3's defaults, as a cross-check", ("sb3_defaults",), _cross_check),
+)
+OTHER_ANCHORS = {"dqn": "evaluation#fig-dqn", "noise_sb3_reading": "evaluation#fig-shift-noise",
+                 "sb3_defaults": "evaluation#fig-sb3-defaults"}
+
+
+@dataclasses.dataclass(frozen=True)
+class GlanceRow:
+    figure: str           # the thesis's figure, or "" for the book's own comparisons
+    anchor: str           # "page#label" of the book's figure
+    finding: str          # the claim, or what the comparison is
+    verdicts: tuple[str, str, str]  # per COLUMNS
+    measure: str
+    reason: str
+
+
+def rows(shown: dict[str, Shown], objective=None, registry=None) -> list[GlanceRow]:
+    """One row per claim, in the thesis's order, then one per comparison of OTHERS whose
+    experiments are all shown. `objective` (a `reward_objective.Verdict` for the thesis's
+    reward at the literal run's step, or None) gives the literal run's reason its why."""
+    freed = remedied_names(registry)
+    out = []
+    for claim in CLAIMS:
+        verdicts = (column_verdict(claim, shown, counterparts(claim, LITERAL)),
+                    decide(claim, shown)[0],
+                    column_verdict(claim, shown, counterparts(claim, freed)))
+        reason = REASONS[claim.figure]
+        out.append(GlanceRow(claim.figure, claim.anchor, claim.text, verdicts, claim.measure,
+                             reason(shown, objective) if claim.figure == "5.2" else reason(shown)))
+    for finding, names, reason in OTHERS:
+        if all(n in shown for n in names):
+            out.append(GlanceRow("", OTHER_ANCHORS[names[0]], finding,
+                                 ("", "not a claim of the thesis", ""),
+                                 "trials balancing; median final return", reason(shown)))
+    return out
+
+
+def findings(profile: str | None = None) -> list[GlanceRow]:
+    """The table's rows from the stored results of the book's profile, with the literal
+    run's objective read from the stored `reward_objective` analysis where it is stored."""
+    shown = load_shown(needed(), profile)
+    literal, objective = shown.get(LITERAL["baseline"]), None
+    try:
+        analysis = load_analysis("reward_objective")
+    except ExperimentNotRun:
+        analysis = None
+    if analysis is not None and literal is not None:
+        e = literal.result.experiment
+        objective = reward_objective.thesis_reward_verdict(
+            analysis, e.task.control_timestep, e.agent.discount)
+    return rows(shown, objective)
+
+
+def table_html(found: list[GlanceRow]) -> str:
+    """The rows as an HTML table whose first cell links to the book's figure."""
+    head = ["thesis", "the thesis found", *COLUMNS, "measure", "why"]
+    lines = ['<table class="glance-table">', "<thead><tr>"
+             + "".join(f"<th>{html.escape(h)}</th>" for h in head) + "</tr></thead>", "<tbody>"]
+    for r in found:
+        page, label = r.anchor.split("#")
+        link = f'<a href="{page}.html#{label}">{html.escape(r.figure or "book")}</a>'
+        cells = [link, r.finding, *r.verdicts, r.measure, r.reason]
+        lines.append("<tr>" + "".join(
+            f"<td>{c if i == 0 else html.escape(c)}</td>" for i, c in enumerate(cells)) + "</tr>")
+    lines.append("</tbody></table>")
+    return "\n".join(lines)
+
+
+def tally(found: list[GlanceRow]) -> str:
+    """The chosen setting's verdicts counted, as a sentence."""
+    claimed = [r.verdicts[1] for r in found if r.figure]
+    n = {side: sum(v.startswith(side) for v in claimed)
+         for side in ("reproduced", "not reproduced", "not tested")}
+    return (f"On the chosen setting, {n['reproduced']} of the thesis's {len(claimed)} claims "
+            f"reproduce, {n['not reproduced']} do not, and {n['not tested']} are not tested.")
+
+
+__all__ = ["COLUMNS", "GlanceRow", "LITERAL", "REASON_WORDS", "REMEDIED", "counterparts",
+           "findings", "load_shown", "which", "needed", "remedied_names", "rows", "table_html", "tally"]
+
+
+def which(found: list[GlanceRow]) -> str:
+    """The thesis figures on each side of the chosen setting's verdicts, as a sentence."""
+    sides = {"reproduced": [], "not reproduced": []}
+    for r in found:
+        if r.figure:
+            side = "not reproduced" if r.verdicts[1].startswith("not reproduced") else \
+                "reproduced" if r.verdicts[1].startswith("reproduced") else None
+            if side:
+                sides[side].append(r.figure)
+    def named(figure):
+        return f"Fig. {figure}" if figure[:1].isdigit() else figure
+
+    parts = [f"{side.capitalize()} on the chosen setting: {', '.join(map(named, figures))}."
+             for side, figures in sides.items() if figures]
+    return " ".join(parts)
