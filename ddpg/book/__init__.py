@@ -10,7 +10,7 @@ from ddpg.book.results import (DEFAULT_PROFILE, EVALUATION_EXPERIMENTS, FALLBACK
                                PROFILE_ENV, REMEDIES, Shown, book_profile, profile_notice, results)
 from ddpg.book.claims import (CLAIMS, Claim, claim_experiments, comparable,
                               comparison_sentence, differing_verdicts, later_half_holds, outcome_sentence,
-                              pinned_sentence, pinned_threshold_sentence, reproduction_rows, stays_pinned_cases,
+                              pinned_sentence, pinned_threshold_rows, reproduction_rows, stays_pinned_cases,
                               stays_pinned_phrase, verdict_tally)
 from ddpg.book.tables import whole
 from ddpg.book.listings import algorithm_html, source_of
@@ -29,7 +29,7 @@ __all__ = [
     "final_episodes_figure", "final_outcomes", "full_force_share", "late_balance_share",
     "late_balanced_counts", "later_half_holds", "outcome_sentence", "paired_trials_figure",
     "pinned", "pinned_figure", "pinned_over_training", "pinned_sentence",
-    "pinned_threshold_sentence", "plot_returns",
+    "pinned_threshold_rows", "plot_returns",
     "profile_notice", "reproduction_rows", "results", "returns_figure", "reward_offset",
     "source_of",
     "stays_pinned", "stays_pinned_cases", "stays_pinned_phrase", "swings_up", "trajectories_figure",

@@ -394,22 +394,19 @@ def stays_pinned_cases(stayed: int, was: int) -> str:
     return f"{stayed} of {was} cases"
 
 
-def pinned_threshold_sentence(results: dict[str, ExperimentResult],
-                              looser: tuple[float, ...] = (0.98, 0.95)) -> str:
+def pinned_threshold_rows(results: dict[str, ExperimentResult],
+                          looser: tuple[float, ...] = (0.98, 0.95)) -> list[dict[str, str]]:
     """How much the counts of trials pinned at the last evaluation rest on where full force
-    begins (FULL_FORCE): for each looser bound, which results' counts change, as a sentence.
-    An actor whose tanh sits at 0.98-1.0 on every step is as stuck as one at 0.99-1.0."""
-    clauses = []
-    for bound in looser:
-        changed = []
-        for name, result in results.items():
-            now, then = int(pinned(result).sum()), int(pinned(result, full_force=bound).sum())
-            if then != now:
-                changed.append(f"{name} ({now} to {then} of {len(result.trials)})")
-        clauses.append(f"from |a| ≥ {bound:g}, for " + (", ".join(changed) or "no setting"))
-    return (f"How far these counts rest on where full force begins (|a| ≥ {FULL_FORCE:g}): the "
-            "number of trials pinned at the last evaluation changes, with full force "
-            f"{'; '.join(clauses)}.")
+    begins (FULL_FORCE): per result, its count at that bound and at each looser one. An
+    actor whose tanh sits at 0.98-1.0 on every step is as stuck as one at 0.99-1.0."""
+    rows = []
+    for name, result in results.items():
+        row = {"run": name}
+        for bound in (FULL_FORCE, *looser):
+            row[f"pinned from |a| ≥ {bound:g}"] = (f"{int(pinned(result, full_force=bound).sum())}"
+                                                  f"/{len(result.trials)}")
+        rows.append(row)
+    return rows
 
 
 def pinned_sentence(result: ExperimentResult) -> str:

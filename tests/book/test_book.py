@@ -440,7 +440,7 @@ def test_the_stays_pinned_phrase_takes_counts_summed_over_results():
     assert book.stays_pinned_phrase(0, 0) == "no test episode with a later evaluation was pinned"
 
 
-def test_the_pinned_threshold_sentence_names_the_counts_a_looser_bound_changes():
+def test_the_pinned_threshold_rows_count_the_trials_at_each_bound():
     shown = _shown("baseline", "full", 0, 0.0, trials=3)
     actions = shown.result.test_trajectories[..., 0]
     actions[:] = 0.0
@@ -449,13 +449,12 @@ def test_the_pinned_threshold_sentence_names_the_counts_a_looser_bound_changes()
     actions[2, -1] = -0.96   # pinned only from 0.95
     other = _shown("no_replay", "full", 0, 0.0, trials=2)
     other.result.test_trajectories[..., 0] = 0.0
-    head = ("How far these counts rest on where full force begins (|a| ≥ 0.99): the number of "
-            "trials pinned at the last evaluation changes, with full force ")
-    assert book.pinned_threshold_sentence({"baseline": shown.result, "no_replay": other.result}) == (
-        head + "from |a| ≥ 0.98, for baseline (1 to 2 of 3); from |a| ≥ 0.95, for baseline (1 to "
-        "3 of 3).")
-    assert book.pinned_threshold_sentence({"no_replay": other.result}) == (
-        head + "from |a| ≥ 0.98, for no setting; from |a| ≥ 0.95, for no setting.")
+    rows = book.pinned_threshold_rows({"baseline": shown.result, "no_replay": other.result})
+    assert rows == [
+        {"run": "baseline", "pinned from |a| ≥ 0.99": "1/3", "pinned from |a| ≥ 0.98": "2/3",
+         "pinned from |a| ≥ 0.95": "3/3"},
+        {"run": "no_replay", "pinned from |a| ≥ 0.99": "0/2", "pinned from |a| ≥ 0.98": "0/2",
+         "pinned from |a| ≥ 0.95": "0/2"}]
 
 
 def test_the_stays_pinned_cases_never_read_zero_of_zero():

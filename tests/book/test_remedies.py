@@ -75,17 +75,20 @@ def test_the_facts_of_the_trials_both_store():
 
 def test_the_sentence_says_what_the_change_alone_did():
     text = remedies.whole_run_sentence(_thesis(), _freed(), "both remedies")
-    assert text.startswith("Over the whole budget of 1,000,000 steps, the 3 trials that both "
-                           "store, from the same seeds on one processor model (3 of 10 so "
-                           "far: provisional), with both remedies (without it in brackets): "
-                           "0 end pinned (3); 1 score above 0")
-    assert ("1 score above 0, what an actor at rest scores, at the last evaluation, without a "
-            "break since 500,000 steps (0), 2 at some evaluation (0) and 1 at every" in text)
-    assert "a median of 0 of its 100 steps in the upright band (0)" in text
-    assert text.endswith("So with both remedies, 1 of the 3 ends above an actor at rest's "
-                         "return at the last evaluation, against 0 without, and 1 of them "
-                         "holds the goal through the later half, against 0: from the same "
-                         "seeds, the change alone makes that difference in these trials.")
+    assert text.startswith("The 3 trials both store ran 1,000,000 steps from the same seeds on "
+                           "one processor model. They are 3 of 10 so far: the count is "
+                           "provisional.")
+    assert text.endswith("With both remedies, 1 of the 3 ends above an actor at rest's return "
+                         "at the last evaluation, against 0 without. 1 holds the goal through "
+                         "the later half, against 0. From the same seeds, the change alone "
+                         "makes that difference in these trials.")
+    rows = remedies.whole_run_rows(_thesis(), _freed(), ("thesis", "remedied"))
+    assert [r["agent"] for r in rows] == ["thesis", "remedied"]
+    assert rows[1]["pinned at a rail"] == "0/3" and rows[0]["pinned at a rail"] == "3/3"
+    assert rows[1]["above 0 at the end"] == "1/3" and rows[1]["above 0 at some test"] == "2/3"
+    assert rows[1]["above it through the later half"] == "1/3"
+    assert rows[0]["last test return (median)"] == "-30.0"
+    assert rows[0]["unchanged over the later half"] == "3/3"
     # The same comparison the other way round: the change keeps fewer at the goal.
     assert remedies.whole_run_sentence(_freed(), _thesis(), "no remedy").endswith(
         "With no remedy, none of the 3 finds the goal in 1,000,000 steps: all 3 end pinned at "
@@ -111,9 +114,9 @@ def test_an_actor_that_found_the_goal_and_lost_it_does_not_hold_it():
         "above an actor at rest at the last one: finding the goal is not enough to keep it "
         "there.")
     assert remedies.whole_run_sentence(lost, _freed(), "more").endswith(
-        "So with more, 1 of the 2 ends above an actor at rest's return at the last evaluation, "
-        "against 0 without, and 1 of them holds the goal through the later half, against 0: "
-        "from the same seeds, the change alone makes that difference in these trials.")
+        "With more, 1 of the 2 ends above an actor at rest's return at the last evaluation, "
+        "against 0 without. 1 holds the goal through the later half, against 0. From the same "
+        "seeds, the change alone makes that difference in these trials.")
     assert remedies.whole_run_sentence(_freed(), _freed(), "nothing").endswith(
         "The change does not make more of them end above an actor at rest's return or hold "
         "the goal.")
@@ -130,14 +133,14 @@ def test_more_trials_at_the_goal_by_the_end_count_even_where_none_holds_it():
     nothing = _shown("sparse_k4_warmup10k", [0, 1], [[0] * 5] * 2, [_episode(0.0)] * 2)
     # Two end above rest against none, though neither holds the goal throughout.
     assert remedies.whole_run_sentence(nothing, dips, "both").endswith(
-        "So with both, 2 of the 2 end above an actor at rest's return at the last evaluation, "
-        "against 0 without, and 0 of them hold the goal through the later half, against 0: "
-        "from the same seeds, the change alone makes that difference in these trials.")
+        "With both, 2 of the 2 end above an actor at rest's return at the last evaluation, "
+        "against 0 without. 0 hold the goal through the later half, against 0. From the same "
+        "seeds, the change alone makes that difference in these trials.")
     # More at the goal by the end but fewer holding it: the sentence says the counts part.
     assert remedies.whole_run_sentence(one_holds, dips, "both").endswith(
-        "So with both, the two counts part: 2 of the 2 end above an actor at rest's return "
-        "at the last evaluation against 1 without, and 0 hold the goal through the later "
-        "half against 1: the change does not help on both.")
+        "With both, 2 of the 2 end above an actor at rest's return at the last evaluation, "
+        "against 1 without. 0 hold the goal through the later half, against 1. The two counts "
+        "part, so the change does not help on both.")
     # As many at the goal by the end, and fewer holding it: no help.
     assert remedies.whole_run_sentence(one_holds, ends_up, "both").endswith(
         "The change does not make more of them end above an actor at rest's return or hold "
@@ -151,10 +154,11 @@ def test_runs_on_two_processor_models_are_not_called_the_change_alone():
     assert remedies.one_processor(_thesis(), _freed(), (0, 1, 2))
     assert not remedies.one_processor(_thesis(), intel, (0, 1, 2))
     text = remedies.whole_run_sentence(_thesis(), intel, "both remedies")
-    assert "the 3 trials that both store, from the same seeds, though not all on one " \
-           "processor model (float rounding differs between models" in text
-    assert text.endswith("through the later half, against 0: from the same seeds, but on "
-                         "different processor models, so not by the change alone.")
+    assert text.startswith("The 3 trials both store ran 1,000,000 steps from the same seeds, "
+                           "though not all on one processor model. Float rounding differs")
+    assert text.endswith("through the later half, against 0. The runs are from the same seeds "
+                         "but on different processor models, so the difference is not the "
+                         "change's alone.")
     # A result that names no processor is not taken for one model.
     unknown = _shown("sparse_k4_warmup10k", [0, 1, 2], [[-30.0] * 5] * 3, [_episode(1.0)] * 3,
                      device=None)

@@ -86,15 +86,15 @@ def test_the_sentence_counts_frozen_pinned_actors_and_the_zero_steps_of_the_rest
                "b": {0: _s(0, 1.0, True), 1: _s(1, 0.3, False, 2.0)}}
     assert saturation.frozen_sentence(by_name) == (
         "2 of the 3 final actors pinned on their episode have a gradient through the tanh "
-        "that is exactly zero on every step of it; the other 1, on a median of 50% of their "
-        "steps; the 2 not pinned, on a median of 20% of theirs.")
+        "that is exactly zero on every step of it. The other 1 have it on a median of 50% of "
+        "their steps. The 2 not pinned have it on a median of 20% of theirs.")
     assert saturation.frozen_sentence({"b": {1: _s(1, 0.3, False)}}) == (
-        "None of the 1 final actors is pinned on its episode; the 1 not pinned, on a median "
-        "of 30% of theirs.")
+        "None of the 1 final actors is pinned on its episode. The 1 not pinned have it on a "
+        "median of 30% of theirs.")
     by_name["b"][1] = _s(1, 1.0, False)
     assert saturation.frozen_sentence(by_name).endswith(
-        "the 2 not pinned, on a median of 55% of theirs, and 1 of them on every step "
-        "(saturated both ways, switching from rail to rail).")
+        "The 2 not pinned have it on a median of 55% of theirs; 1 of them on every step, "
+        "saturated both ways and switching from rail to rail.")
     rows = saturation.table_rows(by_name)
     assert rows[0] == {"setting": "a", "pinned on the episode": "2 of 3", "median |z|": "10.0",
                        "frozen (tanh' = 0 on every step)": "1 of 3",

@@ -106,24 +106,22 @@ def test_rankings_and_the_sentence_read_the_stored_arrays():
         "steps with the actor's rail best": "100%", "steps with a exactly at a rail": "0%"}
     text = dead_critics.dead_sentence(found, (400, 300), 1, 0.03)
     assert text.startswith(
-        "On the states of their actor's fresh episode, the critics with no live unit left in "
-        "a hidden layer where the action has entered (of 300 units): 1 of the 1 pinned on "
-        "it, and 0 of the 1 not pinned on it; the other 1 keep a median of 120 live units in "
-        "the layer where the action enters. Such a critic returns one number whatever the "
-        "action")
-    assert text.endswith("cannot reach it through them.")
+        "1 of the 2 critics have no live unit left where the action enters, on their actor's "
+        "fresh episode (300 units): 1 of the 1 pinned on it, and 0 of the 1 not pinned on it. "
+        "The other 1 keep a median of 120 live units in that layer. Such a critic returns one "
+        "number whatever the action.")
+    assert text.endswith("the action cost of 0.03 cannot reach it through them.")
     assert dead_critics.dead_sentence(found[1:], (400, 300), 1) == (
-        "On the states of their actor's fresh episode, the critics with no live unit left in "
-        "a hidden layer where the action has entered (of 300 units): 0 of the 1 not pinned "
-        "on it; the other 1 keep a median of 120 live units in the layer where the action "
-        "enters.")
+        "0 of the 1 critics have no live unit left where the action enters, on their actor's "
+        "fresh episode (300 units): 0 of the 1 not pinned on it. The other 1 keep a median of "
+        "120 live units in that layer.")
     # A pinned actor whose critic still depends on the action: what that critic ranks.
     held = dataclasses.replace(found[1], pinned=True)
     assert dead_critics.dead_sentence([found[0], held], (400, 300), 1, 0.03).endswith(
         "The critics of pinned actors that still depend on the action value their actor's "
-        "action above rest by a median of +0.125, where the true difference for an actor at "
-        "full force that never reaches the band is -0.03, and rank the rail it pushes "
-        "towards best of the grid on a median of 100% of the steps.")
+        "action above rest by a median of +0.125. The true difference, for an actor at full "
+        "force that never reaches the band, is -0.03. They rank the actor's rail best of the "
+        "grid on a median of 100% of the steps.")
 
 
 def test_a_rerun_matches_only_the_full_trials_it_reran_on_the_same_processor():
@@ -160,11 +158,11 @@ def test_a_rerun_matches_only_the_full_trials_it_reran_on_the_same_processor():
 
 def test_the_rerun_phrase_names_each_answer():
     assert dead_critics.rerun_phrase({"a": "equal", "b": "not shown"}) == (
-        "the reruns of a scored exactly what the full trials scored at every evaluation they "
-        "share, so they are those trials' first steps; the reruns of b were not compared: "
-        "the page does not show the full trials they rerun")
+        "The reruns of a scored exactly what the full trials scored at every evaluation they "
+        "share. They are those trials' first steps. The reruns of b were not compared: the "
+        "page does not show the full trials they rerun.")
     assert dead_critics.rerun_phrase({"c": "other machine"}).startswith(
-        "the reruns of c ran on another processor model")
+        "The reruns of c ran on another processor model")
     with pytest.raises(ValueError, match="matches: unknown answers \\['maybe'\\]"):
         dead_critics.rerun_phrase({"d": "maybe"})
 
@@ -185,9 +183,9 @@ def test_unchanged_counts_the_trials_whose_test_returns_stop_changing_to_the_bit
     np.testing.assert_array_equal(measures.unchanged_since(result),
                                   [total // 2, total, 0, total])
     assert measures.unchanged_over_later_half(result).tolist() == [True, False, True, False]
-    assert dead_critics.unchanged_sentence({"k4": result}) == (
-        "Trials whose test episodes were the same to the bit at every evaluation of the later "
-        f"half of training: k4, 2 of 4 (the same from a median of {total // 4:,} steps on).")
+    assert dead_critics.unchanged_rows({"k4": result}) == [
+        {"run": "k4", "trials unchanged over the later half": "2/4",
+         "unchanged from step (median)": f"{total // 4:,}"}]
 
 
 def test_the_action_cost_is_the_sparse_rewards_own():
@@ -335,17 +333,12 @@ def test_the_two_by_two_sentence_names_each_change_by_what_it_did_with_either_ot
         none, cell(leaky, True, False, frozen), cell(wall, False, True, frozen),
         cell({**leaky, **wall}, False, False, moving))
     assert text == (
-        "Over the four reruns of the same 2 trials (the thesis's critic, a leaky one, the "
-        "thesis's critic with the saturation cost, and both changes): 1, 1, 0 and 0 of them "
-        "end pinned; their critics are flat in the action on a median of 50%, 0%, 50% and 0% "
-        "of the steps; 2, 2, 2 and 0 trials' test episodes were the same to the bit over the "
-        "later half of the run; and 0, 0, 0 and 0 score above 0, what an actor at rest "
-        "scores, at the last evaluation (0, 0, 0 and 1 at some evaluation). So the saturation "
-        "cost leaves fewer actors pinned, with either critic, and the leaky critic goes flat "
+        "The four reruns start from the same 2 trials and run 20,000 steps. So the saturation "
+        "cost leaves fewer actors pinned, with either critic. And the leaky critic goes flat "
         "less often, with either actor. Only with both changes does every trial keep "
-        "changing. None of them scores above 0 at the last evaluation, after 20,000 steps, "
-        "freed or not; 1 of the 8 runs did at an earlier one and fell back: whether a freed "
-        "actor holds the goal over a full run is an experiment of its own.")
+        "changing. None of them scores above 0 at the last evaluation, freed or not. 1 of the "
+        "8 runs did at an earlier one and fell back. Whether a freed actor holds the goal "
+        "over a full run is an experiment of its own.")
     # A change that helps with one value of the other only is not credited.
     same = dead_critics.two_by_two_sentence(none, cell(leaky, True, False, frozen),
                                             cell(wall, True, True, frozen),

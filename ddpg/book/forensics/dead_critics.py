@@ -93,28 +93,27 @@ def dead_sentence(found: list[Ranking], sizes, action_layer: int,
             parts.append(f"{sum(dead(r) for r in group)} of the {len(group)} {words} on it")
     living = [r for r in found if not dead(r)]
     median_alive = np.median([r.alive[action_layer] for r in living]) if living else 0
-    kept = (f"; the other {len(living)} keep a median of {median_alive:.0f} live "
-            f"unit{'' if median_alive == 1 else 's'} in the layer where the action enters"
-            if living else "")
-    text = (f"On the states of their actor's fresh episode, the critics with no live unit "
-            f"left in a hidden layer where the action has entered (of "
+    dead_count = sum(dead(r) for r in found)
+    text = (f"{dead_count} of the {len(found)} critics have no live unit left where the action "
+            f"enters, on their actor's fresh episode ("
             f"{', '.join(str(n) for n in sizes[action_layer:])} units): "
-            + ", and ".join(parts) + kept + ".")
-    if any(dead(r) for r in found):
-        text += (" Such a critic returns one number whatever the action, so its gradient "
-                 "with respect to the action, all that the actor's update follows, is "
-                 "exactly zero on those states, the ones its actor now visits and stores: "
-                 "the transitions it collects cannot move it" + (
+            + ", and ".join(parts) + ".")
+    if living:
+        text += (f" The other {len(living)} keep a median of {median_alive:.0f} live "
+                 f"unit{'' if median_alive == 1 else 's'} in that layer.")
+    if dead_count:
+        text += (" Such a critic returns one number whatever the action. Its gradient in the "
+                 "action, all that the actor's update follows, is then exactly zero on the "
+                 "states its actor now visits. The transitions it collects cannot move it" + (
                      "." if cost is None else
-                     f", and the action cost, the {cost:g} that separates full force from "
-                     "rest, cannot reach it through them."))
+                     f", and the action cost of {cost:g} cannot reach it through them."))
     held = [r for r in living if r.pinned]
     if cost is not None and held:
         text += (f" The critics of pinned actors that still depend on the action value their "
                  f"actor's action above rest by a median of "
-                 f"{np.median([r.preference for r in held]):+.3f}, where the true difference "
-                 f"for an actor at full force that never reaches the band is -{cost:g}, and "
-                 f"rank the rail it pushes towards best of the grid on a median of "
+                 f"{np.median([r.preference for r in held]):+.3f}. The true difference, for an "
+                 f"actor at full force that never reaches the band, is -{cost:g}. They rank the "
+                 f"actor's rail best of the grid on a median of "
                  f"{np.median([r.rail_best for r in held]):.0%} of the steps.")
     return text
 
@@ -239,39 +238,29 @@ def two_by_two_sentence(none: dict, leaky: dict, wall: dict, both: dict) -> str:
     """The four reruns of the same trials (the thesis's critic, a leaky critic, the
     saturation cost, both), in words: per cell the pinned actors, the critics' median flat
     steps, the trials frozen over the later half and those above 0 (rest, on the sparse
-    reward); then which change removed which lock, each said only where the counts show
-    it with either value of the other change."""
+    reward) are `remedy_rows`' table; this says which change removed which lock, each only
+    where the counts show it with either value of the other change."""
     _check_same_runs({"none": none, "leaky": leaky, "wall": wall, "both": both})
     f = {name: _cell_facts(s) for name, s in
          (("none", none), ("leaky", leaky), ("wall", wall), ("both", both))}
     n, steps = f["none"]["n"], none["analysis"].steps
 
-    def four(key, form="{}"):
-        values = [form.format(f[c][key]) for c in ("none", "leaky", "wall", "both")]
-        return f"{values[0]}, {values[1]}, {values[2]} and {values[3]}"
-
-    text = (f"Over the four reruns of the same {n} trials (the thesis's critic, a leaky one, "
-            f"the thesis's critic with the saturation cost, and both changes): "
-            f"{four('pinned')} of them end pinned; their critics are flat in the action on a "
-            f"median of {four('flat', '{:.0%}')} of the steps; {four('still')} trials' test "
-            f"episodes were the same to the bit over the later half of the run; and "
-            f"{four('above')} score above 0, what an actor at rest scores, at the last "
-            f"evaluation ({four('ever')} at some evaluation).")
+    text = f"The four reruns start from the same {n} trials and run {steps:,} steps."
     found = []
     if f["wall"]["pinned"] < f["none"]["pinned"] and f["both"]["pinned"] < f["leaky"]["pinned"]:
         found.append("the saturation cost leaves fewer actors pinned, with either critic")
     if f["leaky"]["flat"] < f["none"]["flat"] and f["both"]["flat"] < f["wall"]["flat"]:
         found.append("the leaky critic goes flat less often, with either actor")
-    if found:
-        text += " So " + ", and ".join(found) + "."
+    for i, finding in enumerate(found):
+        text += (" So " if i == 0 else " And ") + finding + "."
     if f["both"]["still"] == 0 and min(f[c]["still"] for c in ("none", "leaky", "wall")) > 0:
         text += " Only with both changes does every trial keep changing."
     if max(c["above"] for c in f.values()) == 0:
         ever = sum(c["ever"] for c in f.values())
-        text += (f" None of them scores above 0 at the last evaluation, after {steps:,} steps, "
-                 f"freed or not" + (f"; {ever} of the {4 * n} runs did at an earlier one and "
-                                    f"fell back" if ever else "")
-                 + ": whether a freed actor holds the goal over a full run is an experiment of "
+        text += (" None of them scores above 0 at the last evaluation, freed or not."
+                 + (f" {ever} of the {4 * n} runs did at an earlier one and fell back."
+                    if ever else "")
+                 + " Whether a freed actor holds the goal over a full run is an experiment of "
                    "its own.")
     return text
 
@@ -323,15 +312,15 @@ def rerun_matches(stored: dict, result) -> str:
 
 
 def rerun_phrase(matches: dict[str, str]) -> str:
-    """What `rerun_matches` found for each analysis (label -> its answer), as a clause."""
+    """What `rerun_matches` found for each analysis (label -> its answer), as sentences."""
     said = {
-        "equal": "scored exactly what the full trials scored at every evaluation they share, "
-                 "so they are those trials' first steps",
-        "differ": "did not score what the full trials scored: they are not those trials' "
+        "equal": "scored exactly what the full trials scored at every evaluation they share. "
+                 "They are those trials' first steps",
+        "differ": "did not score what the full trials scored. They are not those trials' "
                   "first steps",
-        "other machine": "ran on another processor model than the full trials, whose float "
-                         "rounding differs, so they part from them after a few updates: they "
-                         "are the same config and seeds, not the same runs",
+        "other machine": "ran on another processor model than the full trials. Float rounding "
+                         "differs there, so they part after a few updates: the same config "
+                         "and seeds, not the same runs",
         "changed": "were not compared: they change the agent of the full trials they start "
                    "like",
         "not shown": "were not compared: the page does not show the full trials they rerun"}
@@ -342,21 +331,20 @@ def rerun_phrase(matches: dict[str, str]) -> str:
     for answer, words in said.items():
         labels = [k for k, v in matches.items() if v == answer]
         if labels:
-            parts.append(f"the reruns of {', '.join(labels)} {words}")
-    return "; ".join(parts)
+            parts.append(f"The reruns of {', '.join(labels)} {words}.")
+    return " ".join(parts)
 
 
-def unchanged_sentence(results: dict) -> str:
+def unchanged_rows(results: dict) -> list[dict[str, str]]:
     """Per setting (label -> result), how many trials' test episodes stayed the same to the
     bit over the later half of training (`measures.unchanged_over_later_half`), and from
-    what step on (median over those trials); as a sentence."""
-    parts = []
+    what step on (median over those trials); one row each."""
+    rows = []
     for label, result in results.items():
         still = measures.unchanged_over_later_half(result)
-        part = f"{label}, {int(still.sum())} of {len(still)}"
-        if still.any():
-            part += (f" (the same from a median of "
-                     f"{np.median(measures.unchanged_since(result)[still]):,.0f} steps on)")
-        parts.append(part)
-    return ("Trials whose test episodes were the same to the bit at every evaluation of the "
-            "later half of training: " + "; ".join(parts) + ".")
+        since = (f"{np.median(measures.unchanged_since(result)[still]):,.0f}"
+                 if still.any() else "")
+        rows.append({"run": label, "trials unchanged over the later half":
+                     f"{int(still.sum())}/{len(still)}",
+                     "unchanged from step (median)": since})
+    return rows

@@ -88,10 +88,34 @@ def _verb(count: int, verb: str) -> str:
     return verb + "s" if count == 1 else verb
 
 
+def whole_run_rows(before: Shown, after: Shown, labels: tuple[str, str]) -> list[dict]:
+    """The trials both results store, counted for each (labels: before's, after's): pinned,
+    above rest at the last evaluation, at some evaluation and at every one of the later
+    half, swung up and balanced in the last test, its median steps in the band, the median
+    last test return, and the trials whose tests stayed the same over the later half."""
+    _check_comparable(before, after)
+    trials = shared_trials(before, after)
+    if not trials:
+        return []
+    n = len(trials)
+    rows = []
+    for label, shown in zip(labels, (before, after)):
+        f = trial_facts(shown.result, trials)
+        rows.append({"agent": label, "trials": str(n), "pinned at a rail": f"{f['pinned']}/{n}",
+                     f"above {REST_RETURN:g} at the end": f"{f['above']}/{n}",
+                     f"above {REST_RETURN:g} at some test": f"{f['ever']}/{n}",
+                     "above it through the later half": f"{f['holds']}/{n}",
+                     "swing up": f"{f['swung']}/{n}", "balance": f"{f['balanced']}/{n}",
+                     "band steps, last test (median)": f"{f['band']:.0f}",
+                     "last test return (median)": f"{f['return']:.1f}",
+                     "unchanged over the later half": f"{f['still']}/{n}"})
+    return rows
+
+
 def whole_run_sentence(before: Shown, after: Shown, change: str) -> str:
-    """How the trials that both results store fared over the whole budget with `change`
-    (`after`) and without it (`before`, in brackets), and what that says of the goal. A
-    count over fewer trials than the profile declares says it is provisional."""
+    """Which trials `whole_run_rows` compares, and what the counts say of the goal with
+    `change` (`after`) against without it (`before`). A count over fewer trials than the
+    profile declares says it is provisional."""
     _check_comparable(before, after)
     trials = shared_trials(before, after)
     if not trials:
@@ -99,29 +123,17 @@ def whole_run_sentence(before: Shown, after: Shown, change: str) -> str:
                 f"shows the {before.profile} profile's, with it the {after.profile} profile's.")
     a, b = trial_facts(after.result, trials), trial_facts(before.result, trials)
     n, steps = len(trials), after.result.experiment.run.total_steps
-    length = after.result.test_trajectories.shape[2]  # the stored test episode's steps
     declared = min(after.result.trials_declared, before.result.trials_declared)
     same_runs = one_processor(before, after, trials)
-    seeds = ("from the same seeds on one processor model" if same_runs else
-             "from the same seeds, though not all on one processor model (float rounding "
-             "differs between models and makes runs of one seed part, so they differ by more "
-             "than the change)")
-    stored = f"the {n} trials that both store, {seeds}" + (
-        "" if n >= declared else f" ({n} of {declared} so far: provisional)")
-    text = (f"Over the whole budget of {steps:,} steps, {stored}, with {change} (without it "
-            f"in brackets): {a['pinned']} end pinned ({b['pinned']}); {a['above']} score "
-            f"above {REST_RETURN:g}, what an actor at rest scores, at the last evaluation"
-            f"{_since(a['since'])} ({b['above']}), {a['ever']} at some evaluation "
-            f"({b['ever']}) and {a['holds']} at every evaluation of the later half "
-            f"({b['holds']}); {a['swung']} swing the pole up in the last test episode "
-            f"({b['swung']}) and {a['balanced']} balance it there ({b['balanced']}); that "
-            f"episode spends a median of {a['band']:.0f} of its {length:,} steps in the upright "
-            f"band ({b['band']:.0f}); the median last test return is {a['return']:.1f} "
-            f"({b['return']:.1f}); and {a['still']} trials' test episodes were the same to the "
-            f"bit over the later half ({b['still']}).")
-    cause = ("from the same seeds, the change alone makes that difference in these trials"
-             if same_runs else "from the same seeds, but on different processor models, so "
-             "not by the change alone")
+    text = (f"The {n} trials both store ran {steps:,} steps from the same seeds"
+            + (" on one processor model." if same_runs else
+               ", though not all on one processor model. Float rounding differs between "
+               "models, so such runs differ by more than the change."))
+    if n < declared:
+        text += f" They are {n} of {declared} so far: the count is provisional."
+    cause = ("From the same seeds, the change alone makes that difference in these trials."
+             if same_runs else "The runs are from the same seeds but on different processor "
+             "models, so the difference is not the change's alone.")
     return text + " " + _verdict(a, b, n, steps, change, cause)
 
 
@@ -132,17 +144,14 @@ def _verdict(a: dict, b: dict, n: int, steps: int, change: str, cause: str) -> s
     lowers neither; where the two part, the sentence says so instead of picking one."""
     more = a["above"] > b["above"] or a["holds"] > b["holds"]
     fewer = a["above"] < b["above"] or a["holds"] < b["holds"]
+    counts = (f"With {change}, {a['above']} of the {n} {_verb(a['above'], 'end')} above an "
+              f"actor at rest's return at the last evaluation, against {b['above']} without. "
+              f"{a['holds']} {_verb(a['holds'], 'hold')} the goal through the later half, "
+              f"against {b['holds']}.")
     if more and not fewer:
-        return (f"So with {change}, {a['above']} of the {n} {_verb(a['above'], 'end')} above "
-                f"an actor at rest's return at the last evaluation, against {b['above']} "
-                f"without, and {a['holds']} of them {_verb(a['holds'], 'hold')} the goal "
-                f"through the later half, against {b['holds']}: {cause}.")
+        return f"{counts} {cause}"
     if more:
-        return (f"So with {change}, the two counts part: {a['above']} of the {n} "
-                f"{_verb(a['above'], 'end')} above an actor at rest's return at the last "
-                f"evaluation against {b['above']} without, and {a['holds']} "
-                f"{_verb(a['holds'], 'hold')} the goal through the later half against "
-                f"{b['holds']}: the change does not help on both.")
+        return f"{counts} The two counts part, so the change does not help on both."
     if a["above"]:
         return ("The change does not make more of them end above an actor at rest's return "
                 "or hold the goal.")

@@ -144,18 +144,17 @@ def frozen_sentence(by_name: dict[str, dict[int, Saturation]]) -> str:
                  "exactly zero on every step of it"]
         thawed = [s.zero_share for s in pinned if not s.frozen]
         if thawed:
-            parts.append(f"the other {len(thawed)}, on a median of {np.median(thawed):.0%} "
-                         "of their steps")
+            parts.append(f"The other {len(thawed)} have it on a median of "
+                         f"{np.median(thawed):.0%} of their steps")
     else:
-        parts = [f"none of the {len(found)} final actors is pinned on its episode"]
+        parts = [f"None of the {len(found)} final actors is pinned on its episode"]
     if free:
         frozen_free = sum(s.frozen for s in free)
-        parts.append(f"the {len(free)} not pinned, on a median of "
+        parts.append(f"The {len(free)} not pinned have it on a median of "
                      f"{np.median([s.zero_share for s in free]):.0%} of theirs"
-                     + (f", and {frozen_free} of them on every step (saturated both ways, "
-                        "switching from rail to rail)" if frozen_free else ""))
-    text = "; ".join(parts) + "."
-    return text[0].upper() + text[1:]
+                     + (f"; {frozen_free} of them on every step, saturated both ways and "
+                        "switching from rail to rail" if frozen_free else ""))
+    return ". ".join(parts) + "."
 
 
 def pinned_frozen_sentence(by_name: dict[str, dict[int, Saturation]]) -> str:
