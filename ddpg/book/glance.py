@@ -30,6 +30,8 @@ LITERAL = {"baseline": "baseline_literal"}
 REMEDIED = "_freed"
 
 COLUMNS = ("Table 4.1, literally", "chosen setting", "with both remedies")
+# The table's headers for those columns, short enough to leave the reasons room.
+HEADERS = ("thesis's text", "chosen setting", "both remedies")
 NOT_RUN = "not run"
 
 
@@ -251,17 +253,44 @@ def findings(profile: str | None = None) -> list[GlanceRow]:
     return rows(shown, objective)
 
 
+def short_verdict(verdict: str) -> tuple[str, str]:
+    """A verdict as a glance cell shows it, and the cell's class: the side first, then, in
+    brackets, what limits it (another profile, or the trials stored so far)."""
+    if verdict == NOT_RUN:
+        return "not run", "verdict-none"
+    side = next((s for s in ("not reproduced", "reproduced", "not tested") if
+                 verdict.startswith(s)), verdict)
+    notes = []
+    if side == "not tested":
+        notes.append(verdict[len("not tested ("):].split(";")[0])
+    if "(provisional: " in verdict:
+        notes.append(verdict.split("(provisional: ", 1)[1].rstrip(")") + " so far")
+    text = side + (f" ({'; '.join(notes)})" if notes else "")
+    css = {"reproduced": "verdict-yes", "not reproduced": "verdict-no"}.get(side, "verdict-none")
+    return text, css
+
+
 def table_html(found: list[GlanceRow]) -> str:
-    """The rows as an HTML table whose first cell links to the book's figure."""
-    head = ["thesis", "the thesis found", *COLUMNS, "measure", "why"]
+    """The rows as an HTML table: the first cell links to the book's figure, the claim
+    carries its measure beneath it, and each verdict cell is classed by its side."""
+    head = ["Fig.", "the thesis found", *HEADERS, "why"]
     lines = ['<table class="glance-table">', "<thead><tr>"
              + "".join(f"<th>{html.escape(h)}</th>" for h in head) + "</tr></thead>", "<tbody>"]
     for r in found:
         page, label = r.anchor.split("#")
-        link = f'<a href="{page}.html#{label}">{html.escape(r.figure or "book")}</a>'
-        cells = [link, r.finding, *r.verdicts, r.measure, r.reason]
-        lines.append("<tr>" + "".join(
-            f"<td>{c if i == 0 else html.escape(c)}</td>" for i, c in enumerate(cells)) + "</tr>")
+        shown_figure = (r.figure or "book").replace("section ", "§")
+        cells = [f'<td><a href="{page}.html#{label}">{html.escape(shown_figure)}</a></td>',
+                 f"<td>{html.escape(r.finding)}<br><small>measure: "
+                 f"{html.escape(r.measure)}</small></td>"]
+        for verdict in r.verdicts:
+            if not verdict:
+                cells.append("<td></td>")
+                continue
+            text, css = short_verdict(verdict) if verdict != "not a claim of the thesis" else \
+                ("no claim", "verdict-none")
+            cells.append(f'<td class="{css}">{html.escape(text)}</td>')
+        cells.append(f"<td>{html.escape(r.reason)}</td>")
+        lines.append("<tr>" + "".join(cells) + "</tr>")
     lines.append("</tbody></table>")
     return "\n".join(lines)
 
@@ -276,6 +305,7 @@ def tally(found: list[GlanceRow]) -> str:
 
 
 __all__ = ["COLUMNS", "GlanceRow", "LITERAL", "REASON_WORDS", "REMEDIED", "counterparts",
+           "short_verdict",
            "findings", "load_shown", "which", "needed", "remedied_names", "rows", "table_html", "tally"]
 
 

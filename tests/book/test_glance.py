@@ -109,3 +109,15 @@ def test_the_summary_label_names_the_setting_its_experiment_ran_on():
 def test_the_summary_rows_carry_the_label():
     rows = book.reproduction_rows(_all("full"))
     assert rows[0]["claim of the thesis"].startswith(claims.CLAIMS[0].text + " (on ")
+
+
+def test_a_glance_cell_shows_the_verdicts_side_first_and_is_classed_by_it():
+    assert glance.short_verdict("reproduced") == ("reproduced", "verdict-yes")
+    assert glance.short_verdict("not reproduced (provisional: 2 of 10 trials)") == (
+        "not reproduced (2 of 10 trials so far)", "verdict-no")
+    assert glance.short_verdict("not tested (smoke profile; the rule holds)") == (
+        "not tested (smoke profile)", "verdict-none")
+    assert glance.short_verdict(glance.NOT_RUN) == ("not run", "verdict-none")
+    html = glance.table_html(glance.rows(_everything(baseline=9, baseline_literal=0)))
+    assert '<td class="verdict-no">not reproduced</td><td class="verdict-yes">reproduced</td>' \
+        in html
