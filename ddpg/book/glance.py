@@ -110,8 +110,8 @@ def _reference(s, objective=None):
         return chosen
     why = ""
     if objective is not None:
-        why = (": its objective prefers the swing-up" if objective.asks_for_swing_up else
-               ": its objective prefers never swinging up")
+        why = ("; its objective prefers the swing-up" if objective.asks_for_swing_up else
+               "; its objective prefers never swinging up")
     return f"Thesis's text: {_balance(literal)} balance{why}. " + chosen
 
 

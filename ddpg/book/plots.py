@@ -120,7 +120,10 @@ def _plot_trajectory(ax, trajectory: np.ndarray, control_timestep: float):
         if field == "pole_angle_over_pi":  # wraps at +-1 (hanging): break the line there
             values[1:][np.abs(np.diff(values)) > 1.0] = np.nan
         colour, label = TRAJECTORY_STYLE[field]
-        ax.plot(time, values, color=colour, lw=1, label=label)
+        # The action may switch from rail to rail at every step: drawn thin, faint and under
+        # the states, it no longer hides them.
+        style = dict(lw=0.4, alpha=0.3, zorder=1) if field == "action" else dict(lw=1.3, zorder=2)
+        ax.plot(time, values, color=colour, label=label, **style)
     ax.set_xlabel("time (s)")
     ax.set_ylim(-1.05, 1.05)
 

@@ -183,3 +183,30 @@ def authors_code_table(config: DDPGConfig | None = None) -> list[tuple[str, str,
     config = config or DDPGConfig()
     return [(topic, thesis, code, "; ".join(_value_text(config, f) for f in fields))
             for topic, thesis, code, fields in AUTHORS_CODE_ROWS]
+
+
+_NUMERIC = re.compile(r"^[-+]?[\d,.]+(?:/\d+|%)?$")
+
+
+def html_table(rows: list[dict[str, str]], css: str = "outcome-table"):
+    """Rows of strings as an HTML table without an index, for a chapter to glue: a pandas
+    index puts its name on a row of its own and centres long labels in a narrow column."""
+    import html as html_lib
+
+    from IPython.display import HTML
+
+    if not rows:
+        raise ValueError("rows: expected at least one row, got none")
+    head = list(rows[0])
+    lines = [f'<table class="{css}"><thead><tr>'
+             + "".join(f"<th>{html_lib.escape(h)}</th>" for h in head) + "</tr></thead><tbody>"]
+    for row in rows:
+        cells = []
+        for h in head:
+            text = str(row[h])
+            # A count, share or return is set right, words left.
+            css = ' class="num"' if _NUMERIC.match(text) else ""
+            cells.append(f"<td{css}>{html_lib.escape(text)}</td>")
+        lines.append("<tr>" + "".join(cells) + "</tr>")
+    lines.append("</tbody></table>")
+    return HTML("".join(lines))

@@ -121,3 +121,15 @@ def test_a_glance_cell_shows_the_verdicts_side_first_and_is_classed_by_it():
     html = glance.table_html(glance.rows(_everything(baseline=9, baseline_literal=0)))
     assert '<td class="verdict-no">not reproduced</td><td class="verdict-yes">reproduced</td>' \
         in html
+
+
+def test_a_sections_table_sets_words_left_and_counts_right_and_escapes_its_text():
+    from ddpg.book import tables
+
+    html = tables.html_table([{"run": "a <b>", "trials": "4/10", "return": "-30", "share": "67%"}]).data
+    assert "<td>a &lt;b&gt;</td>" in html
+    assert html.count('<td class="num">') == 3
+    import pytest
+
+    with pytest.raises(ValueError, match="rows: expected at least one row"):
+        tables.html_table([])
