@@ -32,7 +32,7 @@ def algorithm_html(title: str, steps: list[tuple[str, str, object, str]]) -> str
             seen[anchor] = True
             sources.append(f'<p id="{anchor}"><code>{html.escape(name)}</code> '
                            f'({html.escape(path)}, line {start})</p>'
-                           f'<pre style="font-size:0.75em">{html.escape(text)}</pre>')
+                           f'<pre class="listing">{html.escape(text)}</pre>')
         rows.append(f"<tr><td>{number}</td><td>{code}</td>"
                     f'<td><a href="#{anchor}"><code>{html.escape(name)}</code></a>'
                     f"<br><small>{html.escape(path)}:{start}</small></td><td>{remark}</td></tr>")

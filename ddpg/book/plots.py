@@ -179,8 +179,9 @@ def paired_trials_figure(named: list[tuple[str, Shown]], trials, rest: float | N
     shaded and, where given, the return of an actor at rest dotted."""
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(named), figsize=(5 * len(named), 3.4), sharey=True,
-                             squeeze=False)
+    # Each panel on its own scale: a run stuck near 0 beside one that reaches thousands
+    # would read as a flat line on a shared axis.
+    fig, axes = plt.subplots(1, len(named), figsize=(5 * len(named), 3.4), squeeze=False)
     colours = plt.get_cmap("tab10")
     for ax, (title, shown) in zip(axes[0], named):
         result = shown.result
@@ -198,7 +199,8 @@ def paired_trials_figure(named: list[tuple[str, Shown]], trials, rest: float | N
         ax.set_title(title, fontsize=9)
         steps_axis(ax)
         ax.set_xlim(0, result.eval_steps[-1])
-    axes[0, 0].set_ylabel("test return")
+    for ax in axes[0]:
+        ax.set_ylabel("test return")
     fig.tight_layout(rect=(0, 0.14, 1, 1))
     legend_below(fig, axes[0, -1], columns=5)
     return fig
