@@ -242,6 +242,10 @@ def setting_label(experiment) -> str:
     l2 = getattr(agent, "critic_weight_decay", None)  # DQN has no critic of that name
     if l2 is not None:
         parts.append("with the critic's L2" if l2 else "no critic L2")
+    if getattr(agent, "critic_activation", "relu") != "relu":
+        parts.append(f"a {agent.critic_activation.replace('_', ' ')} critic")
+    if getattr(agent, "actor_saturation_penalty", 0.0):
+        parts.append("the saturation cost")
     parts.append(f"{task.control_timestep:g} s step")
     return ", ".join(parts)
 
@@ -274,19 +278,34 @@ def decide(claim: Claim, shown: dict[str, Shown]) -> tuple[str, str]:
     return verdict, measured
 
 
-def reproduction_rows(shown: dict[str, Shown]) -> list[dict]:
+def pinned_counts(claim: Claim, shown: dict[str, Shown]) -> str:
+    """The actors pinned at a rail at the last test, per experiment of the claim: the first
+    obstacle a verdict may be measuring instead of the claim (the evaluation's appendix A)."""
+    return "; ".join(f"{int(pinned(shown[n].result).sum())}/{len(shown[n].result.trials)}"
+                     for n in claim.experiments)
+
+
+def reproduction_rows(shown: dict[str, Shown], twins: dict[str, str] | None = None) -> list[dict]:
     """One row per claim of the thesis: the claim with its setting, the rule, what was
-    measured, the verdict (`decide`), and at how many of the later half's kept
-    evaluations the rule holds (`later_half_holds`)."""
+    measured, the verdict (`decide`), the actors pinned at a rail, and at how many of the
+    later half's kept evaluations the rule holds (`later_half_holds`). Where `twins` maps
+    each of a claim's experiments to one in `shown` (the remedied agent's), a second row
+    decides the claim on those."""
     rows = []
     for claim in CLAIMS:
-        verdict, measured = decide(claim, shown)
-        late, evaluations = later_half_holds(claim, shown)
-        # No profile column: a "not tested" verdict names its profiles, and only the full
-        # profile gives any other verdict.
-        rows.append({"claim of the thesis": claim_label(claim, shown), "rule": claim.rule,
-                     "measured": measured, "verdict": verdict,
-                     "rule holds in the later half": f"at {late} of {evaluations} evaluations"})
+        settings = [shown]
+        if twins and all(twins.get(n) in shown for n in claim.experiments):
+            settings.append({**shown, **{n: shown[twins[n]] for n in claim.experiments}})
+        for setting in settings:
+            verdict, measured = decide(claim, setting)
+            late, evaluations = later_half_holds(claim, setting)
+            # No profile column: a "not tested" verdict names its profiles, and only the full
+            # profile gives any other verdict.
+            rows.append({"claim of the thesis": claim_label(claim, setting), "rule": claim.rule,
+                         "measured": measured, "verdict": verdict,
+                         "actors pinned at a rail": pinned_counts(claim, setting),
+                         "rule holds in the later half":
+                             f"at {late} of {evaluations} evaluations"})
     return rows
 
 

@@ -133,3 +133,16 @@ def test_a_sections_table_sets_words_left_and_counts_right_and_escapes_its_text(
 
     with pytest.raises(ValueError, match="rows: expected at least one row"):
         tables.html_table([])
+
+
+def test_the_summary_decides_a_sparse_claim_again_on_the_remedied_twins():
+    shown = _everything(sparse_k4_warmup100k=0, sparse_k4_warmup100k_freed=9)
+    rows = book.reproduction_rows(shown, glance.remedied_names())
+    near_optimal = [r for r in rows if r["claim of the thesis"].startswith("With k = 4 and a 100k")]
+    assert [r["verdict"] for r in near_optimal] == ["not reproduced", "reproduced"]
+    assert "leaky relu critic" in near_optimal[1]["claim of the thesis"]
+    assert "the saturation cost" in near_optimal[1]["claim of the thesis"]
+    assert "leaky" not in near_optimal[0]["claim of the thesis"]
+    # Every sparse claim twice, every other claim once.
+    assert len(rows) == len(claims.CLAIMS) + 4
+    assert all(r["actors pinned at a rail"] for r in rows)
