@@ -1,8 +1,11 @@
 """Screenshots of a built book with the network off, and a check of what they show.
 
-    python scripts/screenshot_book.py [HTML_DIR] [OUT_DIR] [--browser PATH]
+    python scripts/screenshot_book.py [HTML_DIR] [OUT_DIR] [--browser PATH] [--only PAGE ...]
+        [--first-screen PAGE ...] [--element PAGE#ID ...]
 
-Defaults: _build/smoke/_build/html and _build/screenshots. One full-page PNG per chapter.
+Defaults: _build/smoke/_build/html and _build/screenshots. One full-page PNG per chapter
+(or per page named by --only); --first-screen adds PAGE-first.png, what a reader sees
+before scrolling; --element adds PAGE-ID.png, one figure or table cut from its page.
 
 The browser is any Chromium (Debian's `chromium`, Chrome, or a headless shell; also
 $CHROMIUM). It is driven over the DevTools protocol, so a headless build without the
@@ -160,15 +163,57 @@ def shoot(tools: DevTools, page: Path, png: Path, width: int) -> dict:
     return report
 
 
+ELEMENT_JS = """(() => {
+  const e = document.getElementById(%s);
+  if (!e) return null;
+  const r = e.getBoundingClientRect();
+  return JSON.stringify({x: r.left + window.scrollX, y: r.top + window.scrollY,
+                         width: r.width, height: r.height});
+})()"""
+
+
+def shoot_element(tools: DevTools, element_id: str, png: Path) -> bool:
+    """Cut the element with this id from the page shot last; False if the page has none."""
+    answer = tools.call("Runtime.evaluate", session=True, returnByValue=True,
+                        expression=ELEMENT_JS % json.dumps(element_id))
+    value = answer["result"].get("value")
+    if not value:
+        return False
+    box = json.loads(value)
+    pad = 8  # the caption's first line and the figure's edge, not cut flush
+    clip = {"x": max(box["x"] - pad, 0), "y": max(box["y"] - pad, 0),
+            "width": box["width"] + 2 * pad, "height": box["height"] + 2 * pad, "scale": 1}
+    # The viewport already spans the whole page (`shoot`), so page and viewport agree.
+    shot = tools.call("Page.captureScreenshot", session=True, format="png", clip=clip)
+    png.write_bytes(base64.b64decode(shot["data"]))
+    return True
+
+
+def first_screen(tools: DevTools, png: Path, width: int, height: int = 900) -> None:
+    """What a reader sees of the page shot last before scrolling."""
+    clip = {"x": 0, "y": 0, "width": width, "height": height, "scale": 1}
+    shot = tools.call("Page.captureScreenshot", session=True, format="png", clip=clip)
+    png.write_bytes(base64.b64decode(shot["data"]))
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("html_dir", nargs="?", default="_build/smoke/_build/html", type=Path)
     parser.add_argument("out_dir", nargs="?", default="_build/screenshots", type=Path)
     parser.add_argument("--browser", help="a Chromium executable (default: $CHROMIUM, then PATH)")
     parser.add_argument("--width", type=int, default=1280)
+    parser.add_argument("--only", nargs="+", metavar="PAGE", help="shoot only these pages")
+    parser.add_argument("--first-screen", nargs="+", default=[], metavar="PAGE")
+    parser.add_argument("--element", nargs="+", default=[], metavar="PAGE#ID")
     args = parser.parse_args()
     pages = [p for p in sorted(args.html_dir.glob("*.html"))
-             if p.stem not in ("genindex", "search")]
+             if p.stem not in ("genindex", "search") and (not args.only or p.stem in args.only)]
+    elements: dict[str, list[str]] = {}
+    for spec in args.element:
+        page_name, _, element_id = spec.partition("#")
+        if not element_id:
+            sys.exit(f"--element: expected PAGE#ID, got {spec!r}")
+        elements.setdefault(page_name, []).append(element_id)
     if not pages:
         sys.exit(f"{args.html_dir}: no pages (build the book first: make book-smoke)")
     args.out_dir.mkdir(parents=True, exist_ok=True)
@@ -187,6 +232,14 @@ def main() -> int:
                     problems.append(f"{page.name}: {report['raw_tex']} TeX delimiters shown raw")
                 problems += [f"{page.name}: shows {n!r}" for n in report["noise"]]
                 problems += [f"{page.name}: tried the network: {u}" for u in report["requests"]]
+                if page.stem in args.first_screen:
+                    first_screen(tools, args.out_dir / f"{page.stem}-first.png", args.width)
+                for element_id in elements.get(page.stem, []):
+                    cut = args.out_dir / f"{page.stem}-{element_id}.png"
+                    if shoot_element(tools, element_id, cut):
+                        print(f"{cut}: cut from its page")
+                    else:
+                        problems.append(f"{page.name}: no element with id {element_id!r}")
         finally:
             tools.close()
     for problem in problems:

@@ -159,15 +159,22 @@ def trajectories_figure(shown: Shown, trial: int | None = None, points: int = 4)
     trial = result.trials[0] if trial is None else trial
     steps = result.trajectory_steps
     chosen = np.unique(np.linspace(0, len(steps) - 1, points).round().astype(int))
-    fig, axes = plt.subplots(1, len(chosen), figsize=(2.6 * len(chosen), 2.6), sharey=True)
-    axes = np.atleast_1d(axes)
+    # Two panels a row: four in one row left each too small to read at the page's width.
+    cols = min(2, len(chosen))
+    rows = -(-len(chosen) // cols)
+    fig, grid = plt.subplots(rows, cols, figsize=(4.2 * cols, 2.5 * rows), sharey=True,
+                             squeeze=False)
+    axes = grid.ravel()
     for ax, index in zip(axes, chosen):
         trajectory = result.test_trajectories[result.trials.index(trial), index]
         _plot_trajectory(ax, trajectory, result.experiment.task.control_timestep)
         ax.set_title(f"after {steps_label(int(steps[index]))} steps", fontsize=9)
-    axes[0].set_ylabel("state and action")
+    for ax in axes[len(chosen):]:
+        ax.set_axis_off()
+    for ax in grid[:, 0]:
+        ax.set_ylabel("state and action")
     # The legend below the panels: inside one, the action's trace hid the states'.
-    fig.tight_layout(rect=(0, 0.12, 1, 1))
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
     legend_below(fig, axes[0], columns=3)
     return fig
 
