@@ -5,7 +5,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: test book book-smoke test-slow crosscheck clean
+.PHONY: test book book-smoke notebooks-smoke lab test-slow crosscheck clean
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -55,6 +55,30 @@ book-smoke: $(BIN)/.installed
 	DDPG_BOOK_PROFILE=smoke $(BIN)/python scripts/check_book.py _build/smoke/_build/html \
 	  --log _build/smoke/build.log
 	$(BIN)/python scripts/book_metrics.py _build/smoke/_build/html
+
+# Every chapter executed as a notebook, as JupyterLab runs it, on the smoke results that
+# book-smoke stored (tests/book/test_notebooks.py).
+notebooks-smoke: $(BIN)/.installed
+	DDPG_BOOK_PROFILE=smoke $(BIN)/python -m pytest -q tests/book/test_notebooks.py --run-notebooks
+
+# JupyterLab on the chapters: the lab extra, the environment's kernel as "ddpg-thesis", the
+# chapters (MyST Markdown) opened as notebooks by jupytext, served on 127.0.0.1 with a
+# token (printed in the URL). Saving a chapter writes its text only: MyST Markdown holds no
+# outputs.
+LAB_SETTINGS := $(VENV)/share/jupyter/lab/settings
+$(BIN)/.installed-lab: $(BIN)/.installed
+	$(BIN)/python -m pip install --quiet -e ".[dev,book,lab]"
+	$(BIN)/python -m ipykernel install --sys-prefix --name ddpg-thesis --display-name "ddpg-thesis"
+	mkdir -p $(LAB_SETTINGS)
+	printf '%s\n' '{"@jupyterlab/docmanager-extension:plugin": {"defaultViewers":' \
+	  '{"markdown": "Jupytext Notebook", "myst": "Jupytext Notebook"}}}' \
+	  > $(LAB_SETTINGS)/overrides.json
+	touch $@
+
+LAB_PORT ?= 8888
+lab: $(BIN)/.installed-lab
+	$(BIN)/jupyter lab --ServerApp.ip=127.0.0.1 --ServerApp.port=$(LAB_PORT) \
+	  --ServerApp.root_dir=book --no-browser
 
 crosscheck: $(BIN)/.installed
 	$(BIN)/python benchmarks/crosscheck_sb3_defaults.py

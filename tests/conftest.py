@@ -10,15 +10,20 @@ from ddpg.experiments.registry import REPO_ROOT, load_registry
 
 def pytest_addoption(parser):
     parser.addoption("--run-slow", action="store_true", help="run the slow learning checks")
+    parser.addoption("--run-notebooks", action="store_true",
+                     help="execute every chapter as a notebook (after make book-smoke, whose "
+                          "smoke results they load)")
 
 
 def pytest_collection_modifyitems(config, items):
-    if config.getoption("--run-slow"):
-        return
-    skip = pytest.mark.skip(reason="slow: pass --run-slow")
-    for item in items:
-        if "slow" in item.keywords:
-            item.add_marker(skip)
+    opt_in = {"slow": "--run-slow", "notebooks": "--run-notebooks"}
+    for marker, option in opt_in.items():
+        if config.getoption(option):
+            continue
+        skip = pytest.mark.skip(reason=f"{marker}: pass {option}")
+        for item in items:
+            if marker in item.keywords:
+                item.add_marker(skip)
 
 
 def tiny_yaml(*, seeds: int, steps: int, eval_every: int, hidden: int, batch_size: int,
