@@ -20,6 +20,31 @@ from ddpg.experiments.store import DamagedResult, ExperimentResult
 
 LEARNED_RETURN = 400.0  # a swing-up reward test return above this: swung up and held a while
 
+# What each change of the bridge is, for sentences: its identifier (the tables' "change"
+# column) reads as code in prose. A change not named here is named by its identifier.
+CHANGE_NAMES = {
+    "batch_32": "Table 4.1's minibatch size",
+    "actor_lr_1e-4": "Table 4.1's policy learning rate",
+    "tau_1e-3": "Table 4.1's target update rate",
+    "critic_l2": "the critic's L2 weight decay",
+    "warmup_50k": "the author's warm-up",
+    "authors_noise": "the author's exploration noise",
+    "small_final_layers": "the author's small final layers",
+    "thesis_state": "the thesis's state observation",
+    "terminal_time_limit": "the terminal time limit",
+}
+
+
+def change_name(change: str) -> str:
+    """A change of the bridge as prose names it (`CHANGE_NAMES`)."""
+    return CHANGE_NAMES.get(change, change)
+
+
+def _names(changes, join: str = "and") -> str:
+    """"a", "a and b", "a, b and c" (or another joining word)."""
+    names = [change_name(c) for c in changes]
+    return names[0] if len(names) == 1 else ", ".join(names[:-1]) + f" {join} " + names[-1]
+
 
 class BridgeRow(NamedTuple):
     side: str
@@ -48,15 +73,9 @@ def bridge_rows(name: str = "bridge", profile: str = "pilot",
     return rows
 
 
-def _trial_counts(rows: list[BridgeRow], label, unit: str = "") -> str:
-    """"LABEL k of n, ..." for stored points: how many of its declared trials each holds."""
-    return ", ".join(f"{label(r)} {len(r.result.trials)} of {r.result.trials_declared}{unit}"
-                     for r in rows)
-
-
 def bridge_status(rows: list[BridgeRow]) -> str:
     """How far the bridge has run: how many points hold all their trials, some, or none
-    (damaged counted apart)."""
+    (damaged counted apart). Which points, and how many trials each holds, the table says."""
     full = [r for r in rows if r.result is not None and r.result.complete]
     some = [r for r in rows if r.result is not None and not r.result.complete]
     damaged = [r for r in rows if r.result is None and r.problem]
@@ -64,8 +83,7 @@ def bridge_status(rows: list[BridgeRow]) -> str:
         return f"All {len(rows)} points of the bridge have all their trials stored"
     counts = [f"{len(full)} of the bridge's {len(rows)} points have all their trials stored"]
     if some:
-        counts.append(f"{len(some)} {'has' if len(some) == 1 else 'have'} some of them "
-                      f"({_trial_counts(some, lambda r: r.experiment)})")
+        counts.append(f"{len(some)} {'has' if len(some) == 1 else 'have'} some of them")
     if damaged:
         counts.append(f"{len(damaged)} {'is' if len(damaged) == 1 else 'are'} damaged")
     unrun = len(rows) - len(full) - len(some) - len(damaged)
@@ -80,7 +98,8 @@ def learning_measures(result: ExperimentResult) -> dict:
     returns = trial_returns(result)  # (trials, evaluations)
     above = returns > LEARNED_RETURN
     first = np.where(above.any(1), result.eval_steps[np.argmax(above, 1)].astype(float), np.nan)
-    return {"final": returns[:, -1], "first_above": first, "learned": returns[:, -1] > LEARNED_RETURN}
+    return {"final": returns[:, -1], "first_above": first,
+            "learned": returns[:, -1] > LEARNED_RETURN}
 
 
 def steps_to_learn(result: ExperimentResult) -> float:
@@ -96,85 +115,155 @@ def _steps_text(steps: float) -> str:
     return "beyond the budget" if np.isinf(steps) else f"{steps:,.0f} steps"
 
 
+def _slowdown(points: list[BridgeRow]) -> list[tuple[float, str]]:
+    """(steps_to_learn, change) of each point, slowest first."""
+    return sorted(((steps_to_learn(r.result), r.change) for r in points), reverse=True)
+
+
 def slowdown_sentence(end: BridgeRow, points: list[BridgeRow]) -> str:
-    """How much later than the stock end each of its points' trials first pass the
-    threshold (by `steps_to_learn`), slowest first, with the factor where both get there
-    within the budget."""
+    """When the stock end's trials first pass the threshold (by `steps_to_learn`), and
+    which single Table 4.1 values keep them from it within the budget; every point's
+    steps and factor are `slowdown_table`'s."""
     base = steps_to_learn(end.result)
     spacing = int(np.diff(end.result.eval_steps[:2])[0]) if len(end.result.eval_steps) > 1 else 0
-    timed = sorted(((steps_to_learn(r.result), r.change) for r in points), reverse=True)
-    parts = [f"{change} {_steps_text(steps)}"
-             + (f" (x{steps / base:.1f})" if np.isfinite(steps) and np.isfinite(base) and base > 0
-                else "") for steps, change in timed]
-    return (f"By the median step at which a trial first tests above the threshold (a trial "
-            f"that never does counts as beyond the budget; tests every {spacing:,} steps), the "
-            f"stock end gets there at {_steps_text(base)}, and with one Table 4.1 value, slowest "
-            f"first: " + ", ".join(parts) + ".")
+    never = [change for steps, change in _slowdown(points) if np.isinf(steps)]
+    text = (f"By the median step at which a trial first tests above the threshold, the stock "
+            f"end gets there at {_steps_text(base)}. A trial that never does counts as beyond "
+            f"the budget, and the tests come every {spacing:,} steps. ")
+    if never:
+        return text + (f"With any one of {_names(never, 'or')}, it is beyond the budget."
+                       if len(never) > 1 else f"With {_names(never)}, it is beyond the budget.")
+    return text + "With each single Table 4.1 value, it gets there within the budget."
+
+
+def slowdown_table(end: BridgeRow, points: list[BridgeRow]):
+    """The stock end and each of its points, slowest first: the median step at which a
+    trial first tests above the threshold (`steps_to_learn`), and how many times the end's."""
+    import pandas as pd
+
+    base = steps_to_learn(end.result)
+    rows = [{"change": "(the stock end itself)", "median step of the first test above "
+             "the threshold": _steps_text(base), "against the stock end": ""}]
+    for steps, change in _slowdown(points):
+        factor = steps / base if np.isfinite(steps) and np.isfinite(base) and base > 0 else None
+        rows.append({"change": f"+ {change}",
+                     "median step of the first test above the threshold": _steps_text(steps),
+                     "against the stock end": "" if factor is None else f"x{factor:.1f}"})
+    return pd.DataFrame(rows).set_index("change")
+
+
+def _median(row: BridgeRow) -> float:
+    return float(np.median(learning_measures(row.result)["final"]))
+
+
+def _learned(row: BridgeRow) -> tuple[int, int]:
+    m = learning_measures(row.result)["learned"]
+    return int(m.sum()), len(m)
+
+
+def _ends(rows: list[BridgeRow], side: str):
+    """A side's end (where run), its single changes that have run, and how many it declares."""
+    end = next((r for r in rows if r.side == side and r.change is None and r.result), None)
+    points = [r for r in rows if r.side == side and len(r.changes) == 1 and r.result is not None]
+    total = len([r for r in rows if r.side == side and len(r.changes) == 1])
+    return end, points, total
+
+
+def stock_points(rows: list[BridgeRow]) -> tuple[BridgeRow | None, list[BridgeRow]]:
+    """The stock end (where run) and its single changes that have run: what
+    `slowdown_sentence` and `slowdown_table` read."""
+    end, points, _ = _ends(rows, "stock")
+    return end, points
+
+
+def _run_so_far(points: list[BridgeRow], total: int, what: str, where: str) -> str:
+    """"All 9 single stock values have run there, 2 of them only partly." """
+    partial = sum(not r.result.complete for r in points)
+    if total == 1:  # one value declared: no count to give
+        return (f"The only single {what[:-1]} has run {where}"
+                + (", only partly" if partial else "") + ".")
+    count = f"All {total}" if len(points) == total else f"{len(points)} of the {total}"
+    return (f"{count} single {what} have run {where}"
+            + (f", {partial} of them only partly" if partial else "") + ".")
+
+
+def learning_changes(rows: list[BridgeRow]) -> list[str]:
+    """The changes that, undone alone at the Table 4.1 end, make at least one trial learn:
+    the values the bridge finds to stop Table 4.1 learning."""
+    _, points, _ = _ends(rows, "thesis")
+    return [r.change for r in points if _learned(r)[0] > 0]
+
+
+def _breakers(rows: list[BridgeRow]) -> list[BridgeRow]:
+    """The single Table 4.1 values that bring the stock end's median below the threshold."""
+    _, points, _ = _ends(rows, "stock")
+    return [r for r in points if _median(r) <= LEARNED_RETURN]
+
+
+def bridge_takeaway(rows: list[BridgeRow]) -> str:
+    """The bridge's point in two sentences, from its stored points: which single stock value
+    makes Table 4.1 learn, and which single Table 4.1 value breaks the stock end."""
+    parts = []
+    end, points, total = _ends(rows, "thesis")
+    if end is not None and points:
+        learners = [r for r in points if _learned(r)[0] > 0]
+        among = "" if len(points) == total else f" (of the {len(points)} run so far)"
+        if learners:
+            counts = ", ".join(f"{_learned(r)[0]} of {_learned(r)[1]}" for r in learners)
+            parts.append(f"Undone alone at the Table 4.1 end{among}, only "
+                         f"{_names(r.change for r in learners)} "
+                         f"{'makes' if len(learners) == 1 else 'make'} trials learn ({counts}).")
+        else:
+            parts.append(f"No single stock value{among} makes Table 4.1 learn within the budget.")
+    end, points, total = _ends(rows, "stock")
+    if end is not None and points:
+        breakers = _breakers(rows)
+        among = "" if len(points) == total else f" (of the {len(points)} run so far)"
+        parts.append(f"Added alone at the stock end{among}, "
+                     + (f"only {_names(r.change for r in breakers)} "
+                        f"{'brings' if len(breakers) == 1 else 'bring'} the median final return "
+                        "below the threshold." if breakers else
+                        "no single Table 4.1 value brings the median final return below the "
+                        "threshold."))
+    return " ".join(parts) or "No point of the bridge has run yet."
 
 
 def bridge_findings(rows: list[BridgeRow]) -> str:
-    """What the bridge's stored points say so far, as sentences built from them: at the
-    Table 4.1 end, which single stock value (if any) makes it learn and which moves the
-    returns most; at the stock end, which single Table 4.1 value breaks learning and how much
-    each slows it."""
-    def median(row):
-        return float(np.median(learning_measures(row.result)["final"]))
-
-    def learned(row):
-        m = learning_measures(row.result)["learned"]
-        return int(m.sum()), len(m)
-
-    def ends(side):  # the end, and its single changes (run, and declared)
-        end = next((r for r in rows if r.side == side and r.change is None and r.result), None)
-        points = [r for r in rows if r.side == side and len(r.changes) == 1 and r.result is not None]
-        total = len([r for r in rows if r.side == side and len(r.changes) == 1])
-        return end, points, total
-
-    def partly(points):  # which of the points run so far hold only some of their trials
-        partial = [r for r in points if not r.result.complete]
-        if not partial:
-            return ""
-        return (f" ({len(partial)} of them only partly: "
-                f"{_trial_counts(partial, lambda r: r.change, ' trials')})")
-
+    """What the bridge's stored points say so far, as short sentences built from them: at
+    the Table 4.1 end, which single stock value (if any) makes it learn and which moves the
+    returns most; at the stock end, which single Table 4.1 value breaks learning."""
     parts = []
-    end, points, total = ends("thesis")
+    end, points, total = _ends(rows, "thesis")
     if end is not None and points:
-        learners = [r for r in points if learned(r)[0] > 0]
-        best = max(points, key=median)
-        text = (f"At the Table 4.1 end (median final return {whole(median(end))}, "
-                f"{learned(end)[0]} of {learned(end)[1]} trials learned), {len(points)} of the "
-                f"{total} single stock values have run{partly(points)}. ")
-        if learners:
-            text += "With " + ", ".join(
-                f"{r.change} back at its stock value {learned(r)[0]} of {learned(r)[1]} trials "
-                f"learned" for r in learners) + ". "
-        else:
-            text += "None of them alone makes a trial learn within the budget. "
-        text += (f"The largest change in the median comes from undoing {best.change} "
-                 f"({whole(median(best))}, {signed_whole(median(best) - median(end))}; rank-sum "
-                 f"p = {p_against_end(rows, best):.2f} against the end's final returns).")
+        k, n = _learned(end)
+        parts.append(f"At the Table 4.1 end, {k} of {n} trials learned (median final return "
+                     f"{whole(_median(end))}).")
+        parts.append(_run_so_far(points, total, "stock values", "there"))
+        learners = [r for r in points if _learned(r)[0] > 0]
+        parts += [f"With {change_name(r.change)} back at its stock value, {_learned(r)[0]} of "
+                  f"{_learned(r)[1]} trials learned." for r in learners]
+        if not learners:
+            parts.append("None of them alone makes a trial learn within the budget.")
+        best = max(points, key=_median)
+        parts.append(f"Undoing {change_name(best.change)} moves the median most: to "
+                     f"{whole(_median(best))} ({signed_whole(_median(best) - _median(end))}; "
+                     f"rank-sum p = {p_against_end(rows, best):.2f} against the end).")
         for pair in (r for r in rows if len(r.changes) == 2 and r.result is not None):
-            text += (f" With {' and '.join(pair.changes)} undone together, {learned(pair)[0]} "
-                     f"of {learned(pair)[1]} trials learned (median {whole(median(pair))}).")
-        parts.append(text)
-    end, points, total = ends("stock")
+            parts.append(f"With {_names(pair.changes)} undone together, {_learned(pair)[0]} of "
+                         f"{_learned(pair)[1]} trials learned (median {whole(_median(pair))}).")
+    end, points, total = _ends(rows, "stock")
     if end is not None:
-        text = (f"At the stock end {learned(end)[0]} of {learned(end)[1]} trials learned "
-                f"(median {whole(median(end))})")
+        k, n = _learned(end)
+        parts.append(f"At the stock end, {k} of {n} trials learned (median {whole(_median(end))}).")
         if points:
-            breakers = [r for r in points if median(r) <= LEARNED_RETURN]
-            text += (f"; of the {len(points)} of {total} single Table 4.1 values run there"
-                     f"{partly(points)}, "
-                     + (", ".join(f"{r.change} (median {whole(median(r))}, p = "
-                                  f"{p_against_end(rows, r):.2f})" for r in breakers)
-                        + (" brings" if len(breakers) == 1 else " bring")
-                        + " the median below the threshold" if breakers
-                        else "none brings the median below the threshold"))
-        text += "."
-        if points:
-            text += " " + slowdown_sentence(end, points)
-        parts.append(text)
+            parts.append(_run_so_far(points, total, "Table 4.1 values", "there"))
+            breakers = _breakers(rows)
+            parts.append(
+                "Of these, " + ", ".join(f"{change_name(r.change)} (median {whole(_median(r))}, "
+                                        f"p = {p_against_end(rows, r):.2f})" for r in breakers)
+                + (" brings" if len(breakers) == 1 else " bring")
+                + " the median below the threshold." if breakers
+                else "None of them brings the median below the threshold.")
     if not parts:
         return "No point of the bridge has run yet."
     return " ".join(parts)
@@ -193,7 +282,8 @@ def p_against_end(rows: list[BridgeRow], row: BridgeRow) -> float | None:
     end = end_of(rows, row)
     if end is None or row.result is None:
         return None
-    return rank_sum_p(learning_measures(row.result)["final"], learning_measures(end.result)["final"])
+    return rank_sum_p(learning_measures(row.result)["final"],
+                      learning_measures(end.result)["final"])
 
 
 FIRST_ABOVE = "steps to a test return above the threshold"  # the bridge table's column
@@ -296,22 +386,60 @@ def bridge_curves(rows: list[BridgeRow], change: str = "critic_l2"):
     return fig
 
 
-def critic_l2_finding(rows: list[BridgeRow], change: str = "critic_l2") -> str:
-    """A sentence on the critic's estimates with and without `change`, at each end where
-    both points have run, built from the stored metrics."""
-    parts = []
+def _l2_pairs(rows: list[BridgeRow], change: str):
+    """(end's name, point with `change`'s value, point without it) at each end where both
+    have run: the Table 4.1 end against its point with `change` undone, the stock end's
+    point with `change` added against the stock end."""
     for side, with_it, without in (("thesis", None, change), ("stock", change, None)):
         a = next((r for r in rows if r.side == side and r.change == with_it and r.result), None)
         b = next((r for r in rows if r.side == side and r.change == without and r.result), None)
-        if a is None or b is None:
-            continue
-        qa, qb = critic_estimates(a.result)[1][-1], critic_estimates(b.result)[1][-1]
-        ra = np.median(trial_returns(a.result)[:, -1])
-        rb = np.median(trial_returns(b.result)[:, -1])
-        end = "the Table 4.1 end" if side == "thesis" else "the stock end"
-        parts.append(f"at {end}, the critic's median mean estimate at the end of the budget "
-                     f"is {qa:.1f} with the L2 and {qb:.1f} without it (median final returns "
-                     f"{whole(ra)} and {whole(rb)})")
-    if not parts:
+        if a is not None and b is not None:
+            yield ("the Table 4.1 end" if side == "thesis" else "the stock end"), a, b
+
+
+def _final_q(row: BridgeRow) -> float:
+    return float(critic_estimates(row.result)[1][-1])
+
+
+def _final_return(row: BridgeRow) -> float:
+    return float(np.median(trial_returns(row.result)[:, -1]))
+
+
+def critic_l2_table(rows: list[BridgeRow], change: str = "critic_l2"):
+    """At each end where both points have run: the critic's median mean estimate at the
+    end of the budget, and the median final test return, with `change` and without it."""
+    import pandas as pd
+
+    table = [{"end": end, "critic's mean Q, with": f"{_final_q(a):.1f}",
+              "critic's mean Q, without": f"{_final_q(b):.1f}",
+              "median final return, with": whole(_final_return(a)),
+              "median final return, without": whole(_final_return(b))}
+             for end, a, b in _l2_pairs(rows, change)]
+    return pd.DataFrame(table, columns=["end", "critic's mean Q, with", "critic's mean Q, without",
+                                        "median final return, with",
+                                        "median final return, without"]).set_index("end")
+
+
+def critic_l2_finding(rows: list[BridgeRow], change: str = "critic_l2") -> str:
+    """Which way `change` moves the critic's estimate at the end of the budget and the
+    median final return, at each end where both points have run (`critic_l2_table`)."""
+    def way(with_it, without):
+        return "lower" if with_it < without else "higher" if with_it > without else "the same"
+
+    found = [(end, way(_final_q(a), _final_q(b)), way(_final_return(a), _final_return(b)))
+             for end, a, b in _l2_pairs(rows, change)]
+    if not found:
         return ""
-    return "Measured on the stored runs, " + "; ".join(parts) + "."
+    name = change_name(change)
+    if len({(q, r) for _, q, r in found}) == 1:  # the same at every end: one sentence
+        ends = "both ends" if len(found) == 2 else found[0][0]
+        found = [(ends, found[0][1], found[0][2])]
+
+    def than(how):
+        return f"{how} with {name} {'as' if how == 'the same' else 'than'} without it"
+
+    return " ".join(
+        f"At {end}, the critic's median mean estimate at the end of the budget is {than(q)}"
+        + (", and so is the median final return." if q == r
+           else f", while the median final return is {r}.")
+        for end, q, r in found)

@@ -1,6 +1,6 @@
 """What the book shows of the pilot curves that chose the task setting of the thesis's
-experiments: each candidate's trials, the rule that chose among them, and the budgets read
-off the chosen pilot. It reads stored results only."""
+experiments: each candidate's trials, and the rule that chose among them (the budgets read
+off the chosen pilot are `ddpg.book.budgets`'). It reads stored results only."""
 from __future__ import annotations
 
 import dataclasses
@@ -10,9 +10,8 @@ import numpy as np
 
 from ddpg.agents.config import DDPGConfig
 from ddpg.book.bridge import critic_estimates
-from ddpg.book.tables import whole
-from ddpg.book.measures import (final_outcomes, late_balance_share, trial_returns,
-                                turns_over_top)
+from ddpg.book.tables import TABLE_4_1_ROWS, whole
+from ddpg.book.measures import final_outcomes, late_balance_share, turns_over_top
 from ddpg.book.reward_objective import Verdict, verdicts
 from ddpg.experiments.loading import load_stored
 from ddpg.experiments.registry import Experiment, Registry, load_registry
@@ -88,38 +87,56 @@ def hanging_return(analysis: dict, task) -> float | None:
     return None if verdict is None else verdict.hanging
 
 
-def _differs_from_table_4_1(experiment: Experiment) -> str:
-    """The agent's fields that differ from Table 4.1's (the DDPG defaults), as text."""
+def _changed_fields(experiment: Experiment) -> list[tuple[str, object]]:
+    """The agent's fields that differ from Table 4.1's (the DDPG defaults), with their values."""
     table = DDPGConfig()
-    changed = [f"{f.name} {getattr(experiment.agent, f.name)!r}" for f in dataclasses.fields(table)
-               if getattr(experiment.agent, f.name) != getattr(table, f.name)]
-    return ", ".join(changed) or "nothing"
+    return [(f.name, getattr(experiment.agent, f.name)) for f in dataclasses.fields(table)
+            if getattr(experiment.agent, f.name) != getattr(table, f.name)]
 
 
-def pilot_table(rows: list[PilotRow]):
+def _differs_from_table_4_1(experiment: Experiment) -> str:
+    """The agent's fields that differ from Table 4.1's, as a table's cell: field and value."""
+    return ", ".join(f"{name} {value!r}" for name, value in _changed_fields(experiment)) \
+        or "nothing"
+
+
+def _differs_in_words(experiment: Experiment) -> str:
+    """The same, as prose names it: each field by its row of Table 4.1 ("the critic weight
+    decay at 0"), a field that the table lacks by its name."""
+    labels = {field: label for label, field, _ in TABLE_4_1_ROWS}
+
+    def value(v):
+        return f"{v:g}" if isinstance(v, float) else str(v)
+
+    return ", ".join(f"the {labels.get(name, name)[0].lower() + labels.get(name, name)[1:]} "
+                     f"at {value(v)}" for name, v in _changed_fields(experiment)) or "nothing"
+
+
+def title_of(experiment: Experiment) -> str:
+    """An experiment's title, as the middle of a sentence names it."""
+    return experiment.title[0].lower() + experiment.title[1:]
+
+
+def pilot_table(rows: list[PilotRow], analysis: dict | None = None):
+    """Each pilot's setting and, where it has run, how its trials end, beside what hanging
+    still scores there (from the reward_objective `analysis`, where given)."""
     import pandas as pd
-
-    from ddpg.book import budgets
 
     table = []
     for row in rows:
-        task = row.experiment.task
-        entry = {"experiment": row.experiment.name,
-                 "reward": f"{task.reward} {dict(task.reward_params) or ''}".strip(),
-                 "control step (s)": f"{task.control_timestep:g}",
-                 "episode (steps)": task.episode_length,
+        entry = {"experiment": row.experiment.name, "setting": row.experiment.title,
                  "Table 4.1 but": _differs_from_table_4_1(row.experiment) if row.deviation else ""}
+        hanging = None if analysis is None else hanging_return(analysis, row.experiment.task)
+        entry["hanging still scores"] = "" if hanging is None else whole(hanging)
         if row.result is None:
             entry.update({"trials": f"damaged ({row.problem})" if row.problem else "not run yet",
                           "median final return": "", "swing up / hold at the end": "",
-                          "turns over the top at the end": "", "held in the later half": "",
-                          "the curve": ""})
+                          "turns over the top at the end": "", "held in the later half": ""})
         else:
             o, stored = row.outcomes, row.result
             n = len(o["return"])
-            curve = budgets.settling(stored.eval_steps, trial_returns(stored),
-                                     row.experiment.agent.warmup_steps)
-            entry.update({"trials": str(n) if stored.complete else f"{n} of {stored.trials_declared}",
+            entry.update({"trials": str(n) if stored.complete
+                          else f"{n} of {stored.trials_declared}",
                           "median final return": whole(np.median(o["return"])),
                           "swing up / hold at the end": f"{int(o['swings_up'].sum())} / "
                                                         f"{int(o['balances'].sum())} of {n}",
@@ -130,12 +147,11 @@ def pilot_table(rows: list[PilotRow]):
                           # The final episode is one per trial: how often each trial held
                           # the pole in its stored episodes of the later half of training.
                           "held in the later half": ", ".join(
-                              f"{share:.0%}" for share in late_balance_share(stored)),
-                          "the curve": curve.sentence()})
+                              f"{share:.0%}" for share in late_balance_share(stored))})
         table.append(entry)
-    columns = ["experiment", "reward", "control step (s)", "episode (steps)", "Table 4.1 but",
-               "trials", "median final return", "swing up / hold at the end",
-               "turns over the top at the end", "held in the later half", "the curve"]
+    columns = ["experiment", "setting", "Table 4.1 but", "trials", "swing up / hold at the end",
+               "median final return", "hanging still scores", "turns over the top at the end",
+               "held in the later half"]
     return pd.DataFrame(table)[columns].set_index("experiment")
 
 
@@ -146,23 +162,30 @@ def trials_phrase(result: ExperimentResult) -> str:
             else f"the {n} trials run so far (of {result.trials_declared})")
 
 
-def pilot_findings(rows: list[PilotRow], analysis: dict | None) -> str:
-    """Per pilot that has run: how many trials swing up and hold the pole at the end, beside
-    what hanging still scores there."""
+def _named(rows: list[PilotRow], of: int) -> str:
+    """One pilot by its title; several by their count (their titles are the table's)."""
+    return title_of(rows[0].experiment) if len(rows) == 1 else f"{len(rows)} of the {of} pilots"
+
+
+def pilot_findings(rows: list[PilotRow]) -> str:
+    """How the pilots that have run end, in short: on how many no trial holds the pole at
+    the end, and, per pilot where some do, how many swing it up and hold it. The numbers
+    of every pilot are `pilot_table`'s."""
+    run = [r for r in rows if r.result is not None]
+    if not run:
+        return "No pilot setting has run yet."
+    held = [r for r in run if r.outcomes["balances"].sum() > 0]
     parts = []
-    for row in rows:
-        if row.result is None:
-            continue
-        o, experiment = row.outcomes, row.experiment
-        hanging = None if analysis is None else hanging_return(analysis, experiment.task)
-        title = experiment.title[0].lower() + experiment.title[1:]
-        trials = trials_phrase(row.result)
-        parts.append(
-            f"With {title}, {int(o['swings_up'].sum())} of {trials} swing the pole up "
-            f"at the end of {experiment.run.total_steps:,} steps and {int(o['balances'].sum())} "
-            f"hold it (median final test return {whole(np.median(o['return']))}"
-            + ("" if hanging is None else f"; hanging still scores {whole(hanging)}") + ").")
-    return " ".join(parts) or "No pilot setting has run yet."
+    if len(held) < len(run):
+        parts.append(f"On {len(run) - len(held)} of the {len(run)} pilots run, no trial holds "
+                     "the pole at the end.")
+    for row in held:
+        o = row.outcomes
+        holds = int(o["balances"].sum())
+        parts.append(f"With {title_of(row.experiment)}, {int(o['swings_up'].sum())} of "
+                     f"{trials_phrase(row.result)} swing the pole up at the end and {holds} "
+                     f"{'holds' if holds == 1 else 'hold'} it.")
+    return " ".join(parts)
 
 
 # The critic's estimate and hanging still's worth count as agreeing within this fraction
@@ -198,15 +221,11 @@ def verdict_for(analysis: dict, task, discount: float) -> Verdict | None:
                 None)
 
 
-def pilot_critic_finding(rows: list[PilotRow], analysis: dict | None) -> str:
-    """Per pilot that has run: the critic's median mean estimate on its minibatches at the
-    end, beside what hanging still is worth to an exact critic over the replay memory
-    (`replay_value_of_constant_reward`, from the analysis's hanging-still return). Where
-    they agree (HANGING_Q_TOLERANCE), the critic has learned the value of staying down: the
-    agent is in that optimum, local where the analysis finds a better swing-up."""
-    if analysis is None:
-        return ""
-    pairs, agreeing, worth_more = [], [], []
+def _critic_readings(rows: list[PilotRow], analysis: dict):
+    """Per pilot that has run and whose setting the analysis holds: (row, the critic's
+    median mean estimate on its minibatches at the end, what hanging still is worth there
+    to an exact critic over the replay memory, whether they agree, and whether the analysis
+    finds a swing-up worth more)."""
     for row in rows:
         if row.result is None or "metric_q_mean" not in row.result.metrics:
             continue
@@ -217,37 +236,56 @@ def pilot_critic_finding(rows: list[PilotRow], analysis: dict | None) -> str:
         worth = replay_value_of_constant_reward(hanging / task.episode_length, task.episode_length,
                                                 agent.discount, agent.time_limit)
         estimate = float(critic_estimates(row.result)[1][-1])
-        pairs.append(f"{row.experiment.name} {estimate:.1f} against {worth:.1f}")
-        if abs(estimate - worth) <= HANGING_Q_TOLERANCE * max(abs(worth), 1.0):
-            agreeing.append(row.experiment.name)
-            verdict = verdict_for(analysis, task, agent.discount)
-            if verdict is not None and verdict.asks_for_swing_up:
-                worth_more.append(row.experiment.name)
-    if not pairs:
+        agrees = abs(estimate - worth) <= HANGING_Q_TOLERANCE * max(abs(worth), 1.0)
+        verdict = verdict_for(analysis, task, agent.discount)
+        yield row, estimate, worth, agrees, verdict is not None and verdict.asks_for_swing_up
+
+
+def pilot_critic_table(rows: list[PilotRow], analysis: dict | None):
+    """`_critic_readings` as a table, one row per pilot."""
+    import pandas as pd
+
+    readings = [] if analysis is None else list(_critic_readings(rows, analysis))
+    table = [{"experiment": row.experiment.name, "critic's mean Q at the end": f"{q:.1f}",
+              "hanging still's worth": f"{worth:.1f}",
+              f"within {HANGING_Q_TOLERANCE:.0%}": "yes" if agrees else "no",
+              "a swing-up worth more": "yes" if better else "no"}
+             for row, q, worth, agrees, better in readings]
+    columns = ["experiment", "critic's mean Q at the end", "hanging still's worth",
+               f"within {HANGING_Q_TOLERANCE:.0%}", "a swing-up worth more"]
+    return pd.DataFrame(table, columns=columns).set_index("experiment")
+
+
+def pilot_critic_finding(rows: list[PilotRow], analysis: dict | None) -> str:
+    """Where the critic's estimate at the end agrees with what hanging still is worth to an
+    exact critic over the replay memory (`replay_value_of_constant_reward`, from the
+    analysis's hanging-still return; HANGING_Q_TOLERANCE), the critic has learned the value
+    of staying down: the agent is in that optimum, local where the analysis finds a better
+    swing-up. The numbers are `pilot_critic_table`'s."""
+    if analysis is None:
         return ""
-    text = ("At the end of the pilots, the critic's median mean estimate on its minibatches, "
-            "beside what hanging still is worth there to an exact critic that samples every "
-            "step of the replay memory alike: " + "; ".join(pairs) + ".")
-    if agreeing:
-        text += (f" Within {HANGING_Q_TOLERANCE:.0%} of each other on {', '.join(agreeing)}: "
-                 "there the critic has learned the value of staying down, and the policy it "
-                 "values is the one the agent follows. What fails is not the critic's estimate "
-                 "but the search for a better policy")
-        text += (f", since the analysis finds a swing-up worth more on {', '.join(worth_more)}."
-                 if worth_more else ".")
-    else:
-        text += " On none do they agree: no pilot's critic is valuing hanging still."
+    readings = list(_critic_readings(rows, analysis))
+    if not readings:
+        return ""
+    agreeing = [row for row, _, _, agrees, _ in readings if agrees]
+    worth_more = [row for row, _, _, agrees, better in readings if agrees and better]
+    if not agreeing:
+        return "On none do they agree: no pilot's critic is valuing hanging still."
+    text = (f"The critic's estimate at the end is within {HANGING_Q_TOLERANCE:.0%} of hanging "
+            f"still's worth on {_named(agreeing, len(readings))}. There the critic has learned "
+            "the value of staying down, and the policy it values is the one the agent follows.")
+    if worth_more:
+        where = ("there" if len(worth_more) == len(agreeing)
+                 else f"on {_named(worth_more, len(readings))}")
+        text += (" What fails is not the critic's estimate but the search for a better policy, "
+                 f"since the analysis finds a swing-up worth more {where}.")
     return text
 
 
-def pilot_exploration_finding(rows: list[PilotRow], analysis: dict | None) -> str:
-    """Per pilot that has run: the best return of any training episode (exploration noise
-    on) beside what the analysis finds over the same episode, undiscounted, for the best
-    swing-up and for hanging still, naming the pilots whose best episode did not come
-    halfway from hanging still to that swing-up."""
-    if analysis is None:
-        return ""
-    parts, short = [], []
+def _exploration_readings(rows: list[PilotRow], analysis: dict):
+    """Per pilot that has run and whose setting the analysis holds: (row, the best return
+    of any training episode with exploration noise on, the training episodes (trials,
+    episodes), the analysis's verdict over the same episode, undiscounted)."""
     for row in rows:
         result = row.result
         if result is None or "train_returns" not in result.metrics:
@@ -256,22 +294,47 @@ def pilot_exploration_finding(rows: list[PilotRow], analysis: dict | None) -> st
         if verdict is None:
             continue
         episodes = result.metrics["train_returns"]  # (trials, episodes)
-        best = float(np.nanmax(episodes))
-        parts.append(f"{row.experiment.name} {whole(best)} over {episodes.shape[0]} x "
-                     f"{episodes.shape[1]:,} episodes (swing-up {whole(verdict.swing_up)}, "
-                     f"hanging still {whole(verdict.hanging)})")
-        if best < (verdict.swing_up + verdict.hanging) / 2:
-            short.append(row.experiment.name)
-    if not parts:
+        yield row, float(np.nanmax(episodes)), episodes.shape, verdict
+
+
+def _short_of_halfway(best: float, verdict: Verdict) -> bool:
+    """Whether the best training episode did not come halfway from hanging still to the
+    analysis's best swing-up."""
+    return best < (verdict.swing_up + verdict.hanging) / 2
+
+
+def pilot_exploration_table(rows: list[PilotRow], analysis: dict | None):
+    """`_exploration_readings` as a table, one row per pilot."""
+    import pandas as pd
+
+    readings = [] if analysis is None else list(_exploration_readings(rows, analysis))
+    table = [{"experiment": row.experiment.name, "best training episode": whole(best),
+              "episodes (trials x each)": f"{shape[0]} x {shape[1]:,}",
+              "best swing-up found": whole(v.swing_up), "hanging still": whole(v.hanging),
+              "halfway to the swing-up": "no" if _short_of_halfway(best, v) else "yes"}
+             for row, best, shape, v in readings]
+    return pd.DataFrame(table, columns=["experiment", "best training episode",
+                                        "episodes (trials x each)", "best swing-up found",
+                                        "hanging still", "halfway to the swing-up"]) \
+        .set_index("experiment")
+
+
+def pilot_exploration_finding(rows: list[PilotRow], analysis: dict | None) -> str:
+    """On which pilots no training episode (exploration noise on) came halfway from hanging
+    still to the analysis's best swing-up over the same episode, undiscounted. The numbers
+    are `pilot_exploration_table`'s."""
+    if analysis is None:
         return ""
-    text = ("The best training episode, exploration noise on, of all of a pilot's trials, beside "
-            "the analysis's best swing-up and hanging still over the same episode: "
-            + "; ".join(parts) + ".")
-    if short:
-        text += (f" On {', '.join(short)}, no episode came halfway from hanging still to the "
-                 "swing-up: in all that training, exploration produced no episode near the "
-                 "swing-up's return, so the critic was never trained on anything like it.")
-    return text
+    readings = list(_exploration_readings(rows, analysis))
+    short = [row for row, best, _, v in readings if _short_of_halfway(best, v)]
+    if not readings:
+        return ""
+    if not short:
+        return ("On every pilot, some training episode came at least halfway from hanging "
+                "still to the swing-up.")
+    return (f"On {_named(short, len(readings))}, no training episode came halfway from hanging "
+            "still to the swing-up. In all that training, exploration produced no episode near "
+            "the swing-up's return there, so the critic was never trained on anything like it.")
 
 
 def pilot_choice(rows: list[PilotRow]) -> tuple[PilotRow | None, str]:
@@ -280,9 +343,6 @@ def pilot_choice(rows: list[PilotRow]) -> tuple[PilotRow | None, str]:
     deviation that learns. None, with what is missing, while that cannot be decided."""
     def complete(row):
         return row.result is not None and row.result.complete
-
-    def name(row):
-        return row.experiment.name
 
     def held(row):
         o = row.outcomes["balances"]
@@ -299,152 +359,27 @@ def pilot_choice(rows: list[PilotRow]) -> tuple[PilotRow | None, str]:
     candidates = [r for r in rows if not r.deviation]
     for row in candidates:
         if row.learns:
-            return row, f"Table 4.1 learns the swing-up on {name(row)}: {held(row)}."
+            return row, f"Table 4.1 learns the swing-up on {title_of(row.experiment)}: {held(row)}."
         if row.verdict is None:
             return None, (f"No choice yet: Table 4.1 has learned on no candidate before "
-                          f"{name(row)}, which {pending(row)}.")
+                          f"{title_of(row.experiment)}, which {pending(row)}.")
     none = f"Table 4.1 learns on none of the {len(candidates)} candidates"
     for row in (r for r in rows if r.deviation):
         if row.learns:
-            return row, (f"{none}; with {_differs_from_table_4_1(row.experiment)} (the "
-                         f"bridge's finding) it learns on {name(row)} "
-                         f"({row.experiment.title}): {held(row)}. "
-                         "That is a deviation from the thesis, named as one.")
+            return row, (f"{none}. It learns on a deviation, {title_of(row.experiment)}: "
+                         f"{held(row)}. That setting differs from Table 4.1 in "
+                         f"{_differs_in_words(row.experiment)}, the bridge's finding: a "
+                         "deviation from the thesis, named as one.")
         if row.verdict is None:
             return None, (f"No choice yet: {none}, nor on any deviation before "
-                          f"{name(row)}, which {pending(row)}.")
-    return None, (f"{none}, nor on any deviation: "
-                  + ", ".join(f"{name(r)} (not learned)"
-                              for r in rows if r.deviation) + ".")
-
-
-def _setting_pilot(registry: Registry, rows: list[PilotRow]) -> PilotRow | None:
-    """The row of the recorded setting's pilot, when a setting is recorded and it has run."""
-    if registry.setting is None:
-        return None
-    row = next((r for r in rows if r.experiment.name == registry.setting.pilot), None)
-    return None if row is None or row.result is None else row
-
-
-def budget_returns(registry: Registry, row: PilotRow) -> np.ndarray:
-    """The setting pilot's test returns (trials, evaluations) that its budgets are read
-    off: those of its first `Setting.budget_trials` trials where the setting names a
-    number, else all stored. Trials added later still show in its curve; they do not move
-    a budget."""
-    returns = trial_returns(row.result)
-    count = registry.setting.budget_trials
-    if count is None:
-        return returns
-    rows = [i for i, trial in enumerate(row.result.trials) if trial < count]
-    if len(rows) < count:
-        raise ValueError(f"setting: budget_trials: the budgets are read off trials 0-{count - 1} "
-                         f"of {row.experiment.name}, but its stored trials are "
-                         f"{list(row.result.trials)}")
-    return returns[rows]
-
-
-def setting_budgets(registry: Registry, rows: list[PilotRow]) -> dict[str, int]:
-    """The budget the rule of `ddpg.book.budgets` gives each experiment of the recorded setting
-    that runs on the setting pilot's own reward: where that pilot's median curve has
-    stopped moving (`budgets.MAX_BUDGET` while it still moves; at least the experiment's
-    own warm-up plus `budgets.ROUND_TO`, as the rule says). An experiment with a reward of
-    its own (the sparse ones) has no pilot curve of its reward, so it is not in the
-    answer. Empty while no setting is recorded or its pilot has no result."""
-    from ddpg.book import budgets
-
-    row = _setting_pilot(registry, rows)
-    if row is None:
-        return {}
-    out = {}
-    for name in registry.setting.experiments:
-        e = registry.resolve(name, "full")
-        if e.task.reward != row.experiment.task.reward:
-            continue
-        curve = budgets.settling(row.result.eval_steps, budget_returns(registry, row),
-                                 getattr(e.agent, "warmup_steps", 0))
-        out[name] = budgets.MAX_BUDGET if curve.still_moving else curve.budget
-    return out
-
-
-def reference_budget_sentence(registry: Registry, name: str = "baseline") -> str:
-    """The budget rule read off the reference's own full-profile trials, as a check on the
-    budget it was given from the pilot's (fewer) trials: empty while none is stored or the
-    stored one is damaged. It changes no budget: a result of another budget would be
-    another config."""
-    from ddpg.book import budgets
-
-    try:
-        stored = load_stored(name, "full", registry)
-    except DamagedResult:
-        return ""
-    if stored is None:
-        return ""
-    e = stored.experiment
-    curve = budgets.settling(stored.eval_steps, trial_returns(stored), e.agent.warmup_steps)
-    trials = (f"{len(stored.trials)} trials" if stored.complete
-              else f"the {len(stored.trials)} of {stored.trials_declared} trials stored")
-    where = f"Read off {name}'s own full-profile curve ({trials}), the budget rule finds it"
-    if curve.still_moving:
-        capped = (", the most the rule gives,"
-                  if e.run.total_steps >= budgets.MAX_BUDGET else "")
-        return (f"{where} {curve.state()}: its {e.run.total_steps:,} steps{capped} may be "
-                "too few, and its final returns may understate what the setting reaches.")
-    than = ("the same as" if curve.budget == e.run.total_steps
-            else "more than" if curve.budget > e.run.total_steps else "fewer than")
-    return (f"{where} {curve.state()}, which gives {curve.budget:,} steps: {than} the "
-            f"{e.run.total_steps:,} it ran.")
-
-
-def setting_budget_sentence(registry: Registry, rows: list[PilotRow]) -> str:
-    """What the budget rule gives the recorded setting's experiments, as a sentence."""
-    from ddpg.book import budgets
-
-    wanted = setting_budgets(registry, rows)
-    if not wanted:
-        return ""
-    row = _setting_pilot(registry, rows)
-    by_budget: dict[int, list[str]] = {}
-    for name, budget in wanted.items():
-        by_budget.setdefault(budget, []).append(name)
-    parts = [f"{budget:,} steps for {', '.join(names)}" for budget, names in sorted(by_budget.items())]
-    rest = [n for n in registry.setting.experiments if n not in wanted]
-    curve = budgets.settling(row.result.eval_steps, budget_returns(registry, row),
-                             row.experiment.agent.warmup_steps)
-    count = registry.setting.budget_trials
-    which = (f" (its first {count} trials, as experiments.yaml's setting names: those "
-             "stored when the full production began)" if count is not None else "")
-    moving = (f"The chosen pilot's curve{which} is {curve.sentence()}, so the rule caps the "
-              f"setting at its most, {budgets.MAX_BUDGET:,} steps per trial, and a longer "
-              "budget would have to be shown to pay. " if curve.still_moving else "")
-    if moving:
-        which = ""  # said once
-    return (moving + f"Read off the chosen pilot's curve{which}, the budget rule gives "
-            + "; ".join(parts)
-            + (f"; {', '.join(rest)} run on a reward of their own and keep their declared budgets"
-               if rest else "") + "." + _later_trials_sentence(registry, row))
-
-
-def _later_trials_sentence(registry: Registry, row: PilotRow) -> str:
-    """What the rule reads off all the setting pilot's stored trials, where more are stored
-    than the budgets were read from: a check on those budgets, which it leaves as they are."""
-    from ddpg.book import budgets
-
-    count = registry.setting.budget_trials
-    stored = len(row.result.trials)
-    if count is None or stored <= count:
-        return ""
-    curve = budgets.settling(row.result.eval_steps, trial_returns(row.result),
-                             row.experiment.agent.warmup_steps)
-    gives = (f"the budget must exceed the pilot's {budgets.MAX_BUDGET:,}" if curve.still_moving
-             else f"{curve.budget:,} steps")
-    return (f" Read off all {stored} of its trials stored now, its curve is {curve.state()}: "
-            f"{gives}, for the experiments on its reward with its warm-up. The budgets stay "
-            "as read, since a budget moved after the production began would make every full "
-            "result of the setting another config.")
+                          f"{title_of(row.experiment)}, which {pending(row)}.")
+    deviations = [r for r in rows if r.deviation]
+    return None, f"{none}, nor on any of the {len(deviations)} deviations."
 
 
 def setting_check(registry: Registry, rows: list[PilotRow]) -> str:
-    """Whether experiments.yaml's `setting` is the pilot rule's choice, as a sentence."""
+    """Whether experiments.yaml's `setting` is the pilot rule's choice, as a sentence (its
+    experiments are the status page's glossary; its reason, experiments.yaml's own words)."""
     chosen = pilot_choice(rows)[0]
     chosen_name = None if chosen is None else chosen.experiment.name
     declared = registry.setting
@@ -452,16 +387,15 @@ def setting_check(registry: Registry, rows: list[PilotRow]) -> str:
         if chosen_name is None:
             return ("experiments.yaml records no setting yet, so the thesis's experiments run "
                     "on the tasks they declare.")
-        return (f"The rule has chosen {chosen_name}, but experiments.yaml does not record it "
-                "yet: the thesis's experiments still run on the tasks they declare.")
+        return (f"The rule has chosen {title_of(chosen.experiment)}, but experiments.yaml does "
+                "not record it yet. The thesis's experiments still run on the tasks they declare.")
     if declared.pilot != chosen_name:
-        return (f"experiments.yaml records {declared.pilot} as the setting, which is not the "
-                f"rule's choice ({chosen_name or 'none yet'}): its "
-                f"{len(declared.experiments)} experiments run on a setting the pilots do not "
+        title = title_of(registry.resolve(declared.pilot, "pilot"))
+        return (f"experiments.yaml records {title} as the setting, which is not the rule's "
+                f"choice ({'none yet' if chosen is None else title_of(chosen.experiment)}). "
+                f"Its {len(declared.experiments)} experiments run on a setting the pilots do not "
                 "support.")
-    return (f"experiments.yaml records it as the setting of {len(declared.experiments)} "
-            f"experiments ({', '.join(declared.experiments)}), giving as the reason: "
-            f"{declared.reason}")
+    return f"experiments.yaml records it as the setting of {len(declared.experiments)} experiments."
 
 
 def evaluation_setting_sentence(registry: Registry) -> str:

@@ -7,7 +7,6 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ddpg.book.tables import whole
 from tasks import objective
 from tasks.rewards import reward_parameters
 
@@ -68,30 +67,71 @@ def thesis_reward_verdict(result: dict, control_timestep: float, discount: float
     raise ValueError(f"the analysis has no thesis reward at {control_timestep} s, gamma {discount}")
 
 
+def _asks(verdict: Verdict) -> str:
+    return "asks for the swing-up" if verdict.asks_for_swing_up else "asks the pole to stay down"
+
+
 def objective_finding(result: dict, discount: float = 0.99) -> str:
     """What the objective asks of the thesis's reward at the finest and the coarsest control
-    step of the analysis, and the critical spin weight at the finest, as sentences."""
+    step of the analysis, and the critical spin weight at the finest, as short sentences;
+    the returns behind them are `thesis_reward_table`'s."""
     steps = result["analysis"].control_timesteps
     fine, coarse = min(steps), max(steps)
     at_fine, at_coarse = thesis_reward_verdict(result, fine, discount), \
         thesis_reward_verdict(result, coarse, discount)
     critical = critical_spin_weight(result, fine, discount)
     return (f"At dm_control's {fine:g} s step and a discount of {discount:g} per step, the "
-            "thesis's reward "
-            f"{'asks for the swing-up' if at_fine.asks_for_swing_up else 'asks the pole to stay down'}: "
-            f"the best swing-up found scores {whole(at_fine.swing_up)}, the best policy that "
-            f"never comes up {whole(at_fine.never_up)}. "
+            f"thesis's reward {_asks(at_fine)}. "
             + ("No swept spin weight makes the swing-up the optimum there. " if critical is None
-               else f"Lowering the spin weight to {critical:g} makes the swing-up the optimum. ")
-            + f"At a {coarse:g} s step the thesis's own reward "
-            f"{'asks for the swing-up' if at_coarse.asks_for_swing_up else 'still asks to stay down'} "
-            f"({whole(at_coarse.swing_up)} against {whole(at_coarse.never_up)}).")
+               else f"Lowering the spin weight to {critical:g} makes the swing-up the optimum "
+               "there. ")
+            + f"At a {coarse:g} s step the thesis's own reward {_asks(at_coarse)}.")
+
+
+def thesis_reward_table(result: dict, discount: float = 0.99):
+    """The thesis's reward at each control step of the analysis: the best return found in
+    each class, by how much the swing-up wins, what the objective asks for, and the largest
+    swept spin weight at which the swing-up wins at that step."""
+    import pandas as pd
+
+    rows = []
+    for step in result["analysis"].control_timesteps:
+        v = thesis_reward_verdict(result, step, discount)
+        critical = critical_spin_weight(result, step, discount)
+        rows.append({"control step (s)": f"{step:g}", "best swing-up": f"{v.swing_up:.1f}",
+                     "best staying down": f"{v.never_up:.1f}",
+                     "swing-up minus staying down": f"{v.swing_up - v.never_up:+.1f}",
+                     "the objective asks for": "swing-up" if v.asks_for_swing_up
+                     else "staying down",
+                     "largest spin weight at which the swing-up wins":
+                     "none swept" if critical is None else f"{critical:g}"})
+    return pd.DataFrame(rows).set_index("control step (s)")
+
+
+def figure_table(result: dict, figures, control_timestep: float, discount: float = 0.99):
+    """What the objective asks for on each of the thesis's figures at one control step and
+    discount: `figures` is (figures, reward, params) per row, the figures' label typed by
+    the chapter, the verdict read off the analysis."""
+    import pandas as pd
+
+    def asks(reward, params):
+        for v in verdicts(result):
+            if (v.reward, v.params, v.control_timestep, v.discount) == \
+                    (reward, params, control_timestep, discount):
+                return "swing-up" if v.asks_for_swing_up else "staying down"
+        return "(not analysed)"
+
+    rows = [{"thesis figures": label,
+             "reward": objective.Setting(reward, params, discount).label.rsplit(", gamma", 1)[0],
+             "the objective asks for": asks(reward, params)} for label, reward, params in figures]
+    return pd.DataFrame(rows).set_index("thesis figures")
 
 
 def verdict_table(result: dict):
     import pandas as pd
 
-    rows = [{"control step (s)": f"{v.control_timestep:g}", "reward": v.label.rsplit(", gamma", 1)[0],
+    rows = [{"control step (s)": f"{v.control_timestep:g}",
+             "reward": v.label.rsplit(", gamma", 1)[0],
              "gamma": f"{v.discount:g}", "best swing-up": f"{v.swing_up:.1f}",
              "best staying down": f"{v.never_up:.1f}", "hanging still": f"{v.hanging:.1f}",
              "the objective asks for": "swing-up" if v.asks_for_swing_up else "staying down"}
@@ -116,7 +156,8 @@ def objective_figure(result: dict):
                           key=spin_weight)
             w = [spin_weight(v) for v in mine]
             ax.plot(w, [v.swing_up for v in mine], "o-", color="tab:green", label="best swing-up")
-            ax.plot(w, [v.never_up for v in mine], "s--", color="tab:red", label="best staying down")
+            ax.plot(w, [v.never_up for v in mine], "s--", color="tab:red",
+                    label="best staying down")
             ax.set_title(f"{step:g} s per step, gamma {gamma:g}", fontsize=9)
             ax.set_xlabel("spin weight (thesis: 0.2)", fontsize=8)
             ax.set_ylabel("discounted return", fontsize=8)
@@ -131,8 +172,8 @@ def trajectories_figure(result: dict, reward_index: int = 0, discount_index: int
     import matplotlib.pyplot as plt
 
     spec = result["analysis"]
-    fig, axes = plt.subplots(1, len(spec.control_timesteps), figsize=(3.6 * len(spec.control_timesteps), 2.6),
-                             squeeze=False, sharey=True)
+    steps = len(spec.control_timesteps)
+    fig, axes = plt.subplots(1, steps, figsize=(3.6 * steps, 2.6), squeeze=False, sharey=True)
     for d, step in enumerate(spec.control_timesteps):
         ax = axes[0, d]
         states = result[f"states_{d}"][reward_index, discount_index]  # (classes, H, 4)

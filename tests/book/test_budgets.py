@@ -51,3 +51,21 @@ def test_the_budget_is_capped_and_short_curves_are_refused():
     assert budgets.settling(steps, _curves(level)).budget == budgets.MAX_BUDGET
     with pytest.raises(ValueError, match="need more than 3 evaluations"):
         budgets.settling(STEPS[:3], _curves(np.zeros(3)))
+
+
+def test_a_curves_reading_in_short_and_as_table_columns():
+    level = np.interp(STEPS, [0, 300_000], [-500, 400])
+    s = budgets.settling(STEPS, _curves(level), warmup_steps=50_000)
+    assert s.phrase() == "settled by 300,000 steps"
+    assert s.state().startswith(s.phrase() + " (within 90 of 400)")
+    assert budgets.curve_columns(s, 1_000_000) == {
+        "settled by (steps)": "300,000", "final level": "400 +- 90",
+        "last window against the one before": "+0 over 3 evaluations",
+        "the rule gives (steps)": "400,000"}
+    rising = budgets.settling(STEPS, _curves(np.linspace(-500, 400, len(STEPS))))
+    assert rising.phrase() == "still moving at the end"
+    columns = budgets.curve_columns(rising, 1_000_000)
+    assert columns["settled by (steps)"] == "still moving"
+    assert columns["the rule gives (steps)"] == "more than 1,000,000"
+    # 21 evaluations: windows of 3, the last three 45 apart from the three before them.
+    assert columns["last window against the one before"] == "+135 over 3 evaluations"

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from ddpg.book import bridge, pilots, reward_objective
+from ddpg.book import bridge, budgets, pilots, reward_objective
 from ddpg.book.measures import trial_returns
 from ddpg.experiments import analyses as analysis, store
 from ddpg.experiments.registry import load_registry
@@ -10,7 +10,8 @@ from ddpg.experiments.store import ExperimentResult
 
 SPEC = {"kind": "reward_objective", "control_timesteps": [0.01, 0.05], "episode_seconds": 1,
         "discounts": [0.99, 1.0],
-        "rewards": [{"reward": "handcrafted"}, {"reward": "handcrafted", "params": {"spin_cost": 0.05}},
+        "rewards": [{"reward": "handcrafted"},
+                    {"reward": "handcrafted", "params": {"spin_cost": 0.05}},
                     {"reward": "handcrafted", "params": {"spin_cost": 0.0}},
                     {"reward": "sparse", "params": {"magnitude": 4.0}}]}
 
@@ -55,7 +56,8 @@ def test_learning_measures_and_the_bridge_table():
     np.testing.assert_array_equal(m["first_above"], [100_000, np.nan, 200_000, np.nan])
     rows = [bridge.BridgeRow("stock", None, "bridge_stock", result),
             bridge.BridgeRow("thesis", "batch_32", "bridge_thesis-batch_32", None),
-            bridge.BridgeRow("thesis", None, "bridge_thesis", _bridge_result("bridge_thesis", [150.0, 140.0]))]
+            bridge.BridgeRow("thesis", None, "bridge_thesis",
+                             _bridge_result("bridge_thesis", [150.0, 140.0]))]
     table = bridge.bridge_table(rows).reset_index()
     assert list(table["learned"]) == ["2 of 4", "", "0 of 2"]
     assert table["median final return"][0] == f"{np.median([900, 74, 700, 74]):.0f}"
@@ -78,34 +80,56 @@ def test_the_bridge_findings_are_read_from_its_points():
             row("stock", None, "bridge_stock", [800.0, 900.0, 74.0, 850.0]),
             row("stock", "tau_1e-3", "bridge_stock+tau_1e-3", [100.0, 90.0, 80.0, 95.0])]
     text = bridge.bridge_findings(rows)
-    assert ("2 of the 3 single stock values have run (1 of them only partly: tau_1e-3 2 of 4 "
-            "trials). ") in text
-    assert "With batch_32 back at its stock value 1 of 4 trials learned" in text
+    assert "At the Table 4.1 end, 0 of 4 trials learned (median final return 150)." in text
+    assert "2 of the 3 single stock values have run there, 1 of them only partly." in text
+    assert ("With Table 4.1's minibatch size back at its stock value, 1 of 4 trials learned."
+            in text)
     # 800/150/150/150 against 150/150/160/140: the ranks barely separate.
-    assert "undoing batch_32 (150, 0; rank-sum p = " in text  # no sign on no change
+    assert "Undoing Table 4.1's minibatch size moves the median most: to 150 (0; rank-sum p = " \
+        in text  # no sign on no change
     p = bridge.p_against_end(rows, rows[2])
     assert 0.3 < p <= 1.0 and bridge.p_against_end(rows, rows[0]) is None
     assert bridge.p_against_end(rows, rows[3]) is None  # not run
-    assert "At the stock end 3 of 4 trials learned" in text
+    assert "At the stock end, 3 of 4 trials learned (median 825)." in text
+    # Complete: no "partly".
+    assert "The only single Table 4.1 value has run there." in text
     # 100/90/80/95 against 800/900/74/850: 24 of the 70 splits are as far apart.
-    assert ("of the 1 of 1 single Table 4.1 values run there, tau_1e-3 (median 92, p = 0.34) "
-            "brings the median below the threshold") in text  # complete: no "partly"
-    # Halfway, 400/450/37/425 are above 400 for two trials: the end gets there at the
-    # median of 100k, 100k, 200k and never; tau_1e-3 never does.
-    assert ("the stock end gets there at 150,000 steps, and with one Table 4.1 value, slowest "
-            "first: tau_1e-3 beyond the budget.") in text
+    assert ("Of these, Table 4.1's target update rate (median 92, p = 0.34) brings the median "
+            "below the threshold.") in text
+    # No sentence of the findings runs past the book's limit.
+    assert max(len(s.split()) for s in text.split(". ")) <= 40
+    assert bridge.bridge_takeaway(rows) == (
+        "Undone alone at the Table 4.1 end (of the 2 run so far), only Table 4.1's minibatch "
+        "size makes trials learn (1 of 4). Added alone at the stock end, only Table 4.1's "
+        "target update rate brings the median final return below the threshold.")
+    assert bridge.learning_changes(rows) == ["batch_32"]
     assert bridge.bridge_findings([row("thesis", "x", "bridge_thesis-x", None)]) == \
+        "No point of the bridge has run yet."
+    assert bridge.bridge_takeaway([row("thesis", "x", "bridge_thesis-x", None)]) == \
         "No point of the bridge has run yet."
     assert bridge.bridge_status(rows) == (
         "So far 4 of the bridge's 6 points have all their trials stored, 1 has some of them "
-        "(bridge_thesis-tau_1e-3 2 of 4) and 1 has not run yet")
+        "and 1 has not run yet")
     damaged = rows[:3] + [bridge.BridgeRow("thesis", "critic_l2", "bridge_thesis-critic_l2", None,
                                         "bad checksum")]
     assert bridge.bridge_status(damaged) == (
         "So far 2 of the bridge's 4 points have all their trials stored, 1 has some of them "
-        "(bridge_thesis-tau_1e-3 2 of 4) and 1 is damaged")
+        "and 1 is damaged")
     assert bridge.bridge_status([rows[0], rows[2]]) == \
         "All 2 points of the bridge have all their trials stored"
+    # Where no single value makes Table 4.1 learn or breaks the stock end, it says so.
+    calm = [rows[0], rows[1], rows[4], row("stock", "batch_32", "bridge_stock+batch_32",
+                                           [800.0, 900.0, 74.0, 850.0])]
+    assert bridge.bridge_takeaway(calm) == (
+        "No single stock value makes Table 4.1 learn within the budget. Added alone at the "
+        "stock end, no single Table 4.1 value brings the median final return below the "
+        "threshold.")
+
+
+def test_every_change_of_the_bridge_has_a_name_for_prose():
+    changes = {c for p in load_registry().bridges["bridge"] if p.change
+               for c in p.change.split(" & ")}
+    assert changes and changes <= set(bridge.CHANGE_NAMES)
 
 
 def test_steps_to_learn_counts_a_trial_that_never_passes_as_beyond_the_budget():
@@ -121,10 +145,18 @@ def test_steps_to_learn_counts_a_trial_that_never_passes_as_beyond_the_budget():
     # A median over the passing trials alone would give batch_32 100k, faster than tau_1e-3.
     assert bridge.steps_to_learn(stuck.result) == np.inf
     assert bridge.slowdown_sentence(end, [slow, stuck]) == (
-        "By the median step at which a trial first tests above the threshold (a trial that "
-        "never does counts as beyond the budget; tests every 100,000 steps), the stock end gets "
-        "there at 100,000 steps, and with one Table 4.1 value, slowest first: batch_32 beyond "
-        "the budget, tau_1e-3 200,000 steps (x2.0).")
+        "By the median step at which a trial first tests above the threshold, the stock end "
+        "gets there at 100,000 steps. A trial that never does counts as beyond the budget, and "
+        "the tests come every 100,000 steps. With Table 4.1's minibatch size, it is beyond the "
+        "budget.")
+    assert bridge.slowdown_sentence(end, [slow]).endswith(
+        "With each single Table 4.1 value, it gets there within the budget.")
+    table = bridge.slowdown_table(end, [slow, stuck])
+    assert list(table.index) == ["(the stock end itself)", "+ batch_32", "+ tau_1e-3"]
+    column = "median step of the first test above the threshold"
+    assert list(table[column]) == ["100,000 steps", "beyond the budget", "200,000 steps"]
+    assert list(table["against the stock end"]) == ["", "", "x2.0"]
+    assert bridge.stock_points([end, slow, stuck]) == (end, [slow, stuck])
 
 
 def test_the_critic_estimates_and_the_l2_sentence_come_from_the_stored_metrics():
@@ -142,10 +174,23 @@ def test_the_critic_estimates_and_the_l2_sentence_come_from_the_stored_metrics()
     rows = [bridge.BridgeRow("thesis", None, "bridge_thesis", end),
             bridge.BridgeRow("thesis", "critic_l2", "bridge_thesis-critic_l2", undone),
             bridge.BridgeRow("stock", None, "bridge_stock", None)]
-    text = bridge.critic_l2_finding(rows)
-    assert "at the Table 4.1 end" in text and "3.0 with the L2 and 20.0 without it" in text
-    assert "(median final returns 145 and 550)" in text and "stock end" not in text
-    assert bridge.critic_l2_finding(rows[2:]) == ""
+    assert bridge.critic_l2_finding(rows) == (
+        "At the Table 4.1 end, the critic's median mean estimate at the end of the budget is "
+        "lower with the critic's L2 weight decay than without it, and so is the median final "
+        "return.")
+    table = bridge.critic_l2_table(rows)
+    assert list(table.index) == ["the Table 4.1 end"]  # the stock end has not run
+    assert list(table.loc["the Table 4.1 end"]) == ["3.0", "20.0", "145", "550"]
+    assert bridge.critic_l2_finding(rows[2:]) == "" and bridge.critic_l2_table(rows[2:]).empty
+    # The stock end with the L2 added: a higher estimate there, a lower final return.
+    stock = with_q("bridge_stock", [800.0, 700.0], [[nan, 40.0], [nan, 40.0]])
+    added = with_q("bridge_stock+critic_l2", [500.0, 400.0], [[nan, 50.0], [nan, 50.0]])
+    both = rows[:2] + [bridge.BridgeRow("stock", None, "bridge_stock", stock),
+                       bridge.BridgeRow("stock", "critic_l2", "bridge_stock+critic_l2", added)]
+    assert bridge.critic_l2_finding(both).endswith(
+        "At the stock end, the critic's median mean estimate at the end of the budget is higher "
+        "with the critic's L2 weight decay than without it, while the median final return is "
+        "lower.")
     fig = bridge.bridge_curves(rows)
     assert [len(ax.lines) for ax in fig.axes] == [3, 2]  # two points and the threshold line
 
@@ -160,8 +205,9 @@ def test_a_pair_is_reported_apart_from_the_single_changes():
                 [800.0, 700.0, 900.0, 150.0])]
     assert rows[2].changes == ("critic_l2", "tau_1e-3")
     text = bridge.bridge_findings(rows)
-    assert "1 of the 1 single stock values have run" in text  # the pair is not counted
-    assert "With critic_l2 and tau_1e-3 undone together, 3 of 4 trials learned (median 750)." in text
+    assert "The only single stock value has run there." in text  # the pair is not counted
+    assert ("With the critic's L2 weight decay and Table 4.1's target update rate undone "
+            "together, 3 of 4 trials learned (median 750).") in text
     table = bridge.bridge_table(rows).reset_index()
     assert list(table["change"])[2] == "- critic_l2 & tau_1e-3 (stock values)"
 
@@ -181,6 +227,11 @@ def _pilot_result(name, held, trials=4):
                             {"trials": list(range(trials))}, None)
 
 
+def _title(name):
+    """A pilot's title as a sentence names it."""
+    return pilots.title_of(load_registry().resolve(name, "pilot"))
+
+
 def _pilot_rows(held: dict, trials: dict | None = None):
     trials = trials or {}
     rows = []
@@ -192,8 +243,7 @@ def _pilot_rows(held: dict, trials: dict | None = None):
     return rows
 
 
-def test_the_settings_budgets_come_from_its_pilots_curve_by_the_rule():
-    from ddpg.book import budgets
+def test_the_settings_budgets_come_from_its_pilots_curve_by_the_rule(monkeypatch):
     from ddpg.experiments.registry import Setting
 
     registry = load_registry()
@@ -212,44 +262,61 @@ def test_the_settings_budgets_come_from_its_pilots_curve_by_the_rule():
     curve = budgets.settling(result.eval_steps, trial_returns(result), 50_000)
     assert curve.settled_step == 200_000
     # Only the experiments on the pilot's own reward take its budget; the sparse one has none.
-    assert pilots.setting_budgets(registry, rows) == {same: 250_000}
-    assert pilots.setting_budget_sentence(registry, rows) == (
-        f"Read off the chosen pilot's curve, the budget rule gives 250,000 steps for {same}; "
-        "sparse_k1_warmup10k run on a reward of their own and keep their declared budgets.")
+    assert budgets.setting_budgets(registry, rows) == {same: 250_000}
+    assert budgets.setting_budget_takeaway(registry, rows) == (
+        "The chosen pilot's curve is settled by 200,000 steps. The rule gives 250,000 steps "
+        "per trial to 1 experiment on the pilot's reward.")
+    assert budgets.setting_budget_sentence(registry, rows) == (
+        "The 1 experiment on a reward of its own keeps its declared budget.")
+    table = budgets.setting_budget_table(registry, rows)
+    assert table.loc["250,000", "experiments"] == same
+    assert table.loc["declared (a reward of their own)", "experiments"] == "sparse_k1_warmup10k"
     # Still rising at the end: the most the rule allows.
     result.metrics["test_returns"] = np.repeat(
         np.asarray(result.eval_steps, float)[None, :, None] / 1000.0, 4, 0).repeat(2, 2)
-    assert pilots.setting_budgets(registry, rows) == {same: budgets.MAX_BUDGET}
-    assert pilots.setting_budget_sentence(registry, rows).startswith(
-        "The chosen pilot's curve is still moving at the end")
+    assert budgets.setting_budgets(registry, rows) == {same: budgets.MAX_BUDGET}
+    assert budgets.setting_budget_takeaway(registry, rows) == (
+        "The chosen pilot's curve is still moving at the end, so the rule caps the budget at "
+        "its most. The rule gives 1,000,000 steps per trial to 1 experiment on the pilot's "
+        "reward. A longer budget would have to be shown to pay.")
     # Budgets read off the first two trials, which settle, while the later two still rise:
     # the later ones are reported and move nothing.
     settled = np.repeat(climb[None, :, None], 2, 0).repeat(2, 2)
     result.metrics["test_returns"] = np.concatenate(
         [settled, 10.0 * result.metrics["test_returns"][2:]])
     registry.setting = Setting(pilot, "a reason.", (same, "sparse_k1_warmup10k"), budget_trials=2)
-    assert pilots.setting_budgets(registry, rows) == {same: 250_000}
-    sentence = pilots.setting_budget_sentence(registry, rows)
-    assert sentence.startswith("Read off the chosen pilot's curve (its first 2 trials, as "
-                               "experiments.yaml's setting names: those stored when the full "
-                               "production began), the budget rule gives 250,000 steps for")
-    assert " Read off all 4 of its trials stored now, its curve is still moving at the end" in sentence
-    assert "the budget must exceed the pilot's 1,000,000" in sentence
+    assert budgets.setting_budgets(registry, rows) == {same: 250_000}
+    assert budgets.setting_budget_takeaway(registry, rows).startswith(
+        "The chosen pilot's curve is settled by 200,000 steps.")
+    sentence = budgets.setting_budget_sentence(registry, rows)
+    assert sentence.startswith("The budgets are read off the median of the pilot's first 2 "
+                               "trials, those stored when the full production began")
+    assert " Read off all 4 of its trials stored now, the curve is still moving at the end." \
+        in sentence
+    monkeypatch.setattr(budgets, "load_stored", lambda *args: None)  # no reference stored
+    curves = budgets.budget_table(registry, rows)
+    assert len(curves) == 2  # the pilot's own curve and its budgets' trials
+    assert curves.loc[pilot, "the rule gives (steps)"] == "more than 1,000,000"
+    assert curves.loc[f"{pilot}, first 2 trials (the budgets')", "the rule gives (steps)"] == \
+        "250,000"
     # No more trials stored than the budgets were read from: nothing more to say.
     registry.setting = Setting(pilot, "a reason.", (same,), budget_trials=4)
-    assert "Read off all" not in pilots.setting_budget_sentence(registry, rows)
+    assert "Read off all" not in budgets.setting_budget_sentence(registry, rows)
     # Budgets read off trials that are not stored: an error naming the field, not a guess.
     registry.setting = Setting(pilot, "a reason.", (same,), budget_trials=5)
-    with pytest.raises(ValueError, match=r"setting: budget_trials: .* trials 0-4 of .* \[0, 1, 2, 3\]"):
-        pilots.setting_budgets(registry, rows)
+    with pytest.raises(ValueError,
+                       match=r"setting: budget_trials: .* trials 0-4 of .* \[0, 1, 2, 3\]"):
+        budgets.setting_budgets(registry, rows)
     registry.setting = None
-    assert pilots.setting_budgets(registry, rows) == {} and pilots.setting_budget_sentence(registry, rows) == ""
+    assert budgets.setting_budgets(registry, rows) == {}
+    assert budgets.setting_budget_sentence(registry, rows) == ""
+    assert budgets.setting_budget_takeaway(registry, rows) == ""
 
 
 def test_experiments_yaml_gives_the_setting_the_budgets_of_its_rule():
     """Once a setting is recorded, the budgets in experiments.yaml are the rule's."""
     registry = load_registry()
-    wanted = pilots.setting_budgets(registry, pilots.pilot_rows(registry=registry))
+    wanted = budgets.setting_budgets(registry, pilots.pilot_rows(registry=registry))
     assert {name: registry.resolve(name, "full").run.total_steps for name in wanted} == wanted
 
 
@@ -280,10 +347,13 @@ def test_the_pilot_choice_follows_its_rule():
     assert _pilot_rows({spin: 0}, {spin: 2})[1].verdict is None      # 0 to 2 of 4
     assert _pilot_rows({spin: 0}, {spin: 3})[1].verdict == "fails"   # at most 1 of 4
     assert _pilot_rows({})[1].verdict is None                        # not run
-    # The first learning candidate in order wins, whatever comes after it.
+    # The first learning candidate in order wins, whatever comes after it; it is named by
+    # its title, not its identifier.
     chosen, why = pilots.pilot_choice(_pilot_rows({first: 0, spin: 3, sparse: 4, deviation: 4}))
     assert chosen.experiment.name == spin
-    assert why == f"Table 4.1 learns the swing-up on {spin}: 3 of 4 trials hold the pole at the end."
+    assert why == (f"Table 4.1 learns the swing-up on {_title(spin)}: 3 of 4 trials hold the "
+                   "pole at the end.")
+    assert spin not in why
     chosen, why = pilots.pilot_choice(_pilot_rows({first: 0, spin: 2}, {spin: 2}))
     assert chosen.experiment.name == spin and why.endswith(
         "2 of 2 trials run so far (of 4) hold the pole at the end.")
@@ -291,53 +361,66 @@ def test_the_pilot_choice_follows_its_rule():
     # learns: the earlier would win if it learned.
     chosen, why = pilots.pilot_choice(_pilot_rows({first: 0, spin: 4, deviation: 4}, {first: 2}))
     assert chosen is None and why == (f"No choice yet: Table 4.1 has learned on no candidate "
-                                      f"before {first}, which has not run enough trials to say.")
+                                      f"before {_title(first)}, which has not run enough trials "
+                                      "to say.")
     chosen, why = pilots.pilot_choice(_pilot_rows({first: 0, spin: 0, deviation: 4}))
-    assert chosen is None and why.endswith(f"before {sparse}, which has not run yet.")
+    assert chosen is None and why.endswith(f"before {_title(sparse)}, which has not run yet.")
     # All candidates settled and none learned: the first deviation that learns, named as one,
     # again in order.
     chosen, why = pilots.pilot_choice(_pilot_rows({first: 0, spin: 1, sparse: 0, deviation: 3,
                                                 fallback: 4}))
     assert chosen.experiment.name == deviation
-    assert "with critic_weight_decay 0.0 (the bridge's finding) it learns on" in why
-    assert why.endswith("That is a deviation from the thesis, named as one.")
+    assert why == (f"Table 4.1 learns on none of the 3 candidates. It learns on a deviation, "
+                   f"{_title(deviation)}: 3 of 4 trials hold the pole at the end. That setting "
+                   "differs from Table 4.1 in the critic weight decay at 0, the bridge's "
+                   "finding: a deviation from the thesis, named as one.")
     chosen, why = pilots.pilot_choice(_pilot_rows({first: 0, spin: 1, sparse: 0, deviation: 0,
                                                 fallback: 4}, {deviation: 2}))
     assert chosen is None and why.endswith(
-        f"nor on any deviation before {deviation}, which has not run enough trials to say.")
+        f"nor on any deviation before {_title(deviation)}, which has not run enough trials to "
+        "say.")
     chosen, why = pilots.pilot_choice(_pilot_rows({first: 0, spin: 1, sparse: 0, deviation: 0,
                                                 fallback: 2}, {deviation: 3}))
     assert chosen.experiment.name == fallback and "swing-up reward" in why
     chosen, why = pilots.pilot_choice(_pilot_rows({first: 0, spin: 1, sparse: 0, deviation: 1}))
-    assert chosen is None and why.endswith(f"before {fallback}, which has not run yet.")
+    assert chosen is None and why.endswith(f"before {_title(fallback)}, which has not run yet.")
     chosen, why = pilots.pilot_choice(_pilot_rows({first: 0, spin: 1, sparse: 0, deviation: 1,
                                                 fallback: 0}))
     assert chosen is None and why == (
-        "Table 4.1 learns on none of the 3 candidates, nor on any deviation: "
-        f"{deviation} (not learned), {fallback} (not learned).")
+        "Table 4.1 learns on none of the 3 candidates, nor on any of the 2 deviations.")
 
 
 def test_the_pilot_table_and_findings_are_built_from_the_stored_results():
     first, spin, sparse = pilots.PILOTS
     rows = _pilot_rows({first: 1, spin: 3})
     table = pilots.pilot_table(rows)
+    assert table.loc[first, "setting"] == load_registry().resolve(first, "pilot").title
     assert table.loc[first, "swing up / hold at the end"] == "1 / 1 of 4"
     # These hand-built curves are 110k steps of a 1M budget: only the last episode is late.
     assert table.loc[first, "held in the later half"] == "100%, 0%, 0%, 0%"
     assert table.loc[first, "turns over the top at the end"] == "0, 0, 0, 0"
     assert table.loc[sparse, "turns over the top at the end"] == ""
     assert table.loc[first, "median final return"] == "-100"
+    assert table.loc[first, "hanging still scores"] == ""  # no analysis given
     assert table.loc[sparse, "trials"] == "not run yet"
     assert table.loc[pilots.DEVIATION_PILOTS[0], "Table 4.1 but"] == "critic_weight_decay 0.0"
     assert table.loc[first, "Table 4.1 but"] == ""
-    text = pilots.pilot_findings(rows, None)
-    assert text.startswith("With the thesis's reward at 0.05 s per step")
-    assert "1 of 4 trials swing the pole up at the end of 1,000,000 steps and 1 hold it" in text
-    assert "hanging still" not in text  # no analysis given
-    assert pilots.pilot_findings(_pilot_rows({}), None) == "No pilot setting has run yet."
-    partial = pilots.pilot_findings(_pilot_rows({first: 0}, {first: 2}), None)
-    assert "0 of the 2 trials run so far (of 4) swing the pole up" in partial
-    assert pilots.pilot_table(_pilot_rows({first: 0}, {first: 2})).loc[first, "trials"] == "2 of 4"
+    # What hanging still scores, from the analysis (0.05 s, the thesis's reward, gamma 1).
+    result = _result(np.zeros((2, 4, 2, 2)))
+    result["hanging_still"][1, 0, 1] = -100.0
+    assert pilots.pilot_table(rows, result).loc[first, "hanging still scores"] == "-100"
+    text = pilots.pilot_findings(rows)
+    assert text == (f"With {_title(first)}, 1 of 4 trials swing the pole up at the end and 1 "
+                    f"holds it. With {_title(spin)}, 3 of 4 trials swing the pole up at the end "
+                    "and 3 hold it.")
+    assert pilots.pilot_findings(_pilot_rows({}))  == "No pilot setting has run yet."
+    partial = _pilot_rows({first: 0, spin: 2}, {first: 2})
+    assert pilots.pilot_findings(partial) == (
+        f"On 1 of the 2 pilots run, no trial holds the pole at the end. With {_title(spin)}, 2 "
+        "of 4 trials swing the pole up at the end and 2 hold it.")
+    assert pilots.pilot_table(partial).loc[first, "trials"] == "2 of 4"
+    assert "the 2 trials run so far (of 4)" in pilots.pilot_findings(
+        _pilot_rows({first: 1}, {first: 2}))
 
 
 def test_the_objective_finding_states_both_steps_and_the_critical_weight():
@@ -345,12 +428,23 @@ def test_the_objective_finding_states_both_steps_and_the_critical_weight():
     returns[..., 1] = -50.0
     returns[0, :, 0, 0] = [-80.0, -45.0, -10.0, 20.0]  # 0.01 s: the thesis's reward loses
     returns[1, :, 0, 0] = [-20.0, -15.0, -5.0, 20.0]   # 0.05 s: it wins
-    text = reward_objective.objective_finding(_result(returns))
+    result = _result(returns)
+    text = reward_objective.objective_finding(result)
     assert text == ("At dm_control's 0.01 s step and a discount of 0.99 per step, the thesis's "
-                    "reward asks the pole to stay down: the best swing-up found scores -80, the "
-                    "best policy that never comes up -50. Lowering the spin weight to 0.05 makes "
-                    "the swing-up the optimum. At a 0.05 s step the thesis's own reward asks for "
-                    "the swing-up (-20 against -50).")
+                    "reward asks the pole to stay down. Lowering the spin weight to 0.05 makes "
+                    "the swing-up the optimum there. At a 0.05 s step the thesis's own reward "
+                    "asks for the swing-up.")
+    # The returns behind those verdicts are the table's.
+    table = reward_objective.thesis_reward_table(result)
+    assert list(table.loc["0.01"]) == ["-80.0", "-50.0", "-30.0", "staying down", "0.05"]
+    assert list(table.loc["0.05"]) == ["-20.0", "-50.0", "+30.0", "swing-up", "0.2"]
+    figures = [("a", "handcrafted", {}), ("b", "sparse", {"magnitude": 4.0}),
+               ("c", "sparse", {"magnitude": 1.0})]
+    asks = reward_objective.figure_table(result, figures, 0.01)["the objective asks for"]
+    assert list(asks) == ["staying down", "swing-up", "(not analysed)"]
+    returns[:, :3, 0, 0] = -60.0  # no spin weight wins at either step
+    assert "No swept spin weight makes the swing-up the optimum there." in \
+        reward_objective.objective_finding(_result(returns))
 
 
 def test_the_worth_of_a_constant_reward_over_a_replay_memory():
@@ -376,15 +470,23 @@ def test_the_critic_finding_compares_its_estimate_with_hanging_still():
     for row in rows:
         if row.result is not None:
             row.result.metrics["metric_q_mean"] = np.full((4, 11), estimates[row.experiment.name])
-    text = pilots.pilot_critic_finding(rows, analysis_result)
+    table = pilots.pilot_critic_table(rows, analysis_result)
     # The spin pilot's setting is not in this analysis: left out.
-    assert f"{first} -28.4 against -28.6; {deviation} -40.0 against -28.6." in text
-    assert spin not in text
-    assert f"Within 10% of each other on {first}:" in text
-    assert text.endswith(f"since the analysis finds a swing-up worth more on {first}.")
+    assert list(table.index) == [first, deviation]
+    assert list(table.loc[first]) == ["-28.4", "-28.6", "yes", "yes"]
+    assert list(table.loc[deviation]) == ["-40.0", "-28.6", "no", "yes"]
+    assert list(table.columns)[2] == "within 10%"
+    assert pilots.pilot_critic_finding(rows, analysis_result) == (
+        f"The critic's estimate at the end is within 10% of hanging still's worth on "
+        f"{_title(first)}. There the critic has learned the value of staying down, and the "
+        "policy it values is the one the agent follows. What fails is not the critic's "
+        "estimate but the search for a better policy, since the analysis finds a swing-up "
+        "worth more there.")
     rows[0].result.metrics["metric_q_mean"][:] = -20.0
-    assert "On none do they agree" in pilots.pilot_critic_finding(rows, analysis_result)
+    assert pilots.pilot_critic_finding(rows, analysis_result) == (
+        "On none do they agree: no pilot's critic is valuing hanging still.")
     assert pilots.pilot_critic_finding(rows, None) == ""
+    assert pilots.pilot_critic_table(rows, None).empty
 
 
 def test_the_exploration_finding_sets_the_best_training_episode_against_the_analysis():
@@ -398,12 +500,17 @@ def test_the_exploration_finding_sets_the_best_training_episode_against_the_anal
     train[2, 17] = -60.0
     rows[0].result.metrics["train_returns"] = train
     rows[1].result.metrics["train_returns"] = np.zeros((4, 1000))  # not in this analysis
-    text = pilots.pilot_exploration_finding(rows, analysis_result)
-    assert (f"{first} -60 over 4 x 5,000 episodes (swing-up 8, hanging still -100)." in text
-            and spin not in text)
-    assert f"On {first}, no episode came halfway from hanging still to the swing-up" in text
+    table = pilots.pilot_exploration_table(rows, analysis_result)
+    assert list(table.index) == [first]
+    assert list(table.loc[first]) == ["-60", "4 x 5,000", "8", "-100", "no"]
+    assert pilots.pilot_exploration_finding(rows, analysis_result).startswith(
+        f"On {_title(first)}, no training episode came halfway from hanging still to the "
+        "swing-up.")
     train[2, 17] = -46.0  # halfway is -46
-    assert "no episode came halfway" not in pilots.pilot_exploration_finding(rows, analysis_result)
+    assert pilots.pilot_exploration_finding(rows, analysis_result) == (
+        "On every pilot, some training episode came at least halfway from hanging still to the "
+        "swing-up.")
+    assert pilots.pilot_exploration_table(rows, analysis_result).loc[first].iloc[-1] == "yes"
     assert pilots.pilot_exploration_finding(rows, None) == ""
 
 
@@ -430,13 +537,17 @@ def test_the_setting_check_compares_experiments_yaml_with_the_rule():
     undecided = _pilot_rows({first: 0, spin: 0}, {spin: 2})
     decided = _pilot_rows({first: 0, spin: 3})
     registry.setting = None
-    assert pilots.setting_check(registry, undecided).startswith("experiments.yaml records no setting")
-    assert pilots.setting_check(registry, decided).startswith(f"The rule has chosen {spin}, but")
+    assert pilots.setting_check(registry, undecided).startswith(
+        "experiments.yaml records no setting")
+    assert pilots.setting_check(registry, decided).startswith(
+        f"The rule has chosen {_title(spin)}, but")
     registry.setting = Setting(spin, "the rule's first learning candidate.", ("baseline", "dqn"))
+    # A count, not the experiments' names: the status page's glossary lists them.
     assert pilots.setting_check(registry, decided) == (
-        "experiments.yaml records it as the setting of 2 experiments (baseline, dqn), giving as "
-        "the reason: the rule's first learning candidate.")
-    assert "which is not the rule's choice (none yet)" in pilots.setting_check(registry, undecided)
+        "experiments.yaml records it as the setting of 2 experiments.")
+    assert pilots.setting_check(registry, undecided) == (
+        f"experiments.yaml records {_title(spin)} as the setting, which is not the rule's "
+        "choice (none yet). Its 2 experiments run on a setting the pilots do not support.")
 
 
 def test_experiments_yaml_records_the_setting_the_committed_pilots_choose():
@@ -474,18 +585,25 @@ def test_the_reference_budget_check_reads_the_rule_off_the_references_own_curve(
                                 {"trials": list(range(trials))}, None)
 
     found = {}
-    monkeypatch.setattr(pilots, "load_stored", lambda name, profile, registry: found.get(name))
-    assert pilots.reference_budget_sentence(registry) == ""
+    monkeypatch.setattr(budgets, "load_stored", lambda name, profile, registry: found.get(name))
+    assert budgets.reference_budget_sentence(registry) == ""
+    assert budgets.budget_table(registry, []).empty
+    title = pilots.title_of(experiment) + ("," if "," in experiment.title else "")
     # Up by 200k steps, then flat: inside the band from 180k, 250k by the rule, fewer than 1M.
     found["baseline"] = stored(np.minimum(steps, 200_000) / 1000.0, trials=4)
-    assert pilots.reference_budget_sentence(registry) == (
-        "Read off baseline's own full-profile curve (the 4 of 10 trials stored), the budget "
-        "rule finds it settled by 180,000 steps (within 20 of 200), which gives 250,000 "
-        "steps: fewer than the 1,000,000 it ran.")
+    assert budgets.reference_budget_sentence(registry) == (
+        f"By the same rule, the full-profile curve (the 4 of 10 trials stored) of {title} is "
+        "settled by 180,000 steps. That gives 250,000 steps: fewer than the 1,000,000 it ran.")
+    reading = budgets.budget_table(registry, []).loc["baseline, full profile"]
+    assert list(reading) == [4, "180,000", "200 +- 20", "+0 over 11 evaluations", "250,000"]
     found["baseline"] = stored(np.where(steps >= 990_000, 1000.0, 0.0))  # a jump at the end
     # The last 11 evaluations (a tenth of 101) average 1000 * 2 / 11 = 182 above the 11 before.
-    assert pilots.reference_budget_sentence(registry).endswith(
-        "(10 trials), the budget rule finds it still moving at the end (final level 667 +- "
-        "100; its last 11 evaluations average 182 above the 11 before them): its 1,000,000 "
-        "steps, the most the rule gives, may be too few, and its "
-        "final returns may understate what the setting reaches.")
+    assert budgets.reference_budget_sentence(registry) == (
+        f"By the same rule, the full-profile curve (10 trials) of {title} is still moving at "
+        "the end. Its 1,000,000 steps, the most the rule gives, may be too few, and its final "
+        "returns may understate what the setting reaches.")
+    reading = budgets.budget_table(registry, []).loc["baseline, full profile"]
+    assert list(reading) == [10, "still moving", "667 +- 100", "+182 over 11 evaluations",
+                             "more than 1,000,000"]
+
+
