@@ -149,6 +149,7 @@ def objective_figure(result: dict):
                              figsize=(3.3 * len(spec.control_timesteps), 2.6 * len(spec.discounts)),
                              squeeze=False)
     vs = [v for v in verdicts(result) if spin_weight(v) is not None]
+    thesis_weight = reward_parameters("handcrafted")["spin_cost"]
     for d, step in enumerate(spec.control_timesteps):
         for g, gamma in enumerate(spec.discounts):
             ax = axes[g, d]
@@ -158,12 +159,16 @@ def objective_figure(result: dict):
             ax.plot(w, [v.swing_up for v in mine], "o-", color="tab:green", label="best swing-up")
             ax.plot(w, [v.never_up for v in mine], "s--", color="tab:red",
                     label="best staying down")
+            # The thesis's own weight, marked where each panel reads it.
+            ax.axvline(thesis_weight, color="0.3", ls=":", lw=1,
+                       label=f"the thesis's weight, {thesis_weight:g}")
             ax.set_title(f"{step:g} s per step, gamma {gamma:g}", fontsize=9)
-            ax.set_xlabel("spin weight (thesis: 0.2)", fontsize=8)
+            ax.set_xlabel("spin weight", fontsize=8)
             ax.set_ylabel("discounted return", fontsize=8)
             ax.tick_params(labelsize=7)
-    axes[0, 0].legend(fontsize=7)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.08, 1, 1))
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=8, frameon=False)
     return fig
 
 
