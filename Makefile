@@ -76,9 +76,11 @@ $(BIN)/.installed-lab: $(BIN)/.installed
 	touch $@
 
 LAB_PORT ?= 8888
+# Jupyter refuses to run as root unless told (a container's only user often is root).
+LAB_ROOT := $(if $(filter 0,$(shell id -u)),--allow-root,)
 lab: $(BIN)/.installed-lab
 	$(BIN)/jupyter lab --ServerApp.ip=127.0.0.1 --ServerApp.port=$(LAB_PORT) \
-	  --ServerApp.root_dir=book --no-browser
+	  --ServerApp.root_dir=book --no-browser $(LAB_ROOT)
 
 crosscheck: $(BIN)/.installed
 	$(BIN)/python benchmarks/crosscheck_sb3_defaults.py
