@@ -38,13 +38,14 @@ endef
 # The book: full-profile results where committed, else smoke runs (see the README).
 # Each build's log goes to check_book, which fails on a value a page asked for and did
 # not get (the build itself only warns); book_metrics then prints each page's prose
-# measures (words, long sentences, sentences repeated across pages), failing nothing yet.
+# measures (words, long sentences, sentences repeated across pages) and fails the full
+# build on a sentence that stands on two pages. The smoke build only prints them.
 book: $(BIN)/.installed
 	$(call fresh_cache,_build/.jupyter_cache)
 	@mkdir -p _build
 	set -o pipefail; $(BIN)/jupyter-book build book/ 2>&1 | tee _build/build.log
 	$(BIN)/python scripts/check_book.py _build/html --log _build/build.log
-	$(BIN)/python scripts/book_metrics.py _build/html
+	$(BIN)/python scripts/book_metrics.py _build/html --fail-on-repeats
 
 # What CI builds: every chapter on the smoke profile, into its own folder.
 book-smoke: $(BIN)/.installed
