@@ -12,6 +12,9 @@ parts:
       - file: foundations
       - file: deep_rl
       - file: implementation
+  - caption: Try it
+    chapters:
+      - file: playground
   - caption: Appendix
     chapters:
       - file: appendix_saturation

@@ -6,6 +6,7 @@ keeps its result, and `ddpg.experiments.loading` is the door the book uses.
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
 import os
 from pathlib import Path
@@ -376,6 +377,25 @@ class Registry:
             raise ValueError(f"{self.path}: unknown analysis {name!r}; allowed: "
                              f"{', '.join(self.analyses) or '(none declared)'}")
         return analysis.resolve(name, self.analyses[name], str(self.path), self)
+
+    def with_experiment(self, name: str, spec: dict, profiles: dict | None = None) -> "Registry":
+        """A copy of this registry with one more experiment, in experiments.yaml's form
+        (figure, title, algorithm, overrides, task, budget), and optionally more profiles
+        ({name: {seeds, steps, eval_every, eval_episodes}}): each is checked, and fails, as
+        the file's own are. The setting is not applied to it: the spec names every field
+        it changes. Nothing is written to the file."""
+        if not isinstance(spec, dict):
+            raise self._error(f"experiment {name!r}", "must be a mapping")
+        other = copy.copy(self)
+        other.experiments = {**self.experiments, name: dict(spec)}
+        other.declared = {**self.declared, name: dict(spec)}
+        other.profiles = dict(self.profiles)
+        for profile, profile_spec in (profiles or {}).items():
+            other._check_profile(profile, profile_spec)
+            other.profiles[profile] = profile_spec
+        for profile in other.profiles:
+            other.resolve(name, profile)
+        return other
 
     def resolve(self, name: str, profile: str) -> Experiment:
         if name not in self.experiments:
