@@ -139,8 +139,8 @@ CLAIMS = (
           f"each placement: at least {SWINGS:.0%} of trials swing up, at most {FAILS:.0%} "
           "balance", _batch_norm,
           figure="5.3", anchor="evaluation#fig-batch-norm", measure="trials swinging up and balancing, each placement",
-          if_not=("Updates here normalise with the minibatch's statistics and acting with the running "
-                  "averages; the thesis does not say which it acted with. The DDPG paper's placement pins "
+          if_not=("Here an update normalises with the minibatch's statistics, and acting uses the "
+                  "running averages; the thesis does not say which it acted with. The DDPG paper's placement pins "
                   "its actors at a rail before they swing up. Appendix A shows why a pinned actor stays "
                   "pinned: its tanh passes no gradient.")),
     Claim("Without target networks the agent does worse", ("no_target_network", "baseline"),
@@ -161,8 +161,8 @@ CLAIMS = (
           figure="5.6", anchor="evaluation#fig-sparse-k1", measure="gain over the initial policy; trials balancing",
           if_not=("The sparse reward is the thesis's, but the agent lacks the critic's L2, which the bridge "
                   "names as what stops Table 4.1 learning here. The thesis's agent, with the L2, may have "
-                  "learned nothing for that reason as much as for the reward's. The twin "
-                  "sparse_k1_warmup10k_freed tests it with both remedies of appendix B.")),
+                  "learned nothing for that reason as much as for the reward's. Its twin with both "
+                  "remedies of appendix B, a leaky critic and the saturation cost, tests it.")),
     Claim("Raising the sparse reward to k = 4 helps", ("sparse_k1_warmup10k", "sparse_k4_warmup10k"),
           "more steps (median) in the reward's upright band in the last test episode with "
           "k = 4", _k4_helps,
@@ -170,23 +170,23 @@ CLAIMS = (
           if_not=("The thesis's networks may let the actors pin at a rail and the critics' units die, "
                   "and then k is not what these runs test: appendices A and B count both. Adam's steps hardly depend on the "
                   "loss's scale, so k matters mainly against what does not scale with it, such as Table "
-                  "4.1's L2. The sparse_k1_warmup10k_freed and sparse_k4_warmup10k_freed pair asks the "
-                  "question of an agent that survives.")),
+                  "4.1's L2. The same pair of runs with both remedies asks the question of an agent "
+                  "that survives.")),
     Claim("A longer warm-up (50k rather than 10k) helps", ("sparse_k4_warmup10k", "sparse_k4_warmup50k"),
           "more steps (median) in the reward's upright band in the last test episode with "
           "the 50k warm-up", _warmup_helps,
           figure="5.8", anchor="evaluation#fig-sparse-50k", measure="median steps in the upright band, last test",
           if_not=("A longer warm-up fills the memory with the initial policy's transitions. It helps only "
                   "where those reach the reward's band; the evaluation chapter measures how often the "
-                  "author's noise does. With the thesis's networks the actors pin first (appendix B), so the "
-                  "remedied pair sparse_k4_warmup10k_freed and sparse_k4_warmup50k_freed asks it again.")),
+                  "author's noise does. With the thesis's networks the actors may pin first "
+                  "(appendices A and B), so the same pair with both remedies asks it again.")),
     Claim("With k = 4 and a 100k warm-up the policy is near optimal", ("sparse_k4_warmup100k",),
           f"at least {CONSISTENT:.0%} of trials balance at the last evaluation",
           _consistent("sparse_k4_warmup100k"),
           figure="5.9", anchor="evaluation#fig-sparse-100k", measure="trials balancing at the last test",
           if_not=("The pilot of this very experiment, with Table 4.1's L2, learned nothing by its end. "
                   "Without the L2, the actors may still pin at a rail and the critics go flat, as "
-                  "appendix B finds with the 10k warm-up. sparse_k4_warmup100k_freed runs it with both remedies.")),
+                  "appendix B finds with the 10k warm-up. Its twin with both remedies asks it again.")),
     Claim("A reward that is negative while the pole hangs learns more consistently than the "
           "same reward shifted so that the initial policy scores about zero (section 5.1)",
           ("baseline", "reward_shift"),
@@ -251,9 +251,12 @@ def setting_label(experiment) -> str:
 
 
 def claim_label(claim: Claim, shown: dict[str, Shown]) -> str:
-    """The claim as the summary names it: its text, then the setting its first experiment
-    ran on (`setting_label`), so that no label names a setting its run did not have."""
-    return f"{claim.text} (on {setting_label(shown[claim.experiments[0]].result.experiment)})"
+    """The claim as the summary names it: its text, then the settings its experiments ran on
+    (`setting_label`, each once, the claimed one first), so that no label names a setting
+    its runs did not have."""
+    labels = dict.fromkeys(setting_label(shown[n].result.experiment)
+                           for n in reversed(claim.experiments))
+    return f"{claim.text} (on {' against '.join(labels)})"
 
 
 def decide(claim: Claim, shown: dict[str, Shown]) -> tuple[str, str]:
@@ -272,7 +275,9 @@ def decide(claim: Claim, shown: dict[str, Shown]) -> tuple[str, str]:
     verdict = ("reproduced" if holds else "not reproduced") if full else \
         f"not tested ({', '.join(profiles)} profile; the rule {'holds' if holds else 'fails'})"
     if full and partial:
-        counts = ", ".join(f"{len(shown[n].result.trials)} of "
+        # Where the claim compares runs, the count names the run that is partial.
+        counts = ", ".join((f"{shown[n].result.experiment.name} " if len(names) > 1 else "")
+                           + f"{len(shown[n].result.trials)} of "
                            f"{shown[n].result.trials_declared} trials" for n in partial)
         verdict += f" (provisional: {counts})"
     return verdict, measured
@@ -316,7 +321,7 @@ def verdict_tally(rows: list[dict]) -> str:
     counts = {side: sum(v.startswith(side) for v in verdicts)
               for side in ("not reproduced", "not tested", "reproduced")}
     provisional = sum("(provisional" in v for v in verdicts)
-    sentence = (f"Of the {len(rows)} claims, the results this build had reproduce "
+    sentence = (f"Of the {len(rows)} verdicts, the results this build had reproduce "
                 f"{counts['reproduced']}, do not reproduce {counts['not reproduced']}, and "
                 f"leave {counts['not tested']} not tested.")
     if provisional == 0:

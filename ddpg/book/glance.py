@@ -12,7 +12,7 @@ from typing import Callable
 
 import numpy as np
 
-from ddpg.book.claims import CLAIMS, Claim, decide
+from ddpg.book.claims import CLAIMS, FAILS, SWINGS, Claim, decide
 from ddpg.book.tables import whole
 from ddpg.book.measures import (final_outcomes, late_balance_share, pinned, trial_returns,
                                 upright_band_steps)
@@ -116,21 +116,23 @@ def _reference(s, objective=None):
 
 
 def _batch_norm(s):
+    # The rule asks it of each placement: say which placement meets it.
     parts = []
     for name, label in (("batch_norm_canonical", "Canonical"),
                         ("batch_norm_ddpg_paper", "DDPG paper's")):
         o = final_outcomes(s[name].result)
+        meets = o["swings_up"].mean() >= SWINGS and o["balances"].mean() <= FAILS
         parts.append(f"{label}: {_count(o['swings_up'])} swing up, {_count(o['balances'])} "
-                     f"balance, {_pins(s[name])} pin.")
+                     f"balance, {_pins(s[name])} pin ({'meets' if meets else 'fails'} the rule).")
     return " ".join(parts)
 
 
 def _worse(name):
     def reason(s):
         m = float(np.median(final_outcomes(s[name].result)["return"]))
-        r = float(np.median(final_outcomes(s["baseline"].result)["return"]))
-        return (f"Median final return {whole(m)} against the reference's {whole(r)}; "
-                f"{_pins(s[name])} actors end pinned at a rail.")
+        q25 = float(np.percentile(final_outcomes(s["baseline"].result)["return"], 25))
+        return (f"Median final return {whole(m)}, against the reference's lower quartile "
+                f"{whole(q25)}; {_pins(s[name])} actors end pinned at a rail.")
     return reason
 
 
@@ -264,7 +266,13 @@ def short_verdict(verdict: str) -> tuple[str, str]:
     if side == "not tested":
         notes.append(verdict[len("not tested ("):].split(";")[0])
     if "(provisional: " in verdict:
-        notes.append(verdict.split("(provisional: ", 1)[1].rstrip(")") + " so far")
+        count = verdict.split("(provisional: ", 1)[1].rstrip(")")
+        # "sparse_k1_warmup10k_freed 2 of 10 trials": a compared run's name is for the
+        # summary's table; here it says only that one of the claim's runs is partial.
+        named = count.split(" ")[0]
+        if not named[:1].isdigit():
+            count = "a compared run has " + count[len(named) + 1:]
+        notes.append(count + " so far")
     text = side + (f" ({'; '.join(notes)})" if notes else "")
     css = {"reproduced": "verdict-yes", "not reproduced": "verdict-no"}.get(side, "verdict-none")
     return text, css

@@ -291,7 +291,7 @@ def test_the_verdict_tally_counts_a_provisional_verdict_with_its_side_and_apart(
                                      "not reproduced", "not tested (smoke profile; the rule holds)",
                                      "not tested (smoke profile; the rule fails)")]
     assert book.verdict_tally(rows) == (
-        "Of the 5 claims, the results this build had reproduce 2, do not reproduce 1, and "
+        "Of the 5 verdicts, the results this build had reproduce 2, do not reproduce 1, and "
         "leave 2 not tested. 1 of these verdicts is provisional: its result holds only some "
         "of its trials.")
     rows[2]["verdict"] = "not reproduced (provisional: 3 of 10 trials)"
@@ -299,7 +299,7 @@ def test_the_verdict_tally_counts_a_provisional_verdict_with_its_side_and_apart(
         "do not reproduce 1, and leave 2 not tested. 2 of these verdicts are provisional: "
         "their results hold only some of their trials.")
     assert book.verdict_tally(rows[3:]) == (
-        "Of the 2 claims, the results this build had reproduce 0, do not reproduce 0, and "
+        "Of the 2 verdicts, the results this build had reproduce 0, do not reproduce 0, and "
         "leave 2 not tested. None of these verdicts is provisional.")
 
 
