@@ -58,9 +58,13 @@ book-smoke: $(BIN)/.installed
 	$(BIN)/python scripts/book_metrics.py _build/smoke/_build/html
 
 # Every chapter executed as a notebook, as JupyterLab runs it, on the smoke results that
-# book-smoke stored (tests/book/test_notebooks.py).
-notebooks-smoke: $(BIN)/.installed
-	DDPG_BOOK_PROFILE=smoke $(BIN)/python -m pytest -q tests/book/test_notebooks.py --run-notebooks
+# book-smoke stored (tests/book/test_notebooks.py, two kernels at a time), then the
+# playground run in JupyterLab in headless Chromium (tests/book/test_lab_browser.py).
+notebooks-smoke: $(BIN)/.installed-lab
+	DDPG_BOOK_PROFILE=smoke $(BIN)/python -m pytest -q -n 2 tests/book/test_notebooks.py \
+	  --run-notebooks
+	DDPG_BOOK_PROFILE=smoke $(BIN)/python -m pytest -q tests/book/test_lab_browser.py \
+	  --run-notebooks
 
 # JupyterLab on the chapters: the lab extra, the environment's kernel as "ddpg-thesis", the
 # chapters (MyST Markdown) opened as notebooks by jupytext, served on 127.0.0.1 with a
@@ -72,7 +76,8 @@ $(BIN)/.installed-lab: $(BIN)/.installed
 	$(BIN)/python -m ipykernel install --sys-prefix --name ddpg-thesis --display-name "ddpg-thesis"
 	mkdir -p $(LAB_SETTINGS)
 	printf '%s\n' '{"@jupyterlab/docmanager-extension:plugin": {"defaultViewers":' \
-	  '{"markdown": "Jupytext Notebook", "myst": "Jupytext Notebook"}}}' \
+	  '{"markdown": "Jupytext Notebook", "myst": "Jupytext Notebook"}},' \
+	  '"@jupyterlab/apputils-extension:notification": {"fetchNews": "false"}}' \
 	  > $(LAB_SETTINGS)/overrides.json
 	touch $@
 

@@ -66,10 +66,10 @@ def find_browser(given: str | None) -> str:
 class DevTools:
     """One browser, one page, commands over the DevTools protocol."""
 
-    def __init__(self, browser: str, profile: Path):
+    def __init__(self, browser: str, profile: Path, flags: tuple[str, ...] = OFFLINE_FLAGS):
         self.process = subprocess.Popen(
             [browser, "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars",
-             "--remote-debugging-port=0", f"--user-data-dir={profile}", *OFFLINE_FLAGS,
+             "--remote-debugging-port=0", f"--user-data-dir={profile}", *flags,
              "about:blank"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         port_file = profile / "DevToolsActivePort"
         for _ in range(300):

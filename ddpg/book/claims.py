@@ -129,74 +129,89 @@ CLAIMS = (
     Claim("The reference learns to swing up and balance, consistently", ("baseline",),
           f"at least {CONSISTENT:.0%} of trials balance at the last evaluation",
           _consistent("baseline"),
-          figure="5.2", anchor="evaluation#fig-baseline", measure="trials balancing at the last test",
-          if_not=("Beyond the setting, which the fidelity chapter derives: the rule reads one last test per "
-                  "trial, so a policy that holds the pole at most tests and drops it at one counts against "
-                  "the claim. The evaluation chapter's later-half share shows how often that happens. And "
-                  "Table 4.1's values were tuned on the thesis's own pole, whose model is not given.")),
+          figure="5.2", anchor="evaluation#fig-baseline",
+          measure="trials balancing at the last test",
+          if_not=("Beyond the setting, which the fidelity chapter derives: the rule reads one "
+                  "last test per trial, so a policy that holds the pole at most tests and drops "
+                  "it at one counts against the claim. The evaluation chapter's later-half share "
+                  "shows how often that happens. And Table 4.1's values were tuned on the "
+                  "thesis's own pole, whose model is not given.")),
     Claim("Batch normalization (either placement) swings up but fails to balance",
           ("batch_norm_canonical", "batch_norm_ddpg_paper"),
           f"each placement: at least {SWINGS:.0%} of trials swing up, at most {FAILS:.0%} "
           "balance", _batch_norm,
-          figure="5.3", anchor="evaluation#fig-batch-norm", measure="trials swinging up and balancing, each placement",
-          if_not=("Here an update normalises with the minibatch's statistics, and acting uses the "
-                  "running averages; the thesis does not say which it acted with. The DDPG paper's placement pins "
-                  "its actors at a rail before they swing up. Appendix A shows why a pinned actor stays "
-                  "pinned: its tanh passes no gradient.")),
+          figure="5.3", anchor="evaluation#fig-batch-norm",
+          measure="trials swinging up and balancing, each placement",
+          if_not=("Here an update normalises with the minibatch's statistics, and acting uses "
+                  "the running averages; the thesis does not say which it acted with. The DDPG "
+                  "paper's placement pins its actors at a rail before they swing up. Appendix A "
+                  "shows why a pinned actor stays pinned: its tanh passes no gradient.")),
     Claim("Without target networks the agent does worse", ("no_target_network", "baseline"),
           _WORSE, _worse("no_target_network"),
-          figure="5.4", anchor="evaluation#fig-no-target", measure="median final return against the reference's lower quartile",
-          if_not=("Table 4.1's tau of 1e-3 makes value spread slowly; the bridge's tau_1e-3 point measures "
-                  "what that costs on this pole. Without target networks the targets move at once. Within "
-                  "one budget that can help as much as their instability hurts.")),
+          figure="5.4", anchor="evaluation#fig-no-target",
+          measure="median final return against the reference's lower quartile",
+          if_not=("Table 4.1's tau of 1e-3 makes value spread slowly; the bridge's tau_1e-3 "
+                  "point measures what that costs on this pole. Without target networks the "
+                  "targets move at once. Within one budget that can help as much as their "
+                  "instability hurts.")),
     Claim("Without experience replay the agent does worse", ("no_replay", "baseline"),
           _WORSE, _worse("no_replay"),
-          figure="5.5", anchor="evaluation#fig-no-replay", measure="median final return against the reference's lower quartile",
-          if_not=("Training on the last minibatch makes the updates correlated and nearly on-policy, which "
-                  "the claim expects to hurt. If it does not here, the reference may be too variable for "
-                  "its lower quartile to separate the two: see its later-half share in the evaluation chapter.")),
+          figure="5.5", anchor="evaluation#fig-no-replay",
+          measure="median final return against the reference's lower quartile",
+          if_not=("Training on the last minibatch makes the updates correlated and nearly "
+                  "on-policy, which the claim expects to hurt. If it does not here, the "
+                  "reference may be too variable for its lower quartile to separate the two: see "
+                  "its later-half share in the evaluation chapter.")),
     Claim("A sparse reward with k = 1 and a 10k warm-up learns nothing", ("sparse_k1_warmup10k",),
           f"median gain over the initial policy under {SPARSE_GAIN_STEPS} upright steps' "
           f"reward, at most {FAILS:.0%} balance", _sparse_nothing,
-          figure="5.6", anchor="evaluation#fig-sparse-k1", measure="gain over the initial policy; trials balancing",
-          if_not=("The sparse reward is the thesis's, but the agent lacks the critic's L2, which the bridge "
-                  "names as what stops Table 4.1 learning here. The thesis's agent, with the L2, may have "
-                  "learned nothing for that reason as much as for the reward's. Its twin with both "
-                  "remedies of appendix B, a leaky critic and the saturation cost, tests it.")),
+          figure="5.6", anchor="evaluation#fig-sparse-k1",
+          measure="gain over the initial policy; trials balancing",
+          if_not=("The sparse reward is the thesis's, but the agent lacks the critic's L2, which "
+                  "the bridge names as what stops Table 4.1 learning here. The thesis's agent, "
+                  "with the L2, may have learned nothing for that reason as much as for the "
+                  "reward's. Its twin with both remedies of appendix B, a leaky critic and the "
+                  "saturation cost, tests it.")),
     Claim("Raising the sparse reward to k = 4 helps", ("sparse_k1_warmup10k", "sparse_k4_warmup10k"),
           "more steps (median) in the reward's upright band in the last test episode with "
           "k = 4", _k4_helps,
-          figure="5.7", anchor="evaluation#fig-sparse-k4", measure="median steps in the upright band, last test",
-          if_not=("The thesis's networks may let the actors pin at a rail and the critics' units die, "
-                  "and then k is not what these runs test: appendices A and B count both. Adam's steps hardly depend on the "
-                  "loss's scale, so k matters mainly against what does not scale with it, such as Table "
-                  "4.1's L2. The same pair of runs with both remedies asks the question of an agent "
-                  "that survives.")),
+          figure="5.7", anchor="evaluation#fig-sparse-k4",
+          measure="median steps in the upright band, last test",
+          if_not=("The thesis's networks may let the actors pin at a rail and the critics' units "
+                  "die, and then k is not what these runs test: appendices A and B count both. "
+                  "Adam's steps hardly depend on the loss's scale, so k matters mainly against "
+                  "what does not scale with it, such as Table 4.1's L2. The same pair of runs "
+                  "with both remedies asks the question of an agent that survives.")),
     Claim("A longer warm-up (50k rather than 10k) helps", ("sparse_k4_warmup10k", "sparse_k4_warmup50k"),
           "more steps (median) in the reward's upright band in the last test episode with "
           "the 50k warm-up", _warmup_helps,
-          figure="5.8", anchor="evaluation#fig-sparse-50k", measure="median steps in the upright band, last test",
-          if_not=("A longer warm-up fills the memory with the initial policy's transitions. It helps only "
-                  "where those reach the reward's band; the evaluation chapter measures how often the "
-                  "author's noise does. With the thesis's networks the actors may pin first "
-                  "(appendices A and B), so the same pair with both remedies asks it again.")),
+          figure="5.8", anchor="evaluation#fig-sparse-50k",
+          measure="median steps in the upright band, last test",
+          if_not=("A longer warm-up fills the memory with the initial policy's transitions. It "
+                  "helps only where those reach the reward's band; the evaluation chapter "
+                  "measures how often the author's noise does. With the thesis's networks the "
+                  "actors may pin first (appendices A and B), so the same pair with both "
+                  "remedies asks it again.")),
     Claim("With k = 4 and a 100k warm-up the policy is near optimal", ("sparse_k4_warmup100k",),
           f"at least {CONSISTENT:.0%} of trials balance at the last evaluation",
           _consistent("sparse_k4_warmup100k"),
-          figure="5.9", anchor="evaluation#fig-sparse-100k", measure="trials balancing at the last test",
-          if_not=("The pilot of this very experiment, with Table 4.1's L2, learned nothing by its end. "
-                  "Without the L2, the actors may still pin at a rail and the critics go flat, as "
-                  "appendix B finds with the 10k warm-up. Its twin with both remedies asks it again.")),
+          figure="5.9", anchor="evaluation#fig-sparse-100k",
+          measure="trials balancing at the last test",
+          if_not=("The pilot of this very experiment, with Table 4.1's L2, learned nothing by "
+                  "its end. Without the L2, the actors may still pin at a rail and the critics "
+                  "go flat, as appendix B finds with the 10k warm-up. Its twin with both "
+                  "remedies asks it again.")),
     Claim("A reward that is negative while the pole hangs learns more consistently than the "
           "same reward shifted so that the initial policy scores about zero (section 5.1)",
           ("baseline", "reward_shift"),
           "a larger share of trials balances at the last evaluation with the reward whose "
           "initial policy scores further below zero", _bias_helps,
-          figure="section 5.1", anchor="evaluation#fig-shift-noise", measure="trials balancing at the last test",
-          if_not=("A constant shift changes no policy's ranking. It changes learning because an episode's "
-                  "last step is stored as terminal, so the shifted values depend on the steps left, which "
-                  "the state does not show. It also moves the targets away from the critic's initial "
-                  "outputs near zero.")),
+          figure="section 5.1", anchor="evaluation#fig-shift-noise",
+          measure="trials balancing at the last test",
+          if_not=("A constant shift changes no policy's ranking. It changes learning because an "
+                  "episode's last step is stored as terminal, so the shifted values depend on "
+                  "the steps left, which the state does not show. It also moves the targets away "
+                  "from the critic's initial outputs near zero.")),
 )
 
 
