@@ -1,6 +1,8 @@
 """The door from a chapter to the experiments: `run_or_load`, `load_stored`,
 `load_policy`, `load_policies` and `load_analysis`.
 
+`results_at(folder)` points them all at a scratch store for a block (the playground's).
+
 `run_or_load(name, profile)` returns the stored result when the hash of the resolved
 configuration matches (all its trials, or the groups stored so far), runs the experiment
 when that fits the time allowed here, and otherwise stops with the command to run and
@@ -9,18 +11,42 @@ the store (`ddpg.experiments.store`) do the work; the book reaches results only 
 """
 from __future__ import annotations
 
+import contextlib
+import os
+from pathlib import Path
 
 import jax
 import numpy as np
 
 from ddpg.experiments import analysis_run, runner, store, throughput
-from ddpg.experiments.registry import Experiment, Registry, load_registry
+from ddpg.experiments.registry import REPO_ROOT, Experiment, Registry, load_registry
 from ddpg.experiments.store import DamagedResult, ExperimentResult
 from ddpg.experiments.trials import format_trials
 from ddpg.training.dm_control_loop import evaluate_dm, greedy_action
 from ddpg.training.outputs import restore_params
 from ddpg.training.train import make_agent
 from tasks.config import TaskConfig
+
+
+@contextlib.contextmanager
+def results_at(folder):
+    """Store and load results under `folder` instead, for the `with` block: a scratch store
+    of the user's own runs (the playground's). Refuses the committed results folder, whose
+    results each come from a declared experiment."""
+    folder = Path(folder).resolve()
+    committed = (REPO_ROOT / "results").resolve()
+    if folder == committed or committed in folder.parents:
+        raise ValueError(f"folder: a scratch store outside {committed}, got {folder}")
+    before = os.environ.get("DDPG_RESULTS")
+    os.environ["DDPG_RESULTS"] = str(folder)
+    try:
+        yield folder
+    finally:
+        if before is None:
+            os.environ.pop("DDPG_RESULTS", None)
+        else:
+            os.environ["DDPG_RESULTS"] = before
+
 
 class ExperimentNotRun(RuntimeError):
     """No stored result matches, and running it here would take too long."""

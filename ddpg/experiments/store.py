@@ -15,7 +15,6 @@ nothing there is ever read as a result.
 """
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import json
 import os
@@ -51,26 +50,6 @@ HALF_PRECISION_METRICS = ("test_trajectories",)
 
 def results_root() -> Path:
     return Path(os.environ.get("DDPG_RESULTS", REPO_ROOT / "results"))
-
-
-@contextlib.contextmanager
-def results_at(folder):
-    """Store and load results under `folder` instead, for the `with` block: a scratch store
-    of the user's own runs (the playground's). Refuses the committed results folder, whose
-    results each come from a declared experiment."""
-    folder = Path(folder).resolve()
-    committed = (REPO_ROOT / "results").resolve()
-    if folder == committed or committed in folder.parents:
-        raise ValueError(f"folder: a scratch store outside {committed}, got {folder}")
-    before = os.environ.get("DDPG_RESULTS")
-    os.environ["DDPG_RESULTS"] = str(folder)
-    try:
-        yield folder
-    finally:
-        if before is None:
-            os.environ.pop("DDPG_RESULTS", None)
-        else:
-            os.environ["DDPG_RESULTS"] = before
 
 
 def result_folder(profile: str, name: str) -> Path:

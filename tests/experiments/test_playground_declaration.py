@@ -2,7 +2,7 @@
 file's own errors, hashed like any other, and stored only in a scratch store."""
 import pytest
 
-from ddpg.experiments import store
+from ddpg.experiments import loading, store
 from ddpg.experiments.registry import REPO_ROOT, load_registry
 
 SPEC = {"figure": "playground", "title": "mine", "algorithm": "ddpg",
@@ -40,10 +40,10 @@ def test_a_bad_dict_fails_naming_the_field_and_what_it_allows():
 
 def test_the_scratch_store_is_never_the_committed_results(tmp_path, monkeypatch):
     monkeypatch.delenv("DDPG_RESULTS", raising=False)
-    with store.results_at(tmp_path / "playground") as folder:
+    with loading.results_at(tmp_path / "playground") as folder:
         assert store.results_root() == folder
     assert store.results_root() == REPO_ROOT / "results"
     for inside in (REPO_ROOT / "results", REPO_ROOT / "results" / "playground"):
         with pytest.raises(ValueError, match="folder: a scratch store outside"):
-            with store.results_at(inside):
+            with loading.results_at(inside):
                 pass
