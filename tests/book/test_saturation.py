@@ -85,7 +85,7 @@ def test_the_sentence_counts_frozen_pinned_actors_and_the_zero_steps_of_the_rest
     by_name = {"a": {0: _s(0, 1.0, True), 1: _s(1, 0.5, True), 2: _s(2, 0.1, False, 1.0)},
                "b": {0: _s(0, 1.0, True), 1: _s(1, 0.3, False, 2.0)}}
     assert saturation.frozen_sentence(by_name) == (
-        "2 of the 3 final actors pinned on their episode have a gradient through the tanh "
+        "Of the 3 final actors pinned on their episode, 2 have a gradient through the tanh "
         "that is exactly zero on every step of it. The other 1 have it on a median of 50% of "
         "their steps. The 2 not pinned have it on a median of 20% of theirs.")
     assert saturation.frozen_sentence({"b": {1: _s(1, 0.3, False)}}) == (

@@ -94,7 +94,8 @@ def dead_sentence(found: list[Ranking], sizes, action_layer: int,
     living = [r for r in found if not dead(r)]
     median_alive = np.median([r.alive[action_layer] for r in living]) if living else 0
     dead_count = sum(dead(r) for r in found)
-    text = (f"{dead_count} of the {len(found)} critics have no live unit left where the action "
+    # A sentence never opens on a numeral: it reads as the end of the one before.
+    text = (f"Of the {len(found)} critics, {dead_count} have no live unit left where the action "
             f"enters, on their actor's fresh episode ("
             f"{', '.join(str(n) for n in sizes[action_layer:])} units): "
             + ", and ".join(parts) + ".")

@@ -139,7 +139,8 @@ def frozen_sentence(by_name: dict[str, dict[int, Saturation]]) -> str:
     free = [s for s in found if not s.pinned]
     if pinned:
         frozen = sum(s.frozen for s in pinned)
-        parts = [f"{frozen} of the {len(pinned)} final actors pinned on their episode "
+        # Opening on "Of": a sentence that opens on a numeral reads as the end of the last.
+        parts = [f"Of the {len(pinned)} final actors pinned on their episode, {frozen} "
                  f"{'has' if frozen == 1 else 'have'} a gradient through the tanh that is "
                  "exactly zero on every step of it"]
         thawed = [s.zero_share for s in pinned if not s.frozen]
