@@ -298,6 +298,12 @@ def decide(claim: Claim, shown: dict[str, Shown]) -> tuple[str, str]:
     return verdict, measured
 
 
+def with_twins(shown: dict[str, Shown], twins: dict[str, str]) -> dict[str, Shown]:
+    """The results with each named experiment's result swapped for its twin's: a claim
+    decided on them reads the twins (the literal run, or the remedied agent) in its place."""
+    return {**shown, **{n: shown[m] for n, m in twins.items()}}
+
+
 def pinned_counts(claim: Claim, shown: dict[str, Shown]) -> str:
     """The actors pinned at a rail at the last test, per experiment of the claim: the first
     obstacle a verdict may be measuring instead of the claim (the evaluation's appendix A)."""
@@ -315,7 +321,7 @@ def reproduction_rows(shown: dict[str, Shown], twins: dict[str, str] | None = No
     for claim in CLAIMS:
         settings = [shown]
         if twins and all(twins.get(n) in shown for n in claim.experiments):
-            settings.append({**shown, **{n: shown[twins[n]] for n in claim.experiments}})
+            settings.append(with_twins(shown, {n: twins[n] for n in claim.experiments}))
         for setting in settings:
             verdict, measured = decide(claim, setting)
             late, evaluations = later_half_holds(claim, setting)

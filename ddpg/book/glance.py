@@ -12,7 +12,7 @@ from typing import Callable
 
 import numpy as np
 
-from ddpg.book.claims import CLAIMS, FAILS, SWINGS, Claim, decide
+from ddpg.book.claims import CLAIMS, FAILS, SWINGS, Claim, decide, with_twins
 from ddpg.book.tables import whole
 from ddpg.book.measures import (final_outcomes, late_balance_share, pinned, trial_returns,
                                 upright_band_steps)
@@ -70,7 +70,7 @@ def needed(registry=None) -> list[str]:
     names = [n for c in CLAIMS for n in c.experiments]
     names += [LITERAL[n] for n in names if n in LITERAL]
     names += [freed[n] for n in names if n in freed]
-    return names + [n for _, names_, _ in OTHERS for n in names_]
+    return names + [n for _, names_, _, _ in OTHERS for n in names_]
 
 
 def column_verdict(claim: Claim, shown: dict[str, Shown], mapping: dict[str, str] | None) -> str:
@@ -78,8 +78,7 @@ def column_verdict(claim: Claim, shown: dict[str, Shown], mapping: dict[str, str
     the column has no counterpart of each (None) or they are not all stored."""
     if mapping is None or not all(m in shown for m in mapping.values()):
         return NOT_RUN
-    swapped = {**shown, **{n: shown[m] for n, m in mapping.items()}}
-    return decide(claim, swapped)[0]
+    return decide(claim, with_twins(shown, mapping))[0]
 
 
 # Reasons: each a template over the stored results, at most REASON_WORDS words.
@@ -196,16 +195,16 @@ def _cross_check(s):
             "a defect in the agent would show here.")
 
 
-# The book's own comparisons, not claims of the thesis: (what it is, its experiments, reason).
+# The book's own comparisons, not claims of the thesis: (what it is, its experiments, the
+# book's figure of it, reason).
 OTHERS = (
-    ("DQN with discretised forces, beside DDPG", ("dqn", "baseline"),
+    ("DQN with discretised forces, beside DDPG", ("dqn", "baseline"), "evaluation#fig-dqn",
      _beside_ddpg("dqn", "DQN")),
     ("The noise read with a 0.01 s step (stable-baselines3)", ("noise_sb3_reading", "baseline"),
-     _beside_ddpg("noise_sb3_reading", "That noise")),
-    ("Stable-baselines3's defaults, as a cross-check", ("sb3_defaults",), _cross_check),
+     "evaluation#fig-shift-noise", _beside_ddpg("noise_sb3_reading", "That noise")),
+    ("Stable-baselines3's defaults, as a cross-check", ("sb3_defaults",),
+     "evaluation#fig-sb3-defaults", _cross_check),
 )
-OTHER_ANCHORS = {"dqn": "evaluation#fig-dqn", "noise_sb3_reading": "evaluation#fig-shift-noise",
-                 "sb3_defaults": "evaluation#fig-sb3-defaults"}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -231,9 +230,9 @@ def rows(shown: dict[str, Shown], objective=None, registry=None) -> list[GlanceR
         reason = REASONS[claim.figure]
         out.append(GlanceRow(claim.figure, claim.anchor, claim.text, verdicts, claim.measure,
                              reason(shown, objective) if claim.figure == "5.2" else reason(shown)))
-    for finding, names, reason in OTHERS:
+    for finding, names, anchor, reason in OTHERS:
         if all(n in shown for n in names):
-            out.append(GlanceRow("", OTHER_ANCHORS[names[0]], finding,
+            out.append(GlanceRow("", anchor, finding,
                                  ("", "not a claim of the thesis", ""),
                                  "trials balancing; median final return", reason(shown)))
     return out

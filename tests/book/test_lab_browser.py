@@ -90,10 +90,10 @@ def _key(tools, key: str, code: str, modifiers: int = 0, text: str = "") -> None
 @pytest.mark.notebooks
 def test_the_playground_runs_in_jupyterlab_in_a_real_browser(tmp_path):
     screenshot_book = _devtools()
-    browser = next((shutil.which(c) or c for c in (os.environ.get("CHROMIUM"), "chromium",
-                    "chromium-browser", "google-chrome") if c and shutil.which(c)), None)
-    if browser is None:
-        pytest.skip("no Chromium found (Debian: apt-get install chromium; or set CHROMIUM)")
+    try:  # the screenshot script's own search: $CHROMIUM, then the usual names on PATH
+        browser = screenshot_book.find_browser(None)
+    except SystemExit as missing:
+        pytest.skip(str(missing))
     jupyter = Path(sys.executable).parent / "jupyter"
     if subprocess.run([str(jupyter), "lab", "--version"], capture_output=True).returncode:
         pytest.skip("no JupyterLab in this environment: make .venv/bin/.installed-lab")
