@@ -55,7 +55,8 @@ setting:
                 no_replay, sparse_k1_warmup10k, sparse_k4_warmup10k, sparse_k4_warmup50k,
                 sparse_k4_warmup100k, reward_shift, noise_sb3_reading, dqn,
                 sparse_k4_warmup10k_freed, sparse_k1_warmup10k_freed, sparse_k4_warmup50k_freed,
-                sparse_k4_warmup100k_freed, weight_norm, layer_norm]
+                sparse_k4_warmup100k_freed, weight_norm, layer_norm, prioritized_replay,
+                baseline_freed]
 
 # What the book reads, which the library needs to know too (`python -m ddpg status --book`,
 # `ddpg.experiments.progress.book_suites`): the profile it shows by default and the one it
@@ -75,7 +76,7 @@ book:
                sb3_defaults, sparse_k4_warmup10k_freed]
   remedies: [sparse_k4_warmup10k_freed]
   pending: [sparse_k1_warmup10k_freed, sparse_k4_warmup50k_freed, sparse_k4_warmup100k_freed,
-            weight_norm, layer_norm]
+            weight_norm, layer_norm, prioritized_replay, baseline_freed]
   pilots: [pilot_thesis_reward_0.05s, pilot_spin_feasible, sparse_k4_warmup100k]
   deviation_pilots: [pilot_thesis_reward_0.05s_no_critic_l2, pilot_swingup_no_critic_l2]
 
@@ -266,9 +267,10 @@ experiments:
   # The thesis's future work (its section 5.2, citing Salimans and Kingma 2016): weight
   # normalization as the remedy for batch normalization's noise, and layer normalization,
   # the field's later answer, each where canonical batch norm is (every hidden layer of
-  # both networks). The claim, written before any result: with no batch statistics there
-  # is no noise between training and testing, so each learns at least as well as the
-  # reference, unlike batch normalization (Figure 5.3).
+  # both networks). With no batch statistics there is no noise between training and
+  # testing. The claims and their rules, written before any result, are in
+  # ddpg/book/future_work/claims.py: each learns as well as the reference and balances
+  # where batch normalization does not (Figure 5.3).
   weight_norm:
     figure: "future work (5.3)"
     title: Weight normalization on every hidden layer
@@ -281,6 +283,27 @@ experiments:
     title: Layer normalization before every hidden non-linearity
     algorithm: ddpg
     overrides: {batch_norm: layer_norm}
+    budget: 1000000
+
+  # The thesis's future work (its section 6, citing Schaul et al. 2016): prioritized
+  # replay, the proportional variant at the paper's alpha 0.6 and beta 0.4 rising to 1
+  # over the budget (ddpg.agents.prioritized). Claimed (future_work/claims.py): it learns
+  # sooner than the reference.
+  prioritized_replay:
+    figure: "future work (section 6)"
+    title: Prioritized experience replay, proportional variant
+    algorithm: ddpg
+    overrides: {replay_sampling: prioritized, priority_correction_steps: 1000000}
+    budget: 1000000
+
+  # The reference with the book's two remedies (appendix B) at the values the sparse twins
+  # use: its final actions switch from rail to rail, and dm_control's reward charges for
+  # force. Claimed (future_work/claims.py): its final actions switch less and score higher.
+  baseline_freed:
+    figure: "remedy for 5.2"
+    title: "The reference with a leaky critic and the actor kept off its tanh's tails"
+    algorithm: ddpg
+    overrides: {critic_activation: leaky_relu, actor_saturation_penalty: 1.0}
     budget: 1000000
 
   sb3_defaults:

@@ -16,10 +16,11 @@ NOISE_KINDS = ("ou", "none")
 WARMUP_POLICIES = ("initial", "uniform")
 TIME_LIMIT_MODES = ("terminal", "bootstrap")
 CRITIC_ACTIVATIONS = ("relu", "leaky_relu")
+REPLAY_SAMPLINGS = ("uniform", "prioritized")
 # The allowed values of the fields that take a name (what `--help` lists).
 CHOICES = {"batch_norm": BATCH_NORM_MODES, "noise": NOISE_KINDS,
            "warmup_policy": WARMUP_POLICIES, "time_limit": TIME_LIMIT_MODES,
-           "critic_activation": CRITIC_ACTIVATIONS}
+           "critic_activation": CRITIC_ACTIVATIONS, "replay_sampling": REPLAY_SAMPLINGS}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -76,6 +77,18 @@ class DDPGConfig:
         future work proposes for batch norm's noise, ``layer_norm`` (hk.LayerNorm where
         canonical batch norm is) or ``weight_norm`` (every hidden layer's weights as
         g v / ||v||, Salimans and Kingma 2016). Not in the thesis: the last two.
+      replay_sampling: how a minibatch is drawn from the memory: ``uniform`` (the thesis)
+        or ``prioritized`` (the proportional variant of Schaul et al. 2016, which the
+        thesis's future work proposes: `ddpg.agents.prioritized`). Not in the thesis: the
+        second, and the four priority fields below, which only it reads.
+      priority_exponent: alpha: transition i is drawn with probability p_i^alpha / sum
+        p^alpha (0 is uniform). 0.6, the paper's value for its proportional variant.
+      priority_correction_start: beta at step 0 of the importance weights (N P(i))^-beta,
+        which undo the prioritised draw's bias; 0.4, the paper's.
+      priority_correction_steps: the step at which beta has risen linearly to 1 (the
+        full correction): the experiment's budget.
+      priority_epsilon: eps in p_i = |delta_i| + eps, so that no transition's chance of
+        being drawn again falls to zero.
     """
 
     batch_size: int = 32
@@ -102,11 +115,17 @@ class DDPGConfig:
     actor_saturation_penalty: float = 0.0
     batch_norm: str = "off"
     time_limit: str = "terminal"
+    replay_sampling: str = "uniform"
+    priority_exponent: float = 0.6
+    priority_correction_start: float = 0.4
+    priority_correction_steps: int = 1_000_000
+    priority_epsilon: float = 1e-6
 
     def __post_init__(self):
         _check_types(self)
         _positive(self, "batch_size", "actor_learning_rate", "critic_learning_rate",
-                  "replay_capacity", "noise_dt", "actor_final_init", "critic_final_init")
+                  "replay_capacity", "noise_dt", "actor_final_init", "critic_final_init",
+                  "priority_correction_steps", "priority_epsilon")
         _non_negative(self, "actor_weight_decay", "critic_weight_decay", "noise_sigma",
                       "noise_theta", "warmup_steps", "actor_saturation_penalty")
         _in_unit_interval(self, "target_update_rate", open_left=True)
@@ -116,6 +135,12 @@ class DDPGConfig:
         _choice(self, "warmup_policy", WARMUP_POLICIES)
         _choice(self, "time_limit", TIME_LIMIT_MODES)
         _choice(self, "critic_activation", CRITIC_ACTIVATIONS)
+        _choice(self, "replay_sampling", REPLAY_SAMPLINGS)
+        _non_negative(self, "priority_exponent")
+        _in_unit_interval(self, "priority_correction_start")
+        if self.replay_sampling == "prioritized" and not self.use_replay:
+            raise ValueError("replay_sampling: 'prioritized' needs a memory to draw from; "
+                             "with use_replay False only 'uniform' is allowed")
         _layers(self, "actor_hidden")
         _layers(self, "critic_hidden")
         if not 0 <= self.critic_action_layer < len(self.critic_hidden):
@@ -216,7 +241,10 @@ def with_overrides(config, overrides: Mapping[str, Any]):
 # in. At that value a field is left out of `to_dict` (what is hashed and stored), so every
 # result made before the field existed keeps its config hash and stays current; set to
 # anything else, it is in, and the config is another one.
-ADDED_FIELDS = {"critic_activation": "relu", "actor_saturation_penalty": 0.0}
+ADDED_FIELDS = {"critic_activation": "relu", "actor_saturation_penalty": 0.0,
+                "replay_sampling": "uniform", "priority_exponent": 0.6,
+                "priority_correction_start": 0.4, "priority_correction_steps": 1_000_000,
+                "priority_epsilon": 1e-6}
 
 
 def all_fields(config) -> dict:

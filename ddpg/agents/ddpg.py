@@ -4,6 +4,12 @@ Line by line: line 5 is `explore` (pi(s) + M_t), lines 6-7 the loop and `store`,
 line 8 `learn` (minibatch), line 9 `losses.td_target` with the target networks,
 line 10 the critic step, line 11 the actor step (using the critic just updated, in the
 algorithm's order), lines 12-13 the soft target updates (`optax.incremental_update`).
+
+With `replay_sampling` ``prioritized`` (the thesis's future work), line 8 draws in
+proportion to the last TD errors (`prioritized`), and lines 10 and 11 weigh each
+transition by its importance weight. Both steps read the one minibatch: the policy
+gradient is an expectation over the memory's states too, and the same weights undo the
+same bias there.
 """
 from __future__ import annotations
 
@@ -13,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from ddpg.agents import losses, networks, noise, replay
+from ddpg.agents import losses, networks, noise, prioritized, replay
 from ddpg.agents.agent import Agent, keep_only, learn_from_replay, learning_starts
 from ddpg.agents.config import DDPGConfig
 from ddpg.agents.networks import Network, copy_tree, soft_update
@@ -26,7 +32,7 @@ class DDPGState(NamedTuple):
     critic_target: Network
     actor_opt: optax.OptState
     critic_opt: optax.OptState
-    replay: replay.Replay
+    replay: replay.Replay  # or prioritized.PrioritizedReplay
     noise: jax.Array   # the OU process M_t, (action_size,)
     rng: jax.Array
     step: jax.Array    # transitions stored so far, int32
@@ -47,6 +53,8 @@ def make_ddpg(config: DDPGConfig, observation_size: int, action_size: int = 1) -
     critic_opt = optax.adam(config.critic_learning_rate)
     example_obs = jnp.zeros((observation_size,), jnp.float32)
     example_action = jnp.zeros((action_size,), jnp.float32)
+    prioritised = config.replay_sampling == "prioritized"
+    memory = prioritized if prioritised else replay
 
     def init(key) -> DDPGState:
         k_actor, k_critic, k_rest = jax.random.split(key, 3)
@@ -60,7 +68,7 @@ def make_ddpg(config: DDPGConfig, observation_size: int, action_size: int = 1) -
             # Targets start as copies (theta' <- theta), in buffers of their own.
             actor=actor, critic=critic, actor_target=copy_tree(actor), critic_target=copy_tree(critic),
             actor_opt=actor_opt.init(a_params), critic_opt=critic_opt.init(c_params),
-            replay=replay.init(config.memory_capacity, example),
+            replay=memory.init(config.memory_capacity, example),
             noise=jnp.zeros((action_size,), jnp.float32), rng=k_rest,
             step=jnp.zeros((), jnp.int32))
 
@@ -88,7 +96,11 @@ def make_ddpg(config: DDPGConfig, observation_size: int, action_size: int = 1) -
         return state._replace(noise=jnp.where(done, jnp.zeros_like(state.noise), state.noise))
 
     def store(state: DDPGState, transition: replay.Transition):
-        return state._replace(replay=replay.add(state.replay, transition), step=state.step + 1)
+        if prioritised:
+            stored = prioritized.add(state.replay, transition, config.priority_exponent)
+        else:
+            stored = replay.add(state.replay, transition)
+        return state._replace(replay=stored, step=state.step + 1)
 
     def targets(state: DDPGState, batch: replay.Transition):
         """Line 9: y_j from the target networks, in inference mode."""
@@ -99,14 +111,16 @@ def make_ddpg(config: DDPGConfig, observation_size: int, action_size: int = 1) -
         gamma = losses.discounts(config.discount, batch.done, config.time_limit)
         return losses.td_target(batch.reward, gamma, q_t)
 
-    def update(state: DDPGState, batch: replay.Transition):
+    def weighted_update(state: DDPGState, batch: replay.Transition, weights=None):
+        """`update` with each transition's importance weight (None: all equal, the thesis),
+        also returning the TD errors y - Q(s, a) before the step (the new priorities)."""
         y = targets(state, batch)
 
         # Line 10: gradient descent on the mean squared TD error (+ L2 weight decay).
         def critic_loss(params):
             q_tm1, bn_state = critic_net.apply(params, state.critic.state, batch.obs,
                                                batch.action, True)
-            loss = losses.mean_squared_td_error(q_tm1, y)
+            loss = losses.mean_squared_td_error(q_tm1, y, weights)
             return loss + losses.l2_penalty(params, config.critic_weight_decay), (loss, q_tm1, bn_state)
 
         grads, (td_loss, q_tm1, c_bn) = jax.grad(critic_loss, has_aux=True)(state.critic.params)
@@ -121,7 +135,7 @@ def make_ddpg(config: DDPGConfig, observation_size: int, action_size: int = 1) -
             else:
                 a, bn_state = actor_net.apply(params, state.actor.state, batch.obs, True)
             q, _ = critic_net.apply(critic.params, critic.state, batch.obs, a, True)
-            loss = losses.deterministic_policy_loss(q)
+            loss = losses.deterministic_policy_loss(q, weights)
             total = loss + losses.l2_penalty(params, config.actor_weight_decay)
             if penalised:
                 total = total + losses.saturation_penalty(z, config.actor_saturation_penalty)
@@ -138,11 +152,29 @@ def make_ddpg(config: DDPGConfig, observation_size: int, action_size: int = 1) -
             actor_target=soft_update(state.actor_target, actor, tau),
             critic_target=soft_update(state.critic_target, critic, tau))
         metrics = {"critic_loss": td_loss, "actor_loss": pi_loss, "q_mean": jnp.mean(q_tm1)}
+        return new_state, metrics, y - q_tm1
+
+    def update(state: DDPGState, batch: replay.Transition):
+        new_state, metrics, _ = weighted_update(state, batch)
         return new_state, metrics
+
+    def learn_prioritized(state: DDPGState):
+        """Line 8 drawn by priority, the weighted update, then the drawn transitions'
+        priorities set to their TD errors."""
+        rng, key = jax.random.split(state.rng)
+        correction = prioritized.beta(state.step, config.priority_correction_start,
+                                      config.priority_correction_steps)
+        batch, index, weights = prioritized.sample(state.replay, key, config.batch_size,
+                                                   correction)
+        new_state, metrics, td_error = weighted_update(state._replace(rng=rng), batch, weights)
+        memory = prioritized.update_priorities(new_state.replay, index, td_error,
+                                               config.priority_exponent, config.priority_epsilon)
+        return new_state._replace(replay=memory), metrics
 
     return Agent(init=init, explore=explore, greedy=greedy,
                  acting=lambda s: keep_only(s, "actor"), env_action=lambda a: a,
                  end_episode=end_episode, store=store, update=update,
-                 learn=learn_from_replay(update, config.batch_size, config.use_replay),
+                 learn=learn_prioritized if prioritised else
+                 learn_from_replay(update, config.batch_size, config.use_replay),
                  targets=targets, example_action=example_action,
                  learning_starts=learning_starts(config.warmup_steps, config.batch_size))

@@ -30,14 +30,20 @@ def dqn_target(r_t, discount_t, q_t_all):
     return td_target(r_t, discount_t, jnp.max(q_t_all, axis=-1))
 
 
-def mean_squared_td_error(q_tm1, target):
-    """C = 1/m sum_j (y_j - Q(s_j, a_j))^2: Algorithm 1 line 10, Algorithm 2 line 10."""
-    return jnp.mean((target - q_tm1) ** 2)
+def mean_squared_td_error(q_tm1, target, weights=None):
+    """C = 1/m sum_j (y_j - Q(s_j, a_j))^2: Algorithm 1 line 10, Algorithm 2 line 10.
+    With `weights` (prioritized replay's importance weights), 1/m sum_j w_j (...)^2."""
+    if weights is None:
+        return jnp.mean((target - q_tm1) ** 2)
+    return jnp.mean(weights * (target - q_tm1) ** 2)
 
 
-def deterministic_policy_loss(q_of_policy):
-    """C(xi | theta) = -Q(s_j, pi(s_j | xi) | theta), averaged: Algorithm 2 line 11."""
-    return -jnp.mean(q_of_policy)
+def deterministic_policy_loss(q_of_policy, weights=None):
+    """C(xi | theta) = -Q(s_j, pi(s_j | xi) | theta), averaged: Algorithm 2 line 11.
+    With `weights`, the average weighted as the critic's loss is."""
+    if weights is None:
+        return -jnp.mean(q_of_policy)
+    return -jnp.mean(weights * q_of_policy)
 
 
 def l2_penalty(params, weight_decay: float):

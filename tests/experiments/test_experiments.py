@@ -56,7 +56,7 @@ def test_any_changed_field_changes_the_hash():
         value = getattr(experiment.agent, f.name)
         special = {"batch_norm": "canonical", "noise": "none", "warmup_policy": "uniform",
                    "critic_action_layer": 0, "time_limit": "bootstrap",
-                   "critic_activation": "leaky_relu"}
+                   "critic_activation": "leaky_relu", "replay_sampling": "prioritized"}
         if f.name in special:
             new = special[f.name]
         elif isinstance(value, bool):

@@ -1,0 +1,131 @@
+"""The claims of the thesis's future work, written down before any full result of theirs.
+
+The thesis hopes, without running them, that weight normalization removes batch
+normalization's noise, that prioritized replay speeds learning, and that a preprocessing
+network phi shared by actor and critic (with a value and a model head) learns as well
+with fewer parameters. Each hope is a `claims.Claim` here, with its rule, decided by the
+same `claims.decide` as the thesis's own. A claim's text and rule are plain literals:
+`tests/experiments/test_committed_results.py` checks that each stood, word for word, in
+the code that produced its experiments' first full results.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ddpg.book.claims import Claim
+from ddpg.book.measures import action_change, compare_final_returns, final_outcomes, trial_returns
+from ddpg.book.results import Shown
+from ddpg.book.tables import whole
+
+REFERENCE = "baseline"
+BATCH_NORM = ("batch_norm_canonical", "batch_norm_ddpg_paper")
+EARLY = 0.5  # "sooner": the test returns over the first half of the budget
+
+
+def early_returns(shown: Shown, until: float = EARLY) -> np.ndarray:
+    """Per trial, the mean test return over the evaluations in the first `until` of the
+    budget (the one at step 0 included): the area under its early curve, over its width."""
+    result = shown.result
+    early = np.asarray(result.eval_steps) <= until * result.experiment.run.total_steps
+    return trial_returns(result)[:, early].mean(axis=1)
+
+
+def _as_well(name: str, reference: str = REFERENCE):
+    """(holds, measured): the median final return is not below the reference's lower quartile."""
+    def check(s):
+        c = compare_final_returns(s[name].result, s[reference].result)
+        q25, m = float(np.percentile(c.reference, 25)), float(np.median(c.variant))
+        return m >= q25, f"median {whole(m)} vs reference lower quartile {whole(q25)} ({c.test_text()})"
+    return check
+
+
+def _balances_where_batch_norm_does_not(name: str):
+    as_well = _as_well(name)
+
+    def check(s):
+        ok, measured = as_well(s)
+        share = float(np.mean(final_outcomes(s[name].result)["balances"]))
+        others = {n: float(np.mean(final_outcomes(s[n].result)["balances"])) for n in BATCH_NORM}
+        ok = ok and all(share > o for o in others.values())
+        return ok, (f"{measured}; {share:.0%} of trials balance, batch norm "
+                    + ", ".join(f"{n.removeprefix('batch_norm_')} {o:.0%}" for n, o in others.items()))
+    return check
+
+
+def _sooner(name: str, reference: str = REFERENCE):
+    def check(s):
+        a, b = (float(np.median(early_returns(s[n]))) for n in (name, reference))
+        return a > b, (f"median mean test return over the first half of the budget: "
+                       f"{whole(a)} vs the reference's {whole(b)}")
+    return check
+
+
+def _higher(name: str, other: str, label: str):
+    def check(s):
+        c = compare_final_returns(s[name].result, s[other].result)
+        return float(np.median(c.variant)) > float(np.median(c.reference)), \
+            f"{c.medians_text()}, against {label}"
+    return check
+
+
+def _smoother_and_higher(name: str, reference: str = REFERENCE):
+    def check(s):
+        a, b = (float(np.median(action_change(s[n].result))) for n in (name, reference))
+        c = compare_final_returns(s[name].result, s[reference].result)
+        higher = float(np.median(c.variant)) > float(np.median(c.reference))
+        return a < b and higher, (f"median action change per step {a:.2f} vs the reference's "
+                                  f"{b:.2f}; final return {c.medians_text()}")
+    return check
+
+
+FUTURE_CLAIMS = (
+    Claim("Weight normalization learns as well as the reference and balances where batch "
+          "normalization does not",
+          ("weight_norm", REFERENCE) + BATCH_NORM,
+          "median final return not below the reference's lower quartile, and a larger share "
+          "of trials balancing at the last test than either batch-norm placement",
+          _balances_where_batch_norm_does_not("weight_norm"),
+          figure="section 5.2", anchor="future_work#fig-normalization",
+          measure="final return; trials balancing against batch norm's"),
+    Claim("Layer normalization learns as well as the reference and balances where batch "
+          "normalization does not",
+          ("layer_norm", REFERENCE) + BATCH_NORM,
+          "median final return not below the reference's lower quartile, and a larger share "
+          "of trials balancing at the last test than either batch-norm placement",
+          _balances_where_batch_norm_does_not("layer_norm"),
+          figure="section 5.2", anchor="future_work#fig-normalization",
+          measure="final return; trials balancing against batch norm's"),
+    Claim("Prioritized replay learns sooner than the reference",
+          ("prioritized_replay", REFERENCE),
+          "a higher median, over trials, of the mean test return over the first half of the "
+          "budget",
+          _sooner("prioritized_replay"),
+          figure="section 6", anchor="future_work#fig-prioritized",
+          measure="mean test return over the first half"),
+    Claim("A first layer shared by actor and critic learns as well as the reference, with "
+          "fewer parameters",
+          ("shared_phi", REFERENCE),
+          "median final return not below the reference's lower quartile (the parameters are "
+          "fewer by construction, and counted beside it)",
+          _as_well("shared_phi"),
+          figure="section 6", anchor="future_work#fig-shared",
+          measure="median final return against the reference's lower quartile"),
+    Claim("A value head and a model head on the shared layer help it learn",
+          ("shared_phi_model_value", "shared_phi"),
+          "a higher median final return than the shared layer without heads",
+          _higher("shared_phi_model_value", "shared_phi", "the shared layer without heads"),
+          figure="section 6, Figure 6.1", anchor="future_work#fig-shared",
+          measure="median final return against the shared layer's"),
+    Claim("With both remedies the reference's final actions switch less and score higher",
+          ("baseline_freed", REFERENCE),
+          "a lower median change of action per step in the last test episode, and a higher "
+          "median final return, than the reference",
+          _smoother_and_higher("baseline_freed"),
+          figure="remedies", anchor="future_work#fig-freed",
+          measure="action change per step; final return"),
+)
+
+
+def future_claim_experiments() -> list[str]:
+    """Every experiment some future-work claim rests on, in the order they are named."""
+    return list(dict.fromkeys(n for claim in FUTURE_CLAIMS for n in claim.experiments))
