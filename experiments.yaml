@@ -56,7 +56,7 @@ setting:
                 sparse_k4_warmup100k, reward_shift, noise_sb3_reading, dqn,
                 sparse_k4_warmup10k_freed, sparse_k1_warmup10k_freed, sparse_k4_warmup50k_freed,
                 sparse_k4_warmup100k_freed, weight_norm, layer_norm, prioritized_replay,
-                baseline_freed]
+                shared_phi, shared_phi_model_value, baseline_freed]
 
 # What the book reads, which the library needs to know too (`python -m ddpg status --book`,
 # `ddpg.experiments.progress.book_suites`): the profile it shows by default and the one it
@@ -76,7 +76,8 @@ book:
                sb3_defaults, sparse_k4_warmup10k_freed]
   remedies: [sparse_k4_warmup10k_freed]
   pending: [sparse_k1_warmup10k_freed, sparse_k4_warmup50k_freed, sparse_k4_warmup100k_freed,
-            weight_norm, layer_norm, prioritized_replay, baseline_freed]
+            weight_norm, layer_norm, prioritized_replay, shared_phi, shared_phi_model_value,
+            baseline_freed]
   pilots: [pilot_thesis_reward_0.05s, pilot_spin_feasible, sparse_k4_warmup100k]
   deviation_pilots: [pilot_thesis_reward_0.05s_no_critic_l2, pilot_swingup_no_critic_l2]
 
@@ -294,6 +295,26 @@ experiments:
     title: Prioritized experience replay, proportional variant
     algorithm: ddpg
     overrides: {replay_sampling: prioritized, priority_correction_steps: 1000000}
+    budget: 1000000
+
+  # The thesis's future work (its section 6, Figure 6.1): a preprocessing network phi, the
+  # first hidden layer (400 units), shared by actor and critic and trained by both
+  # (ddpg.agents.shared_phi). Claimed (future_work/claims.py): it learns as well as the
+  # reference with fewer parameters; and with a value head and a model head on phi, it
+  # learns better than without. The heads' weights are 1, each loss beside the TD loss
+  # on an equal footing: the thesis gives none, and none is tuned here.
+  shared_phi:
+    figure: "future work (Figure 6.1)"
+    title: "A first hidden layer shared by actor and critic"
+    algorithm: ddpg
+    overrides: {shared_phi: true}
+    budget: 1000000
+
+  shared_phi_model_value:
+    figure: "future work (Figure 6.1)"
+    title: "The shared first layer with a value head and a model head"
+    algorithm: ddpg
+    overrides: {shared_phi: true, value_head_weight: 1.0, model_head_weight: 1.0}
     budget: 1000000
 
   # The reference with the book's two remedies (appendix B) at the values the sparse twins

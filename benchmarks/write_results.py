@@ -143,6 +143,28 @@ def book_build_section(record: dict) -> str:
     return "\n".join(lines)
 
 
+def variants_section(record: dict) -> str:
+    """The future work's variants beside the reference, from variant_throughput.py."""
+    device = record["device"]
+    reference = record["seed_steps_per_s"][record["reference"]]
+    lines = [f"## Throughput of each variant beside the reference ({device['platform']}, "
+             f"{device['cpu']})", "",
+             f"Each declared experiment's agent with no warm-up, {record['seeds']} trials as a "
+             f"production group runs them, {record['steps']} timed steps per round, rounds "
+             "interleaved across the variants (`benchmarks/variant_throughput.py`). Each "
+             "figure is the best of its rounds; the ratio is what the plan scales the "
+             "reference's production rate by.", "",
+             "| experiment | seed-steps/s | rounds | vs the reference |", "|---|---|---|---|"]
+    for name, rate in record["seed_steps_per_s"].items():
+        rounds = record["rounds_seed_steps_per_s"][name]
+        lines.append(f"| {name} | {rate:.0f} | {min(rounds):.0f}-{max(rounds):.0f} "
+                     f"| {rate / reference:.2f}x |")
+    note = record.get("note")
+    lines += ["", f"Finished {record['finished']}; commit {record['git_commit']}; command "
+              f"`{record['command']}`." + (f" {note}" if note else ""), ""]
+    return "\n".join(lines)
+
+
 def production_section() -> str:
     """The speed the committed trial groups were made at, per profile, compute shape and
     processor model, from the results' own manifests (nothing run here)."""
@@ -173,6 +195,8 @@ def main() -> int:
         sections.append(crosscheck_section(json.loads(crosscheck.read_text())))
     for record in throughput.records().values():
         sections.append(throughput_section(record))
+    for path in sorted((HERE / "results").glob("variants_*.json")):
+        sections.append(variants_section(json.loads(path.read_text())))
     for path in sorted((HERE / "results").glob("book_build_*.json")):
         sections.append(book_build_section(json.loads(path.read_text())))
     sections.append(production_section())

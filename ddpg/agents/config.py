@@ -89,6 +89,14 @@ class DDPGConfig:
         full correction): the experiment's budget.
       priority_epsilon: eps in p_i = |delta_i| + eps, so that no transition's chance of
         being drawn again falls to zero.
+      shared_phi: the first hidden layer is one network phi under both the policy and
+        the critic, trained by both their gradients (`ddpg.agents.shared_phi`; the
+        thesis's future work, its Figure 6.1). Needs equal first layers, the action
+        entering above phi, and no batch normalization.
+      value_head_weight: with `shared_phi`, the weight of a value head V(s) on phi,
+        regressed on the critic's TD target; 0 builds none.
+      model_head_weight: with `shared_phi`, the weight of a model head M(s, a) on phi,
+        regressed on the next state; 0 builds none.
     """
 
     batch_size: int = 32
@@ -120,6 +128,9 @@ class DDPGConfig:
     priority_correction_start: float = 0.4
     priority_correction_steps: int = 1_000_000
     priority_epsilon: float = 1e-6
+    shared_phi: bool = False
+    value_head_weight: float = 0.0
+    model_head_weight: float = 0.0
 
     def __post_init__(self):
         _check_types(self)
@@ -148,6 +159,8 @@ class DDPGConfig:
                              f"{self.critic_hidden!r}: 0 to {len(self.critic_hidden) - 1}, "
                              f"got {self.critic_action_layer!r}")
         _batch_fits(self)
+        _non_negative(self, "value_head_weight", "model_head_weight")
+        _shared_phi_fits(self)
 
     @property
     def memory_capacity(self) -> int:
@@ -244,7 +257,8 @@ def with_overrides(config, overrides: Mapping[str, Any]):
 ADDED_FIELDS = {"critic_activation": "relu", "actor_saturation_penalty": 0.0,
                 "replay_sampling": "uniform", "priority_exponent": 0.6,
                 "priority_correction_start": 0.4, "priority_correction_steps": 1_000_000,
-                "priority_epsilon": 1e-6}
+                "priority_epsilon": 1e-6, "shared_phi": False, "value_head_weight": 0.0,
+                "model_head_weight": 0.0}
 
 
 def all_fields(config) -> dict:
@@ -350,6 +364,25 @@ def _layers(config, name):
     value = getattr(config, name)
     if not value or any(v < 1 for v in value):
         raise ValueError(f"{name}: must be a non-empty list of positive sizes, got {value!r}")
+
+
+def _shared_phi_fits(config):
+    """What a shared first layer needs (`ddpg.agents.shared_phi`), each named as it fails."""
+    if not config.shared_phi:
+        if config.value_head_weight or config.model_head_weight:
+            raise ValueError("value_head_weight, model_head_weight: the heads sit on the shared "
+                             "layer phi; set shared_phi true, or both weights to 0")
+        return
+    if config.actor_hidden[0] != config.critic_hidden[0] or min(
+            len(config.actor_hidden), len(config.critic_hidden)) < 2:
+        raise ValueError(f"shared_phi: needs two or more hidden layers in each network, the "
+                         f"first of one size; got actor_hidden {config.actor_hidden!r}, "
+                         f"critic_hidden {config.critic_hidden!r}")
+    if config.critic_action_layer < 1:
+        raise ValueError("shared_phi: the action must enter the critic above phi: "
+                         f"critic_action_layer 1 or more, got {config.critic_action_layer!r}")
+    if config.batch_norm != "off":
+        raise ValueError(f"shared_phi: allowed only with batch_norm 'off', got {config.batch_norm!r}")
 
 
 def _batch_fits(config):

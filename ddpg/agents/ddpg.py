@@ -53,8 +53,6 @@ def make_ddpg(config: DDPGConfig, observation_size: int, action_size: int = 1) -
     critic_opt = optax.adam(config.critic_learning_rate)
     example_obs = jnp.zeros((observation_size,), jnp.float32)
     example_action = jnp.zeros((action_size,), jnp.float32)
-    prioritised = config.replay_sampling == "prioritized"
-    memory = prioritized if prioritised else replay
 
     def init(key) -> DDPGState:
         k_actor, k_critic, k_rest = jax.random.split(key, 3)
@@ -68,7 +66,7 @@ def make_ddpg(config: DDPGConfig, observation_size: int, action_size: int = 1) -
             # Targets start as copies (theta' <- theta), in buffers of their own.
             actor=actor, critic=critic, actor_target=copy_tree(actor), critic_target=copy_tree(critic),
             actor_opt=actor_opt.init(a_params), critic_opt=critic_opt.init(c_params),
-            replay=memory.init(config.memory_capacity, example),
+            replay=init_memory(config, example),
             noise=jnp.zeros((action_size,), jnp.float32), rng=k_rest,
             step=jnp.zeros((), jnp.int32))
 
@@ -78,29 +76,6 @@ def make_ddpg(config: DDPGConfig, observation_size: int, action_size: int = 1) -
 
     def greedy(state: DDPGState, obs):
         return policy(state.actor, obs)
-
-    def explore(state: DDPGState, obs):
-        rng, k_noise, k_uniform = jax.random.split(state.rng, 3)
-        if config.noise == "ou":
-            m = noise.ou_step(state.noise, k_noise, config.noise_sigma, config.noise_theta,
-                              config.noise_dt)
-        else:
-            m = state.noise
-        action = jnp.clip(policy(state.actor, obs) + m, -1.0, 1.0)
-        if config.warmup_policy == "uniform":
-            uniform = jax.random.uniform(k_uniform, action.shape, action.dtype, -1.0, 1.0)
-            action = jnp.where(state.step < config.warmup_steps, uniform, action)
-        return action, state._replace(noise=m, rng=rng)
-
-    def end_episode(state: DDPGState, done):
-        return state._replace(noise=jnp.where(done, jnp.zeros_like(state.noise), state.noise))
-
-    def store(state: DDPGState, transition: replay.Transition):
-        if prioritised:
-            stored = prioritized.add(state.replay, transition, config.priority_exponent)
-        else:
-            stored = replay.add(state.replay, transition)
-        return state._replace(replay=stored, step=state.step + 1)
 
     def targets(state: DDPGState, batch: replay.Transition):
         """Line 9: y_j from the target networks, in inference mode."""
@@ -158,9 +133,71 @@ def make_ddpg(config: DDPGConfig, observation_size: int, action_size: int = 1) -
         new_state, metrics, _ = weighted_update(state, batch)
         return new_state, metrics
 
-    def learn_prioritized(state: DDPGState):
-        """Line 8 drawn by priority, the weighted update, then the drawn transitions'
-        priorities set to their TD errors."""
+    return Agent(init=init, explore=make_explore(config, greedy), greedy=greedy,
+                 acting=lambda s: keep_only(s, "actor"), env_action=lambda a: a,
+                 end_episode=end_episode, store=make_store(config), update=update,
+                 learn=make_learn(config, weighted_update), targets=targets,
+                 example_action=example_action,
+                 learning_starts=learning_starts(config.warmup_steps, config.batch_size))
+
+
+# Lines 5 to 8, the same for every DDPG variant (`shared_phi` too): any state with the
+# fields `rng`, `noise`, `step` and `replay` of `DDPGState`.
+
+def make_explore(config: DDPGConfig, greedy):
+    """Line 5: a_t = pi(s_t) + M_t, clipped to the actions' range (uniform actions through a
+    warm-up of ``uniform`` policy), for the policy `greedy(state, obs)`."""
+    def explore(state, obs):
+        rng, k_noise, k_uniform = jax.random.split(state.rng, 3)
+        if config.noise == "ou":
+            m = noise.ou_step(state.noise, k_noise, config.noise_sigma, config.noise_theta,
+                              config.noise_dt)
+        else:
+            m = state.noise
+        action = jnp.clip(greedy(state, obs) + m, -1.0, 1.0)
+        if config.warmup_policy == "uniform":
+            uniform = jax.random.uniform(k_uniform, action.shape, action.dtype, -1.0, 1.0)
+            action = jnp.where(state.step < config.warmup_steps, uniform, action)
+        return action, state._replace(noise=m, rng=rng)
+
+    return explore
+
+
+def end_episode(state, done):
+    """The OU process restarts at zero where an episode ended."""
+    return state._replace(noise=jnp.where(done, jnp.zeros_like(state.noise), state.noise))
+
+
+def init_memory(config: DDPGConfig, example: replay.Transition):
+    """Line 1: the replay memory D, with priorities where `replay_sampling` asks."""
+    memory = prioritized if config.replay_sampling == "prioritized" else replay
+    return memory.init(config.memory_capacity, example)
+
+
+def make_store(config: DDPGConfig):
+    """Line 7: put the transition in D (at the largest priority so far, if prioritised)."""
+    def store(state, transition: replay.Transition):
+        if config.replay_sampling == "prioritized":
+            stored = prioritized.add(state.replay, transition, config.priority_exponent)
+        else:
+            stored = replay.add(state.replay, transition)
+        return state._replace(replay=stored, step=state.step + 1)
+
+    return store
+
+
+def make_learn(config: DDPGConfig, weighted_update):
+    """Line 8 then the update. Uniform: `agent.learn_from_replay`. Prioritised: draw by
+    priority, update with the importance weights, then set the drawn transitions'
+    priorities to their TD errors. `weighted_update(state, batch, weights)` returns
+    (state, metrics, td_errors); weights None means all equal."""
+    if config.replay_sampling != "prioritized":
+        def update(state, batch):
+            new_state, metrics, _ = weighted_update(state, batch)
+            return new_state, metrics
+        return learn_from_replay(update, config.batch_size, config.use_replay)
+
+    def learn(state):
         rng, key = jax.random.split(state.rng)
         correction = prioritized.beta(state.step, config.priority_correction_start,
                                       config.priority_correction_steps)
@@ -171,10 +208,4 @@ def make_ddpg(config: DDPGConfig, observation_size: int, action_size: int = 1) -
                                                config.priority_exponent, config.priority_epsilon)
         return new_state._replace(replay=memory), metrics
 
-    return Agent(init=init, explore=explore, greedy=greedy,
-                 acting=lambda s: keep_only(s, "actor"), env_action=lambda a: a,
-                 end_episode=end_episode, store=store, update=update,
-                 learn=learn_prioritized if prioritised else
-                 learn_from_replay(update, config.batch_size, config.use_replay),
-                 targets=targets, example_action=example_action,
-                 learning_starts=learning_starts(config.warmup_steps, config.batch_size))
+    return learn

@@ -13,7 +13,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from ddpg.experiments import manifest, store
+from ddpg.experiments import manifest, store, throughput
 from ddpg.experiments.registry import Registry, load_registry
 
 
@@ -318,6 +318,20 @@ def rate_for(row: Progress, rows: list[Progress], model: str,
     own = measured_rate([row], "cpu", model)
     if own is not None:
         return own, f"{row.name}'s own groups on this CPU"
+    # A variant benchmarked beside the reference on this CPU: the rate of the reference's
+    # compute shape here, times the measured ratio (a sum tree or a head costs what no
+    # pool of other shapes can know).
+    measured = throughput.variant_ratio(row.name, model)
+    if measured is not None and measured[1] != row.name:
+        factor, reference = measured
+        ref_row = next((r for r in (*rows, *known) if r.name == reference), None)
+        alike = [r for r in (*rows, *known) if ref_row is not None and r.shape == ref_row.shape]
+        ref_rate = measured_rate(alike, "cpu", model)
+        if ref_rate is not None:
+            return (_without_slowest(_scaled(ref_rate, factor, model)),
+                    f"the groups of {reference}'s batch size and networks on this CPU, times "
+                    f"{factor:.2f}, this agent's speed beside {reference}'s "
+                    "(benchmarks/variant_throughput.py)")
     if row.shape:
         alike = [r for r in (*rows, *known) if r.shape == row.shape]
         same = measured_rate(alike, "cpu", model)

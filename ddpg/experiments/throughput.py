@@ -117,3 +117,23 @@ def format_duration(seconds: float) -> str:
     if seconds < 7200:
         return f"{seconds / 60:.0f} minutes"
     return f"{seconds / 3600:.1f} hours"
+
+
+def variant_ratio(name: str, model: str | None) -> tuple[float, str] | None:
+    """How fast experiment `name`'s agent trains against the reference's on a processor of
+    `model`, as benchmarks/variant_throughput.py measured the two side by side
+    (benchmarks/results/variants_<platform>_<model>.json, the newest of that model), and
+    the reference's name. None where no such record names it."""
+    found = []
+    for path in RESULTS.glob("variants_*.json"):
+        try:
+            rec = json.loads(path.read_text())
+        except (OSError, ValueError):
+            continue
+        if processor_model(rec.get("device")) == model and name in rec.get("seed_steps_per_s", {}):
+            found.append(rec)
+    if not found:
+        return None
+    rec = max(found, key=lambda r: r.get("finished") or "")
+    rates = rec["seed_steps_per_s"]
+    return rates[name] / rates[rec["reference"]], rec["reference"]

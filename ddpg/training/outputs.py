@@ -78,7 +78,7 @@ def is_complete(folder: Path) -> bool:
 
 # The networks a stored result keeps: what acts (DDPG's policy, DQN's Q-network). The
 # critic only served training; leaving it out halves a result's size.
-NETWORKS = ("actor", "q")
+NETWORKS = ("actor", "q", "phi")  # phi: the layer a shared-phi actor reads first
 
 
 def _path_name(path) -> str:

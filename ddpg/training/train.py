@@ -10,6 +10,7 @@ from ddpg.agents.agent import Agent
 from ddpg.agents.config import DDPGConfig, DQNConfig
 from ddpg.agents.ddpg import make_ddpg
 from ddpg.agents.dqn import make_dqn
+from ddpg.agents.shared_phi import make_shared_phi_ddpg
 from ddpg.training.result import TrainResult
 from ddpg.training.run_config import RunConfig
 from tasks.config import TaskConfig
@@ -17,6 +18,8 @@ from tasks.config import TaskConfig
 
 def make_agent(config: DDPGConfig | DQNConfig, task: TaskConfig) -> Agent:
     if isinstance(config, DDPGConfig):
+        if config.shared_phi:
+            return make_shared_phi_ddpg(config, task.observation_size)
         return make_ddpg(config, task.observation_size)
     if isinstance(config, DQNConfig):
         return make_dqn(config, task.observation_size)

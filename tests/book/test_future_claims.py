@@ -26,9 +26,9 @@ def _declared(name):
     return name in load_registry().experiments
 
 
-def test_every_claims_experiment_but_the_shared_layers_is_declared():
+def test_every_claims_experiment_is_declared():
     missing = [n for n in future_claim_experiments() if not _declared(n)]
-    assert set(missing) <= {"shared_phi", "shared_phi_model_value"}, missing
+    assert not missing, missing
 
 
 @pytest.mark.parametrize("name", ["weight_norm", "layer_norm"])

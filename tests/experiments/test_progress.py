@@ -1,6 +1,7 @@
 """How far a profile's experiments have come (`ddpg.experiments.progress`), and what to run next in
 the time a machine has (`ddpg.experiments.plan`, `python -m ddpg plan`)."""
 import dataclasses
+import json
 import re
 
 import pytest
@@ -384,6 +385,27 @@ def test_an_experiment_not_run_yet_is_rated_by_those_of_its_shape_in_any_profile
     assert rate.seed_steps_per_s == 2000.0 and "of every batch size" in source
     assert plan.plan([fresh], 2, "here", 2, known=(slow,))[0].seconds == pytest.approx(
         plan.group_seconds(2, 1000, Rate(125.0, 1, "cpu"), 2))
+
+
+def test_a_variant_benchmarked_beside_the_reference_is_rated_at_its_measured_ratio(
+        tmp_path, monkeypatch):
+    from ddpg.experiments import throughput
+
+    fast, slow, fresh = _two_shapes()
+    reference = dataclasses.replace(fast, name="reference")
+    variant = dataclasses.replace(fresh, name="variant")
+    monkeypatch.setattr(throughput, "RESULTS", tmp_path)
+    (tmp_path / "variants_cpu_here.json").write_text(json.dumps({
+        "reference": "reference", "device": _cpu("here"), "finished": "2026-12-23T00:00:00",
+        "seed_steps_per_s": {"reference": 400.0, "variant": 100.0}}))
+    # The reference's shape runs at 2000 seed-steps/s here; the variant at a quarter of it,
+    # whatever its own shape's pool (125) says.
+    rate, source = progress.rate_for(variant, [reference, variant], "here", known=(slow,))
+    assert rate.seed_steps_per_s == pytest.approx(500.0) and "times 0.25" in source
+    # On another CPU model the record says nothing.
+    assert progress.rate_for(variant, [reference, variant], "there", known=(slow,))[1] != source
+    # An experiment with groups of its own keeps its own rate.
+    assert "own groups" in progress.rate_for(reference, [reference, variant], "here")[1]
 
 
 def test_the_summary_line_prices_each_experiment_at_the_speed_of_its_shape():
