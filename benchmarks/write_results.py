@@ -165,6 +165,27 @@ def variants_section(record: dict) -> str:
     return "\n".join(lines)
 
 
+def replay_sampling_section(record: dict) -> str:
+    """Prioritized replay's own cost per step, from replay_sampling.py."""
+    device = record["device"]
+    lines = [f"## Prioritized replay's cost per step ({device['platform']}, {device['cpu']})", "",
+             f"Store one transition, draw {record['batch']} by priority, set their "
+             f"{record['batch']} priorities, in a memory of {record['capacity']:,} "
+             f"(`benchmarks/replay_sampling.py`, {record['steps']} steps in one jitted scan, "
+             "best of its rounds). No network is trained. The last column says whether the "
+             "state, saved as arrays and reloaded, continues bit for bit.", "",
+             "| buffer | us per step | rounds | resumes bit for bit |", "|---|---|---|---|"]
+    for name, figure in record["figures"].items():
+        rounds = figure["rounds_us"]
+        lines.append(f"| {name} | {figure['us_per_step']:.1f} | {min(rounds):.1f}-{max(rounds):.1f} "
+                     f"| {'yes' if figure['resumes_bit_identical'] else 'no'} |")
+    packages = record.get("packages", {})
+    fbx = f"; flashbax {packages['flashbax']}" if "flashbax" in packages else ""
+    lines += ["", f"Finished {record['finished']}; commit {record['git_commit']}{fbx}; command "
+              f"`{record['command']}`.", ""]
+    return "\n".join(lines)
+
+
 def production_section() -> str:
     """The speed the committed trial groups were made at, per profile, compute shape and
     processor model, from the results' own manifests (nothing run here)."""
@@ -195,6 +216,8 @@ def main() -> int:
         sections.append(crosscheck_section(json.loads(crosscheck.read_text())))
     for record in throughput.records().values():
         sections.append(throughput_section(record))
+    for path in sorted((HERE / "results").glob("replay_sampling_*.json")):
+        sections.append(replay_sampling_section(json.loads(path.read_text())))
     for path in sorted((HERE / "results").glob("variants_*.json")):
         sections.append(variants_section(json.loads(path.read_text())))
     for path in sorted((HERE / "results").glob("book_build_*.json")):

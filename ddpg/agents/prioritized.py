@@ -10,10 +10,17 @@ scale an update down; beta anneals from its start to 1 over the budget.
 The priorities live in a sum tree: a flat array of 2L floats (L the capacity rounded up
 to a power of two), node n's children at 2n and 2n + 1, the root at 1, leaf i at L + i
 holding p_i^alpha. A draw walks from the root to a leaf in log2(L) gathers, and an
-update rewrites the changed leaves' ancestors in log2(L) scatters, each node the sum of
-its two children: a transition drawn twice in one minibatch writes the same sums twice,
-so no update is lost. Everything is jit- and vmap-friendly and sits in the agent's state,
-so a checkpoint holds it and a resumed run continues bit for bit.
+update rewrites each changed leaf's ancestors, one leaf after another, each node the sum
+of its two children: a transition drawn twice in one minibatch is written twice, the
+later priority kept, and no sum goes stale. Everything is jit- and vmap-friendly and
+sits in the agent's state, so a checkpoint holds it and a resumed run continues bit for
+bit.
+
+Why our own tree and not flashbax's prioritised buffer: flashbax stores timesteps and
+samples consecutive pairs, where this memory stores whole transitions (a time limit's
+last step needs its own next state); it would bring flax, orbax and tensorstore with it;
+and on this CPU ours is the faster (benchmarks/replay_sampling.py measures both, and
+checks that each resumes bit for bit).
 
 The memory itself is `replay.Replay`, unchanged; this module only adds the priorities.
 """
@@ -56,14 +63,27 @@ def total(memory: PrioritizedReplay) -> jax.Array:
 
 def set_leaves(tree: jax.Array, index: jax.Array, value: jax.Array) -> jax.Array:
     """The tree with leaves `index` (int, (n,)) set to `value` ((n,)) and every sum above
-    them rewritten from its children."""
+    them rewritten from its children, one leaf after another: where an index repeats, the
+    later value is kept, and the sums above it are exact either way."""
     leaves = tree.shape[0] // 2
-    node = index + leaves
-    tree = tree.at[node].set(value)
-    for _ in range(leaves.bit_length() - 1):
-        node = node // 2
-        tree = tree.at[node].set(tree[2 * node] + tree[2 * node + 1])
-    return tree
+
+    def one(tree, leaf_value):
+        leaf, v = leaf_value
+        node = leaf + leaves
+
+        def level_up(_, carry):
+            tree, node = carry
+            node = node // 2
+            return tree.at[node].set(tree[2 * node] + tree[2 * node + 1]), node
+
+        tree = jax.lax.fori_loop(0, leaves.bit_length() - 1, level_up,
+                                 (tree.at[node].set(v), node))[0]
+        return tree, None
+
+    # Scalar loops, not one vector op per level: XLA then updates the tree in place, where
+    # a chain of scatters over the whole minibatch copied the 2L floats at every level (on
+    # a CPU, five times slower; benchmarks/replay_sampling.py).
+    return jax.lax.scan(one, tree, (index, value))[0]
 
 
 def add(memory: PrioritizedReplay, transition: replay.Transition, alpha: float) -> PrioritizedReplay:
@@ -77,13 +97,19 @@ def find(tree: jax.Array, mass: jax.Array) -> jax.Array:
     """For each `mass` in [0, total), the leaf i whose prefix sum interval holds it: the
     first i with p_0^alpha + ... + p_i^alpha > mass."""
     leaves = tree.shape[0] // 2
-    node = jnp.ones(mass.shape, jnp.int32)
-    for _ in range(leaves.bit_length() - 1):
-        left = tree[2 * node]
-        go_right = mass >= left
-        mass = jnp.where(go_right, mass - left, mass)
-        node = 2 * node + go_right.astype(jnp.int32)
-    return node - leaves
+
+    def one(m):
+        def level_down(_, carry):
+            node, m = carry
+            left = tree[2 * node]
+            go_right = m >= left
+            return 2 * node + go_right.astype(jnp.int32), jnp.where(go_right, m - left, m)
+
+        node, _ = jax.lax.fori_loop(0, leaves.bit_length() - 1, level_down,
+                                    (jnp.ones((), jnp.int32), m))
+        return node - leaves
+
+    return jax.lax.map(one, mass)
 
 
 def beta(step: jax.Array, start: float, steps: int) -> jax.Array:
@@ -118,9 +144,7 @@ def importance_weights(memory: PrioritizedReplay, index: jax.Array, beta_now) ->
 def update_priorities(memory: PrioritizedReplay, index: jax.Array, td_error: jax.Array,
                       alpha: float, eps: float) -> PrioritizedReplay:
     """p_i <- |delta_i| + eps for the transitions just trained on; the running maximum
-    follows. Where one index was drawn twice, one of its two priorities is kept (the
-    scatter picks which); the sums above it are rewritten from the leaf kept, so the tree
-    stays exact either way."""
+    follows. Where one index was drawn twice, the later draw's priority is kept."""
     p = jnp.abs(td_error).astype(jnp.float32) + eps
     return memory._replace(tree=set_leaves(memory.tree, index, p ** alpha),
                            max_priority=jnp.maximum(memory.max_priority, jnp.max(p)))
