@@ -67,8 +67,10 @@ def test_any_changed_field_changes_the_hash():
             new = value + 1
         else:
             new = value * 0.5 if value else 0.1
+        # The heads sit on the shared layer: a head's weight changes only a shared_phi agent.
+        needs = {"shared_phi": True} if f.name.endswith("_head_weight") else {}
         changed.append(dataclasses.replace(
-            experiment, agent=dataclasses.replace(experiment.agent, **{f.name: new})))
+            experiment, agent=dataclasses.replace(experiment.agent, **{f.name: new}, **needs)))
     changed.append(dataclasses.replace(experiment, task=dataclasses.replace(
         experiment.task, reward_params={"shift": -0.1})))
     changed.append(dataclasses.replace(experiment, task=dataclasses.replace(
