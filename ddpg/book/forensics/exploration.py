@@ -165,7 +165,8 @@ def reach_sentence(found: dict) -> str:
                 "the warm-up alone gives the critic no reward to learn from.")
     others = [r for name, r in rows.items() if name != own["exploration"]]
     best = max(others, key=lambda r: r["entered the band"]) if others else None
-    text = (f"{share:.0%} of the {own['episodes']} episodes of {own['exploration']} "
+    # Opening on "Of": a sentence that opens on a numeral reads as the end of the last.
+    text = (f"Of the {own['episodes']} episodes of {own['exploration']}, {share:.0%} "
             "entered the band at least once.")
     if best is not None:
         text += f" With {best['exploration']}, {best['entered the band']:.0%} did."
