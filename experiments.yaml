@@ -7,6 +7,11 @@
 # profile). A profile changes only seeds, steps and the evaluation cadence; with
 # keep_networks (default true; not part of any config hash), whether the final networks
 # are stored; and with literal (default false), whether it ignores the `setting` below.
+# An experiment's native_score (default false; not part of any config hash) scores each
+# group's final policies on dm_control's cartpole.swingup as it is stored, and keeps the
+# scores in its metrics instead of the networks (ddpg.experiments.scoring): set on the
+# remedies' and the future work's runs, whose policies the book never loads, so that
+# results/ stays under its 100 MB.
 #
 # An optional top-level `setting` (pilot, reason, experiments) records the task setting of
 # the thesis's experiments once the pilot rule (ddpg.book.pilots.pilot_choice) has chosen
@@ -236,6 +241,7 @@ experiments:
     overrides: {warmup_steps: 10000, critic_activation: leaky_relu, actor_saturation_penalty: 1.0}
     task: {reward: sparse, reward_params: {magnitude: 4.0, threshold: 0.01}}
     budget: 1000000
+    native_score: true
 
   # The rest of the sparse family with the same two remedies at the same values, so that
   # Figures 5.6, 5.8 and 5.9's questions (does k matter, does a longer warm-up) are asked
@@ -248,6 +254,7 @@ experiments:
     overrides: {warmup_steps: 10000, critic_activation: leaky_relu, actor_saturation_penalty: 1.0}
     task: {reward: sparse, reward_params: {magnitude: 1.0, threshold: 0.01}}
     budget: 1000000
+    native_score: true
 
   sparse_k4_warmup50k_freed:
     figure: "remedy for 5.8"
@@ -256,6 +263,7 @@ experiments:
     overrides: {warmup_steps: 50000, critic_activation: leaky_relu, actor_saturation_penalty: 1.0}
     task: {reward: sparse, reward_params: {magnitude: 4.0, threshold: 0.01}}
     budget: 1000000
+    native_score: true
 
   sparse_k4_warmup100k_freed:
     figure: "remedy for 5.9"
@@ -264,6 +272,7 @@ experiments:
     overrides: {warmup_steps: 100000, critic_activation: leaky_relu, actor_saturation_penalty: 1.0}
     task: {reward: sparse, reward_params: {magnitude: 4.0, threshold: 0.01}}
     budget: 1000000
+    native_score: true
 
   # The thesis's future work (its section 5.2, citing Salimans and Kingma 2016): weight
   # normalization as the remedy for batch normalization's noise, and layer normalization,
@@ -278,6 +287,7 @@ experiments:
     algorithm: ddpg
     overrides: {batch_norm: weight_norm}
     budget: 1000000
+    native_score: true
 
   layer_norm:
     figure: "future work (5.3)"
@@ -285,6 +295,7 @@ experiments:
     algorithm: ddpg
     overrides: {batch_norm: layer_norm}
     budget: 1000000
+    native_score: true
 
   # The thesis's future work (its section 6, citing Schaul et al. 2016): prioritized
   # replay, the proportional variant at the paper's alpha 0.6 and beta 0.4 rising to 1
@@ -296,6 +307,7 @@ experiments:
     algorithm: ddpg
     overrides: {replay_sampling: prioritized, priority_correction_steps: 1000000}
     budget: 1000000
+    native_score: true
 
   # The thesis's future work (its section 6, Figure 6.1): a preprocessing network phi, the
   # first hidden layer (400 units), shared by actor and critic and trained by both
@@ -309,6 +321,7 @@ experiments:
     algorithm: ddpg
     overrides: {shared_phi: true}
     budget: 1000000
+    native_score: true
 
   shared_phi_model_value:
     figure: "future work (Figure 6.1)"
@@ -316,6 +329,7 @@ experiments:
     algorithm: ddpg
     overrides: {shared_phi: true, value_head_weight: 1.0, model_head_weight: 1.0}
     budget: 1000000
+    native_score: true
 
   # The reference with the book's two remedies (appendix B) at the values the sparse twins
   # use: its final actions switch from rail to rail, and dm_control's reward charges for
@@ -326,6 +340,7 @@ experiments:
     algorithm: ddpg
     overrides: {critic_activation: leaky_relu, actor_saturation_penalty: 1.0}
     budget: 1000000
+    native_score: true
 
   sb3_defaults:
     figure: "cross-check"

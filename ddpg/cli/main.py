@@ -151,7 +151,7 @@ def run_command(args) -> int:
 
 
 def merge_command(args) -> int:
-    from ddpg.experiments import store
+    from ddpg.experiments import scoring, store
     from ddpg.experiments.registry import load_registry
 
     registry = load_registry(args.experiments)
@@ -167,7 +167,7 @@ def merge_command(args) -> int:
                   "copied whole, or run again, not merged)")
             continue
         experiment = registry.resolve(name, profile)
-        merged = store.import_result(experiment, folder)
+        merged = store.import_result(experiment, folder, score=scoring.score_networks)
         print(f"merged {name} [{profile}]: now trials {format_trials(merged.trials)} "
               f"of {len(experiment.run.seeds)}")
     return 0
@@ -328,7 +328,7 @@ def _selection(args, registry) -> tuple[list[str] | None, list[str] | None]:
 
 
 def compact_command(args) -> int:
-    from ddpg.experiments import store
+    from ddpg.experiments import scoring, store
     from ddpg.experiments.registry import load_registry
 
     registry = load_registry(args.experiments)
@@ -340,7 +340,7 @@ def compact_command(args) -> int:
             folder = store.result_folder(profile, name)
             before = _folder_bytes(folder)
             try:
-                if store.rewrite(experiment) is None:
+                if store.rewrite(experiment, score=scoring.score_networks) is None:
                     continue
             except DamagedResult as damage:
                 # One damaged result (left as it is) does not stop the others.

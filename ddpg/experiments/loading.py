@@ -15,17 +15,11 @@ import contextlib
 import os
 from pathlib import Path
 
-import jax
-import numpy as np
-
 from ddpg.experiments import analysis_run, runner, store, throughput
 from ddpg.experiments.registry import REPO_ROOT, Experiment, Registry, load_registry
+from ddpg.experiments.policy import Policy, policies_from  # noqa: F401 (Policy: the door's type)
 from ddpg.experiments.store import DamagedResult, ExperimentResult
 from ddpg.experiments.trials import format_trials
-from ddpg.training.dm_control_loop import evaluate_dm, greedy_action
-from ddpg.training.outputs import restore_params
-from ddpg.training.train import make_agent
-from tasks.config import TaskConfig
 
 
 @contextlib.contextmanager
@@ -111,25 +105,6 @@ def load_analysis(name: str, registry: Registry | None = None) -> dict:
     return stored
 
 
-class Policy:
-    """A trained trial's deterministic policy: `policy(obs) -> action` in [-1, 1]."""
-
-    def __init__(self, experiment: Experiment, trial: int, agent, state, act=None):
-        self.experiment, self.trial, self.agent, self.state = experiment, trial, agent, state
-        self._act = act or greedy_action(agent)  # policies of one experiment share it
-        # What the policy reads of the state (`Agent.acting`): the same actions, at a
-        # fraction of the per-call cost of passing the whole state, once per step.
-        self._acting = agent.acting(state)
-
-    def __call__(self, obs):
-        return np.asarray(self._act(self._acting, np.asarray(obs, np.float32)))
-
-    def evaluate(self, episodes: int = 2, seed: int = 0, task: TaskConfig | None = None):
-        """Returns and the first trajectory (a, s0, s1/pi) on the dm_control task."""
-        return evaluate_dm(self.agent, self._acting, task or self.experiment.task, episodes,
-                           seed, greedy=self._act)
-
-
 def load_policy(name: str, profile: str, trial: int = 0, registry: Registry | None = None) -> Policy:
     """The final policy of one stored trial of an experiment, ready to act and be evaluated."""
     return load_policies(name, profile, (trial,), registry)[trial]
@@ -151,10 +126,4 @@ def load_policies(name: str, profile: str, trials: tuple[int, ...] | None = None
             raise ValueError(f"trial: must be one of the stored trials "
                              f"{format_trials(stored.trials)} of {name!r} ({profile}), "
                              f"got {trial!r}")
-    params = store.read_params(stored)
-    agent = make_agent(experiment.agent, experiment.task)
-    template = agent.init(jax.random.PRNGKey(0))
-    act = greedy_action(agent)
-    return {t: Policy(experiment, t, agent,
-                      restore_params(template, params, stored.trials.index(t)), act)
-            for t in trials}
+    return policies_from(experiment, store.read_params(stored), stored.trials, trials)

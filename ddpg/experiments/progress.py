@@ -36,6 +36,8 @@ class Progress:
     bytes_stored: int = 0  # what the stored result's files take (manifest "files")
     shape: tuple = ()     # what one of its steps costs to compute (`cost_shape`)
     warmup_steps: int = 0  # steps per trial before the first update (at most `steps`)
+    keeps_networks: bool = True  # whether its result stores the final networks
+    network_bytes: int = 0  # what of `bytes_stored` the final networks take
 
     @property
     def remaining_seed_steps(self) -> int:
@@ -102,12 +104,14 @@ def of_inspection(name: str, experiment, found: store.Inspection) -> Progress:
     warmup = int(getattr(experiment.agent, "warmup_steps", 0))
     if stored is None:
         return Progress(name, experiment.figure, found.state, 0, len(experiment.run.seeds),
-                        experiment.run.total_steps, shape=shape, warmup_steps=warmup)
-    files = (stored.manifest.get("files") or {}).values()
+                        experiment.run.total_steps, shape=shape, warmup_steps=warmup,
+                        keeps_networks=experiment.keep_networks)
+    files = stored.manifest.get("files") or {}
     return Progress(name, experiment.figure, found.state, len(stored.trials),
                     len(experiment.run.seeds), experiment.run.total_steps,
-                    tuple(stored.groups), sum(int(f.get("bytes") or 0) for f in files), shape,
-                    warmup)
+                    tuple(stored.groups), sum(int(f.get("bytes") or 0) for f in files.values()),
+                    shape, warmup, experiment.keep_networks,
+                    int((files.get(store.PARAMS) or {}).get("bytes") or 0))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -265,16 +269,23 @@ def projected_bytes(rows: list[Progress]) -> int | None:
     """What the results of `rows` (one profile's) will take once every declared trial is
     stored: each experiment at its own stored size per trial (the final networks'
     parameters and the metrics both grow with the trials), one with nothing stored at the
-    mean size per trial of those with some. None when no row has anything stored."""
+    mean size per trial of those with some, less their networks' share where it will keep
+    none. None when no row has anything stored."""
     def sized(row):
         return row.trials_stored > 0 and row.bytes_stored > 0
 
     if not any(sized(r) for r in rows):
         return None
-    mean = (sum(r.bytes_stored for r in rows if sized(r))
-            / sum(r.trials_stored for r in rows if sized(r)))
-    return round(sum((r.bytes_stored / r.trials_stored if sized(r) else mean)
-                     * r.trials_declared for r in rows))
+    trials = sum(r.trials_stored for r in rows if sized(r))
+    mean = sum(r.bytes_stored for r in rows if sized(r)) / trials
+    networks = sum(r.network_bytes for r in rows if sized(r)) / trials
+
+    def per_trial(row):
+        if sized(row):
+            return row.bytes_stored / row.trials_stored
+        return mean if row.keeps_networks else mean - networks
+
+    return round(sum(per_trial(r) * r.trials_declared for r in rows))
 
 
 def size_line(by_profile: dict[str, list[Progress]]) -> str:
@@ -290,7 +301,7 @@ def size_line(by_profile: dict[str, list[Progress]]) -> str:
         total = sum(b or 0 for b in projected.values())  # a projection >= what is stored
         line += (f", about {total / 1e6:.0f} MB once every declared trial is (each "
                  "experiment at its stored size per trial, one with none at the mean of its "
-                 "profile's)")
+                 "profile's, less the networks where it keeps none)")
         # A profile with nothing stored has no size per trial to project from: say so
         # rather than count it as nothing.
         unknown = [p for p, b in projected.items() if b is None]

@@ -25,7 +25,7 @@ from tasks.config import TaskConfig
 # loaded as current: `status` then lists them as stale. 2: the author's defaults
 # (noise once per step, final layers, terminal time limit) and the control time step.
 CODE_VERSION = 2
-EXPERIMENT_FIELDS = ("figure", "title", "algorithm", "overrides", "task", "budget")
+EXPERIMENT_FIELDS = ("figure", "title", "algorithm", "overrides", "task", "budget", "native_score")
 PROFILE_FIELDS = ("seeds", "steps", "eval_every", "eval_episodes")
 # Optional, and not part of any config hash: they change what is stored, not what is run.
 PROFILE_STORAGE_FIELDS = ("keep_networks",)
@@ -57,6 +57,10 @@ class Experiment(Declared):
     # Whether the stored result keeps the final networks (what load_policy needs); the
     # profile's `keep_networks`. Storage only: not in the hash.
     keep_networks: bool = True
+    # Whether each group's final policies are scored on dm_control's cartpole.swingup when
+    # its run ends, the scores stored in its metrics and its networks not kept (the
+    # experiment's `native_score`: `ddpg.experiments.scoring`). Storage only: not in the hash.
+    native_score: bool = False
 
     def config_dict(self) -> dict:
         return {"experiment": self.name, "profile": self.profile, "code_version": CODE_VERSION,
@@ -449,10 +453,14 @@ class Registry:
             run.validate(task.episode_length)
         except ValueError as error:
             raise self._error(f"{where} in profile {profile!r}", str(error)) from None
+        native_score = spec.get("native_score", False)
+        if not isinstance(native_score, bool):
+            raise self._error(f"{where}: native_score", f"must be true or false, got {native_score!r}")
         return Experiment(name=name, profile=profile, figure=str(spec["figure"]),
                           title=str(spec.get("title", name)), algorithm=spec["algorithm"],
                           agent=agent, task=task, run=run,
-                          keep_networks=prof.get("keep_networks", True))
+                          keep_networks=prof.get("keep_networks", True) and not native_score,
+                          native_score=native_score)
 
 
 def _is_int(value) -> bool:

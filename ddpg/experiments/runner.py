@@ -16,7 +16,7 @@ import time
 
 from tqdm.auto import tqdm
 
-from ddpg.experiments import manifest as manifest_lib, store
+from ddpg.experiments import manifest as manifest_lib, scoring, store
 from ddpg.experiments.registry import Experiment
 from ddpg.experiments.store import ExperimentResult
 from ddpg.experiments.trials import format_trials, trial_locks
@@ -92,8 +92,11 @@ def _run_group(experiment, trials, show_progress, checkpoint_interval_s) -> Expe
         resumed_from = checkpointer.resumed_chunks * run.eval_every
         command = experiment.command + ("" if whole else f" --trials {format_trials(trials)}")
         group = store.group_info(experiment, trials, started, wall, resumed_from, command)
+        # A native_score experiment's policies are scored as they are stored (their
+        # networks are not kept).
         stored = store.write_trials(experiment, trials, result.arrays(),
-                                    outputs.flatten_params(result.final_state), group)
+                                    outputs.flatten_params(result.final_state), group,
+                                    score=scoring.score_networks)
     except BaseException as error:
         status.update(state="failed" if isinstance(error, Exception) else "interrupted",
                       error=repr(error)[:500], finished=manifest_lib.now())

@@ -37,6 +37,9 @@ METRICS = "metrics.npz"
 PARAMS = "final_params.npz"
 # The per-trial arrays of metrics.npz all lead with the trial axis; these do not.
 SHARED_METRICS = ("eval_steps", "trajectory_steps")
+# The final policies' returns on dm_control's cartpole.swingup, (trials, episodes): in the
+# metrics of an experiment declared with native_score (`ddpg.experiments.scoring`).
+NATIVE_SCORES = "swingup_returns"
 # Test trajectories are kept at this many evaluations spread evenly over training, the
 # first and the last included (every 10th of a full run's 101): what the book draws (the
 # trajectory figure's few points, the outcome at the end), at a tenth of the size of all.
@@ -326,17 +329,20 @@ def check_writable(profile: str) -> Path:
 
 
 def write_trials(experiment: Experiment, trials, metrics: dict[str, np.ndarray],
-                 params: dict[str, np.ndarray], group: dict) -> ExperimentResult:
+                 params: dict[str, np.ndarray], group: dict, score=None) -> ExperimentResult:
     """Merge a group of trials (arrays leading with `trials`) into the stored result of
     this config and write it atomically; a stale result (older config) is replaced, a
     damaged one of this config refuses. Serialised by a lock, so that two groups ending
-    at once both land."""
-    return merge(experiment, [(tuple(trials), metrics, params, [group])])
+    at once both land. `score`: see `merge`."""
+    return merge(experiment, [(tuple(trials), metrics, params, [group])], score)
 
 
-def merge(experiment: Experiment, parts) -> ExperimentResult:
+def merge(experiment: Experiment, parts, score=None) -> ExperimentResult:
     """Merge parts [(trials, metrics, params, groups)] into the stored result of this
-    config; no trial may come twice."""
+    config; no trial may come twice. For a native_score experiment, a part (the stored
+    result included) whose metrics lack its scores is scored from its networks by
+    `score(experiment, params, trials) -> (trials, episodes)` (`ddpg.experiments.scoring.
+    score_networks`), which the store cannot import: it reaches the policies' code."""
     folder = result_folder(experiment.profile, experiment.name)
     with file_lock(work_folder(experiment.profile, experiment.name) / "store.lock"):
         try:
@@ -355,6 +361,8 @@ def merge(experiment: Experiment, parts) -> ExperimentResult:
             raise ValueError(f"{experiment.name} [{experiment.profile}]: trials "
                              f"{format_trials(twice)} would be stored twice; the stored result "
                              f"has {format_trials(stored.trials) if stored else 'none'}")
+        if experiment.native_score:
+            parts = [_with_native_scores(experiment, part, score) for part in parts]
         order = np.argsort(trials, kind="stable")
         metrics = _concatenate([thin_trajectories(p[1]) for p in parts], order, SHARED_METRICS,
                                experiment, "metrics")
@@ -383,13 +391,31 @@ def merge(experiment: Experiment, parts) -> ExperimentResult:
     return load(experiment)
 
 
-def rewrite(experiment: Experiment) -> ExperimentResult | None:
+def rewrite(experiment: Experiment, score=None) -> ExperimentResult | None:
     """Write the stored result of this config again, in the current storage format (its
     trials, metrics and groups unchanged; trajectories thinned, networks dropped where the
-    profile keeps none). None when there is no result of this config."""
+    experiment keeps none, a native_score experiment's scores computed by `score` where
+    they are missing: see `merge`). None when there is no result of this config."""
     if load(experiment) is None:
         return None
-    return merge(experiment, [])
+    return merge(experiment, [], score)
+
+
+def _with_native_scores(experiment: Experiment, part, score):
+    trials, metrics, params, groups = part
+    if NATIVE_SCORES in metrics:
+        return part
+    if params and score is None:
+        raise ValueError(f"{experiment.name} [{experiment.profile}]: a group to merge holds "
+                         f"no {NATIVE_SCORES}, and no score was given to compute them from its "
+                         "networks (score=ddpg.experiments.scoring.score_networks)")
+    if not params:
+        raise ValueError(f"{experiment.name} [{experiment.profile}]: a group to merge holds "
+                         f"no {NATIVE_SCORES} and no networks to compute them from, and this "
+                         "experiment keeps its final policies' scores instead of its networks "
+                         "(native_score); rerun that group")
+    return (trials, {**metrics, NATIVE_SCORES: score(experiment, params, tuple(trials))},
+            params, groups)
 
 
 def trajectory_indices(evaluations: int) -> np.ndarray:
@@ -465,9 +491,10 @@ def _concatenate(dicts, order, shared, experiment, what):
     return out
 
 
-def import_result(experiment: Experiment, folder: Path) -> ExperimentResult:
+def import_result(experiment: Experiment, folder: Path, score=None) -> ExperimentResult:
     """Merge a result produced elsewhere (another machine's results folder for this
-    experiment) into this store; refused unless it is of exactly this config."""
+    experiment) into this store; refused unless it is of exactly this config. `score`:
+    see `merge`."""
     folder = Path(folder)
     manifest = _read_manifest(folder, None)
     if manifest is None:
@@ -484,4 +511,4 @@ def import_result(experiment: Experiment, folder: Path) -> ExperimentResult:
     params = read_npz(folder, PARAMS) if files is None or PARAMS in files else {}
     trials = tuple(manifest.get("trials") or range(len(metrics["test_returns"])))
     groups = manifest.get("groups") or [_legacy_group(manifest, trials)]
-    return merge(experiment, [(trials, metrics, params, groups)])
+    return merge(experiment, [(trials, metrics, params, groups)], score)

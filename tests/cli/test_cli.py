@@ -159,7 +159,7 @@ experiments:
 """)
     seen = []
 
-    def rewrite(experiment):
+    def rewrite(experiment, score=None):
         seen.append(experiment.name)
         if experiment.name == "first":
             raise store.DamagedResult(tmp_path, "metrics.npz", "truncated")

@@ -231,9 +231,9 @@ def test_status_reads_the_store_once_per_row_and_adds_up_the_same_inspection(
 
 
 def test_the_results_size_is_projected_per_profile_at_each_experiments_size_per_trial():
-    def row(stored, declared, size):
+    def row(stored, declared, size, keeps=True, networks=0):
         return Progress("x", "x", "partial" if stored else "not run", stored, declared, 1000,
-                        (), size)
+                        (), size, keeps_networks=keeps, network_bytes=networks)
 
     # 1 MB per trial: 10 MB once complete; 0.5 MB per trial, complete: 5 MB; nothing
     # stored: 10 trials at the profile's mean of 7 MB over 12 trials. The pilot's small
@@ -243,19 +243,25 @@ def test_the_results_size_is_projected_per_profile_at_each_experiments_size_per_
     assert progress.projected_bytes(full) == 10_000_000 + 5_833_333 + 5_000_000
     assert progress.projected_bytes(pilot) == 40_000
     assert progress.projected_bytes([row(0, 10, 0)]) is None
+    # One that will keep no networks: the mean per trial less the networks' mean share
+    # (here 0.3 of the 0.5 MB per trial of the stored ones).
+    assert progress.projected_bytes([row(10, 10, 5_000_000, networks=3_000_000),
+                                     row(0, 10, 0, keeps=False)]) == 5_000_000 + 2_000_000
     assert progress.size_line({"full": full, "pilot": pilot}) == (
         "results: 7.0 MB stored under the current configs, about 21 MB once every declared "
         "trial is (each experiment at its stored size per trial, one with none at the mean "
-        "of its profile's); the limit is 100 MB")
+        "of its profile's, less the networks where it keeps none); the limit is 100 MB")
     assert progress.size_line({"full": full, "pilot": [row(0, 4, 0)]}) == (
         "results: 7.0 MB stored under the current configs, about 21 MB once every declared "
         "trial is (each experiment at its stored size per trial, one with none at the mean "
-        "of its profile's) and more for pilot (nothing stored there yet); the limit is 100 MB")
+        "of its profile's, less the networks where it keeps none) and more for pilot "
+        "(nothing stored there yet); the limit is 100 MB")
     assert progress.size_line({"full": [row(10, 10, 5_000_000)]}) == (
         "results: 5.0 MB stored under the current configs; the limit is 100 MB")
     assert progress.size_line({"full": [row(1, 200, 1_000_000)]}).endswith(
         "about 200 MB once every declared trial is (each experiment at its stored size per "
-        "trial, one with none at the mean of its profile's); OVER the limit of 100 MB")
+        "trial, one with none at the mean of its profile's, less the networks where it keeps "
+        "none); OVER the limit of 100 MB")
 
 
 def test_the_profile_left_out_of_the_size_is_the_one_git_never_commits():

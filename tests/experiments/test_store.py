@@ -205,9 +205,9 @@ def test_a_result_damaged_during_a_run_does_not_cost_the_new_trials(tiny, monkey
     runner.run_experiment(experiment, trials=(0, 1), show_progress=False)
     real_merge = store.merge
 
-    def damage_then_merge(e, parts):
+    def damage_then_merge(e, parts, score=None):
         _damage(store.result_folder("smoke", "tiny"), "edited")
-        return real_merge(e, parts)
+        return real_merge(e, parts, score)
 
     monkeypatch.setattr(store, "merge", damage_then_merge)
     kept = runner.run_experiment(experiment, trials=(2,), show_progress=False)
