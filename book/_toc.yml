@@ -6,6 +6,7 @@ parts:
       - file: evaluation
       - file: fidelity
       - file: summary
+      - file: future_work
       - file: conclusion
   - caption: The thesis's background, and the code
     chapters:

@@ -1,5 +1,5 @@
 """The findings at a glance: one row per figure of the thesis's evaluation, then the book's
-own comparisons. Each claim is decided by its rule (`ddpg.book.claims`) on up to three
+own comparisons, then the hopes of the thesis's future work, run here. Each claim is decided by its rule (`ddpg.book.claims`) on up to three
 settings: the thesis's text taken literally, the chosen setting, and the chosen setting
 with both remedies of the sparse reward's dead critics. Each reason is a typed sentence
 template filled from the stored results; no number or verdict is typed.
@@ -8,11 +8,13 @@ from __future__ import annotations
 
 import dataclasses
 import html
+import re
 from typing import Callable
 
 import numpy as np
 
 from ddpg.book.claims import CLAIMS, FAILS, SWINGS, Claim, decide, with_twins
+from ddpg.book.future_work.claims import FUTURE_CLAIMS, future_claim_experiments
 from ddpg.book.tables import whole
 from ddpg.book.measures import (final_outcomes, late_balance_share, pinned, trial_returns,
                                 upright_band_steps)
@@ -70,7 +72,8 @@ def needed(registry=None) -> list[str]:
     names = [n for c in CLAIMS for n in c.experiments]
     names += [LITERAL[n] for n in names if n in LITERAL]
     names += [freed[n] for n in names if n in freed]
-    return names + [n for _, names_, _, _ in OTHERS for n in names_]
+    names += [n for _, names_, _, _ in OTHERS for n in names_]
+    return list(dict.fromkeys(names + future_claim_experiments()))
 
 
 def column_verdict(claim: Claim, shown: dict[str, Shown], mapping: dict[str, str] | None) -> str:
@@ -215,6 +218,7 @@ class GlanceRow:
     verdicts: tuple[str, str, str]  # per COLUMNS
     measure: str
     reason: str
+    future: bool = False  # a hope of the thesis's future work, run here, not a finding of it
 
 
 def rows(shown: dict[str, Shown], objective=None, registry=None) -> list[GlanceRow]:
@@ -235,7 +239,18 @@ def rows(shown: dict[str, Shown], objective=None, registry=None) -> list[GlanceR
             out.append(GlanceRow("", anchor, finding,
                                  ("", "not a claim of the thesis", ""),
                                  "trials balancing; median final return", reason(shown)))
+    for claim in FUTURE_CLAIMS:
+        if all(n in shown for n in claim.experiments):
+            verdict, measured = decide(claim, shown)
+            out.append(GlanceRow(claim.figure, claim.anchor, claim.text, ("", verdict, ""),
+                                 claim.measure, _without_test(measured), future=True))
     return out
+
+
+def _without_test(measured: str) -> str:
+    """What a rule measured, less the rank-sum test's bracket: short enough for a glance
+    (the chapter and the summary give the test)."""
+    return re.sub(r" \(rank-sum [^)]*\)", "", measured)
 
 
 def findings(profile: str | None = None) -> list[GlanceRow]:
@@ -285,7 +300,8 @@ def table_html(found: list[GlanceRow]) -> str:
              + "".join(f"<th>{html.escape(h)}</th>" for h in head) + "</tr></thead>", "<tbody>"]
     for r in found:
         page, label = r.anchor.split("#")
-        shown_figure = (r.figure or "book").replace("section ", "§")
+        shown_figure = ((f"future {r.figure}" if r.future else r.figure) or "book").replace(
+            "section ", "§")
         cells = [f'<td><a href="{page}.html#{label}">{html.escape(shown_figure)}</a></td>',
                  f"<td>{html.escape(r.finding)}<br><small>measure: "
                  f"{html.escape(r.measure)}</small></td>"]
@@ -304,7 +320,7 @@ def table_html(found: list[GlanceRow]) -> str:
 
 def tally(found: list[GlanceRow]) -> str:
     """The chosen setting's verdicts counted, as a sentence."""
-    claimed = [r.verdicts[1] for r in found if r.figure]
+    claimed = [r.verdicts[1] for r in found if r.figure and not r.future]
     n = {side: sum(v.startswith(side) for v in claimed)
          for side in ("reproduced", "not reproduced", "not tested")}
     return (f"On the chosen setting, {n['reproduced']} of the thesis's {len(claimed)} claims "
@@ -320,7 +336,7 @@ def which(found: list[GlanceRow]) -> str:
     """The thesis figures on each side of the chosen setting's verdicts, as a sentence."""
     sides = {"reproduced": [], "not reproduced": []}
     for r in found:
-        if r.figure:
+        if r.figure and not r.future:
             side = "not reproduced" if r.verdicts[1].startswith("not reproduced") else \
                 "reproduced" if r.verdicts[1].startswith("reproduced") else None
             if side:

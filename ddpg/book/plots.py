@@ -76,6 +76,40 @@ def families_figure(title: str, pairs: list[tuple[str, Shown]], line=None):
     return fig
 
 
+def comparison_figure(panels: list[tuple[str, list[tuple[str, Shown]]]], mark: float | None = None):
+    """One panel per (title, [(label, Shown)]), side by side on one return scale, each run
+    as median and interquartile range in the same colour in every panel (the first, the
+    reference, in grey). `mark` draws a dashed vertical line at that step, in every panel."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(panels), figsize=(max(6.4, 4.2 * len(panels)), 3.8),
+                             sharey=True, squeeze=False)
+    colours = {}
+    palette = iter(("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple"))
+    for ax, (title, named) in zip(axes[0], panels):
+        for label, shown in named:
+            colour = colours.setdefault(label, "0.45" if not colours else next(palette))
+            plot_returns(ax, shown, colour=colour, label=label)
+        # Each run sets the axis to its own length; the panel spans the longest.
+        ax.set_xlim(0, max(shown.result.eval_steps[-1] for _, shown in named))
+        if mark is not None:
+            ax.axvline(mark, color="0.3", ls="--", lw=1)
+        ax.set_title(title, fontsize=10)
+    for ax in axes[0][1:]:
+        ax.set_ylabel("")
+    handles = {}
+    for ax in axes[0]:
+        for h, l in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(l, h)
+    # Long labels (the runs' titles) stack in two columns rather than run off the figure.
+    columns = 2 if max(map(len, handles)) > 30 else min(4, len(handles))
+    rows = -(-len(handles) // columns)
+    fig.tight_layout(rect=(0, 0.03 + 0.05 * rows, 1, 1))
+    fig.legend(list(handles.values()), list(handles), loc="lower center", ncol=columns,
+               fontsize=8, frameon=False)
+    return fig
+
+
 def pinned_figure(named: list[tuple[str, Shown]]):
     """The share of trials whose test episode is pinned (`measures.pinned`) at each kept
     evaluation, one line per (label, result): when each setting's actors saturate, and

@@ -1,0 +1,154 @@
+"""What the chapter "The thesis's future work, run" computes: each hope's verdict, the
+networks' parameter counts, and the final policies' scores on dm_control's own task
+beside published ones. The chapter draws and words them; nothing here trains.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import jax
+import numpy as np
+
+from ddpg.agents.networks import count_parameters
+from ddpg.book.claims import Claim, decide
+from ddpg.book.future_work.claims import FUTURE_CLAIMS, REFERENCE
+from ddpg.book.glance import NOT_RUN
+from ddpg.book.results import Shown
+from ddpg.book.tables import whole
+from ddpg.experiments import scoring, throughput
+from ddpg.training.train import make_agent
+
+# Each section of the chapter: its figure's label, the runs it draws beside the
+# reference, and the claims it decides (by their experiments' first name).
+SECTIONS = {
+    "fig-normalization": ("weight_norm", "layer_norm"),
+    "fig-prioritized": ("prioritized_replay",),
+    "fig-shared": ("shared_phi", "shared_phi_model_value"),
+    "fig-freed": ("baseline_freed",),
+}
+
+
+def section_claims(label: str) -> list[Claim]:
+    """The claims whose figure is the section's (`Claim.anchor` ends in its label)."""
+    return [c for c in FUTURE_CLAIMS if c.anchor.endswith("#" + label)]
+
+
+def verdict_sentence(claim: Claim, shown: dict[str, Shown]) -> str:
+    """A section's first line for one claim: the hope, its verdict, what was measured."""
+    verdict, measured = decide(claim, shown)
+    return f"{claim.text}: {verdict}. Measured: {measured}."
+
+
+def claim_rows(shown: dict[str, Shown]) -> list[dict[str, str]]:
+    """One row per future-work claim: the hope, its rule, what was measured, the verdict
+    (`claims.decide`, the rule the thesis's own claims are decided by); "not run" where
+    one of its experiments has no result shown."""
+    rows = []
+    for claim in FUTURE_CLAIMS:
+        missing = [n for n in claim.experiments if n not in shown]
+        verdict, measured = (NOT_RUN, "no result of " + ", ".join(missing)) if missing else \
+            decide(claim, shown)
+        rows.append({"the thesis hoped": claim.text, "rule": claim.rule, "measured": measured,
+                     "verdict": verdict})
+    return rows
+
+
+@dataclasses.dataclass(frozen=True)
+class Parameters:
+    """An agent's parameters by network, read from its initialised state."""
+
+    actor: int
+    critic: int
+    shared: int  # the layer phi under both, 0 where there is none
+
+    @property
+    def total(self) -> int:
+        return self.actor + self.critic + self.shared
+
+
+def parameters(shown: Shown) -> Parameters:
+    e = shown.result.experiment
+    state = make_agent(e.agent, e.task).init(jax.random.PRNGKey(0))
+    phi = getattr(state, "phi", None)
+    return Parameters(count_parameters(state.actor), count_parameters(state.critic),
+                      count_parameters(phi) if phi is not None else 0)
+
+
+def parameter_rows(named: list[tuple[str, Shown]]) -> list[dict[str, str]]:
+    """Per run: its actor's and critic's own parameters, the shared layer's, the total,
+    and the total beside the first run's (the reference)."""
+    counts = [(label, parameters(s)) for label, s in named]
+    first = counts[0][1].total
+    return [{"run": label, "actor": f"{p.actor:,}", "critic (heads included)": f"{p.critic:,}",
+             "shared layer": f"{p.shared:,}" if p.shared else "none", "total": f"{p.total:,}",
+             "beside the reference": f"{p.total / first - 1:+.1%}"} for label, p in counts]
+
+
+def native_scores(shown: Shown) -> np.ndarray:
+    """Per trial (in order), the median return of its final policy over its episodes on
+    dm_control's cartpole.swingup (`ddpg.experiments.scoring`)."""
+    e = shown.result.experiment
+    scores = scoring.swingup_scores(e.name, shown.profile)
+    return np.array([float(np.median(scores[t])) for t in sorted(scores)])
+
+
+def native_rows(named: list[tuple[str, Shown]]) -> list[dict[str, str]]:
+    """Per run: the trials scored, their median, worst and best median score on
+    cartpole.swingup."""
+    rows = []
+    for label, s in named:
+        per_trial = native_scores(s)
+        rows.append({"run": label, "profile": s.profile, "trials": str(len(per_trial)),
+                     "median over trials": whole(float(np.median(per_trial))),
+                     "worst trial": whole(float(per_trial.min())),
+                     "best trial": whole(float(per_trial.max()))})
+    return rows
+
+
+# Published scores on dm_control's cartpole.swingup from the state, for scale: cited, not
+# produced here (the issue that added this chapter gives the sources).
+PUBLISHED = (
+    ("DDPG (Spinning Up), 256-256 networks", "801 ± 57", "500k",
+     "mean ± std over the 8 seeds of the Spinning Up logs in GitHub LQNew/Continuous_Control_Benchmark"),
+    ("TD3 (Spinning Up), 256-256 networks", "854 ± 16", "500k",
+     "mean ± std over the 8 seeds of the same logs"),
+    ("SAC from the state", "835 ± 22", "100k", "Laskin et al. (2020, CURL), benchmark table"),
+)
+
+
+def published_rows() -> list[dict[str, str]]:
+    return [{"agent": a, "score": s, "steps": n, "source": src} for a, s, n, src in PUBLISHED]
+
+
+def speed_rows(names: list[tuple[str, str]]) -> tuple[list[dict[str, str]], str]:
+    """Per (label, experiment): its seed-steps per second and the ratio to the reference's,
+    from the newest record of benchmarks/variant_throughput.py; and the processor it ran on.
+    ([], "") where no record is stored."""
+    records = []
+    for path in throughput.RESULTS.glob("variants_*.json"):
+        try:
+            records.append(json.loads(path.read_text()))
+        except (OSError, ValueError):
+            continue
+    if not records:
+        return [], ""
+    rec = max(records, key=lambda r: r.get("finished") or "")
+    rates = rec["seed_steps_per_s"]
+    reference = rates[rec["reference"]]
+    rows = [{"run": label, "seed-steps per second": whole(rates[name]),
+             "beside the reference": f"{rates[name] / reference:.2f}x"}
+            for label, name in names if name in rates]
+    device = rec.get("device") or {}
+    return rows, f"{device.get('cpu_count', '?')}-core {device.get('cpu', device.get('device_kind', '?'))}"
+
+
+def best_variant(named: list[tuple[str, Shown]]) -> tuple[str, float]:
+    """The run (label) with the highest median native score, and that median."""
+    medians = [(label, float(np.median(native_scores(s)))) for label, s in named]
+    return max(medians, key=lambda m: m[1])
+
+
+__all__ = ["PUBLISHED", "Parameters", "REFERENCE", "SECTIONS", "best_variant", "claim_rows",
+           "native_rows", "native_scores", "parameter_rows", "parameters", "published_rows",
+           "section_claims", "speed_rows", "verdict_sentence"]

@@ -1,0 +1,79 @@
+"""The future-work chapter's computations, on hand-built results: the claims' rows follow
+`claims.decide` and say which run is missing; the glance table gains their rows without
+counting them among the thesis's claims; the shared layer's parameters are counted once."""
+import numpy as np
+from test_book import _shown
+from test_glance import _everything
+
+from ddpg.book import claims, glance
+from ddpg.book.future_work import chapter
+from ddpg.book.future_work.claims import FUTURE_CLAIMS, future_claim_experiments
+
+
+def _future(balanced=10):
+    shown = _everything()
+    for name in future_claim_experiments():
+        shown.setdefault(name, _shown(name, "full", balanced, 400.0 if balanced >= 8 else 0.0))
+    return shown
+
+
+def test_each_claims_row_is_its_decided_verdict_and_a_missing_run_is_named():
+    shown = _future()
+    rows = chapter.claim_rows(shown)
+    assert [r["the thesis hoped"] for r in rows] == [c.text for c in FUTURE_CLAIMS]
+    for row, claim in zip(rows, FUTURE_CLAIMS):
+        assert (row["verdict"], row["measured"]) == claims.decide(claim, shown)
+        assert row["rule"] == claim.rule
+    del shown["prioritized_replay"]
+    row = chapter.claim_rows(shown)[[c.experiments[0] for c in FUTURE_CLAIMS].index(
+        "prioritized_replay")]
+    assert row == {"the thesis hoped": "Prioritized replay learns sooner than the reference",
+                   "rule": row["rule"], "measured": "no result of prioritized_replay",
+                   "verdict": "not run"}
+    # Each section decides the claims that point at its figure, and every claim has one.
+    sectioned = [c for label in chapter.SECTIONS for c in chapter.section_claims(label)]
+    assert sorted(c.text for c in sectioned) == sorted(c.text for c in FUTURE_CLAIMS)
+    assert chapter.verdict_sentence(FUTURE_CLAIMS[0], _future()).startswith(
+        FUTURE_CLAIMS[0].text + ": ")
+
+
+def test_the_glance_table_shows_the_hopes_apart_from_the_thesiss_claims():
+    found = glance.rows(_future())
+    future = [r for r in found if r.future]
+    assert [r.finding for r in future] == [c.text for c in FUTURE_CLAIMS]
+    for row in future:
+        assert 0 < len(row.reason.split()) <= glance.REASON_WORDS, row.reason
+        assert "rank-sum" not in row.reason
+    held = sum(r.verdicts[1] == "reproduced" for r in found if r.figure and not r.future)
+    assert glance.tally(found) == (f"On the chosen setting, {held} of the thesis's 9 claims "
+                                   f"reproduce, {9 - held} do not, and 0 are not tested.")
+    html = glance.table_html(found)
+    assert 'href="future_work.html#fig-normalization">future §5.2</a>' in html
+    assert "future" not in glance.which(found)
+    # A hope whose runs are not all shown has no row.
+    shown = _future()
+    del shown["baseline_freed"]
+    assert len([r for r in glance.rows(shown) if r.future]) == len(FUTURE_CLAIMS) - 1
+
+
+def test_the_shared_layer_is_counted_once_and_the_heads_in_the_critic():
+    shown = _future()
+    reference = chapter.parameters(shown["baseline"])
+    shared = chapter.parameters(shown["shared_phi"])
+    heads = chapter.parameters(shown["shared_phi_model_value"])
+    state_size, first = 4, 400
+    assert reference.shared == 0 and shared.shared == heads.shared == state_size * first + first
+    # The reference's two first layers become one.
+    assert shared.total == reference.total - shared.shared
+    assert shared.actor == reference.actor - shared.shared
+    assert heads.critic > shared.critic and heads.actor == shared.actor
+    rows = chapter.parameter_rows([("ref", shown["baseline"]), ("shared", shown["shared_phi"])])
+    assert rows[0]["beside the reference"] == "+0.0%" and rows[1]["shared layer"] == "2,000"
+    assert rows[1]["beside the reference"] == f"{-shared.shared / reference.total:+.1%}"
+
+
+def test_the_speed_rows_read_the_newest_variants_record():
+    rows, device = chapter.speed_rows([("ref", "baseline"), ("wn", "weight_norm"),
+                                       ("none", "not_a_run")])
+    assert [r["run"] for r in rows] == ["ref", "wn"] and rows[0]["beside the reference"] == "1.00x"
+    assert device and np.isfinite(float(rows[1]["beside the reference"].rstrip("x")))
