@@ -129,13 +129,10 @@ def make_ddpg(config: DDPGConfig, observation_size: int, action_size: int = 1) -
         metrics = {"critic_loss": td_loss, "actor_loss": pi_loss, "q_mean": jnp.mean(q_tm1)}
         return new_state, metrics, y - q_tm1
 
-    def update(state: DDPGState, batch: replay.Transition):
-        new_state, metrics, _ = weighted_update(state, batch)
-        return new_state, metrics
-
     return Agent(init=init, explore=make_explore(config, greedy), greedy=greedy,
                  acting=lambda s: keep_only(s, "actor"), env_action=lambda a: a,
-                 end_episode=end_episode, store=make_store(config), update=update,
+                 end_episode=end_episode, store=make_store(config),
+                 update=unweighted(weighted_update),
                  learn=make_learn(config, weighted_update), targets=targets,
                  example_action=example_action,
                  learning_starts=learning_starts(config.warmup_steps, config.batch_size))
@@ -186,16 +183,23 @@ def make_store(config: DDPGConfig):
     return store
 
 
+def unweighted(weighted_update):
+    """`Agent.update` (state, batch) -> (state, metrics) from a `weighted_update`, every
+    transition weighted alike and the TD errors left unread."""
+    def update(state, batch):
+        new_state, metrics, _ = weighted_update(state, batch)
+        return new_state, metrics
+    return update
+
+
 def make_learn(config: DDPGConfig, weighted_update):
     """Line 8 then the update. Uniform: `agent.learn_from_replay`. Prioritised: draw by
     priority, update with the importance weights, then set the drawn transitions'
     priorities to their TD errors. `weighted_update(state, batch, weights)` returns
     (state, metrics, td_errors); weights None means all equal."""
     if config.replay_sampling != "prioritized":
-        def update(state, batch):
-            new_state, metrics, _ = weighted_update(state, batch)
-            return new_state, metrics
-        return learn_from_replay(update, config.batch_size, config.use_replay)
+        return learn_from_replay(unweighted(weighted_update), config.batch_size,
+                                 config.use_replay)
 
     def learn(state):
         rng, key = jax.random.split(state.rng)

@@ -43,7 +43,7 @@ def soft_update(target: Network, online: Network, rate: float) -> Network:
     return jax.tree_util.tree_map(mix, target, online)
 
 
-def _final_init(scale):
+def final_init(scale):
     return hk.initializers.RandomUniform(-scale, scale)
 
 
@@ -76,7 +76,7 @@ class WeightNormLinear(hk.Module):
         return x @ (v * (g / jnp.linalg.norm(v, axis=0))) + b
 
 
-def _linear(size, name, fan_in, weight_norm=False):
+def linear(size, name, fan_in, weight_norm=False):
     """A hidden layer, weights and biases U(-1/sqrt(fan_in), 1/sqrt(fan_in)) with the fan-in
     of the layer (the DDPG paper's rule, and PyTorch's default for nn.Linear); with
     `weight_norm`, the same layer parameterised as w = g v / ||v||."""
@@ -90,7 +90,7 @@ def _linear(size, name, fan_in, weight_norm=False):
 def _normalise(mode, i, is_training, x, before_action=True):
     """Hidden layer i's pre-activation, normalised as `mode` says: batch norm (canonical
     everywhere; ddpg_paper only before the action enters) or layer norm (where canonical
-    batch norm is). Weight normalization acts on the weights instead (`_linear`)."""
+    batch norm is). Weight normalization acts on the weights instead (`linear`)."""
     if mode == "canonical" or (mode == "ddpg_paper" and before_action):
         return _batch_norm(f"bn_{i}")(x, is_training)
     if mode == "layer_norm":
@@ -117,10 +117,10 @@ def make_actor(hidden=(400, 300), action_size=1, batch_norm="off", final_layer_i
         if batch_norm == "ddpg_paper":
             x = _batch_norm("bn_input")(x, is_training)
         for i, size in enumerate(hidden):
-            x = _linear(size, f"hidden_{i}", x.shape[-1], batch_norm == "weight_norm")(x)
+            x = linear(size, f"hidden_{i}", x.shape[-1], batch_norm == "weight_norm")(x)
             x = _normalise(batch_norm, i, is_training, x)
             x = jax.nn.relu(x)
-        w_init = _final_init(final_layer_init)
+        w_init = final_init(final_layer_init)
         z = hk.Linear(action_size, w_init=w_init, b_init=w_init, name="action")(x)
         return jnp.tanh(z) if squash else z
 
@@ -159,13 +159,13 @@ def make_critic(hidden=(400, 300), batch_norm="off", final_layer_init=3e-4, acti
         for i, size in enumerate(hidden):
             if i == action_layer:
                 x = jnp.concatenate([x, action], axis=-1)  # the action enters here
-            x = _linear(size, f"hidden_{i}", x.shape[-1], batch_norm == "weight_norm")(x)
+            x = linear(size, f"hidden_{i}", x.shape[-1], batch_norm == "weight_norm")(x)
             x = _normalise(batch_norm, i, is_training, x, before_action=i < action_layer)
             x = nonlinearity(x)
             layers.append(x)
         if hidden_outputs:
             return tuple(layers)
-        w_init = _final_init(final_layer_init)
+        w_init = final_init(final_layer_init)
         return hk.Linear(1, w_init=w_init, b_init=w_init, name="q")(x)[..., 0]
 
     return hk.without_apply_rng(hk.transform_with_state(critic))
@@ -178,8 +178,8 @@ def make_q_network(hidden=(400, 300), num_actions=5, final_layer_init=3e-3):
         del is_training  # same signature as the others; no batch norm here
         x = obs
         for i, size in enumerate(hidden):
-            x = jax.nn.relu(_linear(size, f"hidden_{i}", x.shape[-1])(x))
-        w_init = _final_init(final_layer_init)
+            x = jax.nn.relu(linear(size, f"hidden_{i}", x.shape[-1])(x))
+        w_init = final_init(final_layer_init)
         return hk.Linear(num_actions, w_init=w_init, b_init=w_init, name="q")(x)
 
     return hk.without_apply_rng(hk.transform_with_state(q_network))

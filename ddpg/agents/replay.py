@@ -29,6 +29,12 @@ class Replay(NamedTuple):
     size: jax.Array      # transitions stored, int32, at most capacity
 
 
+def transitions(memory) -> Transition:
+    """The stored transitions of a replay memory, uniform (`Replay`) or prioritised (a
+    `prioritized.PrioritizedReplay`, which wraps one): each leaf (capacity, ...)."""
+    return getattr(memory, "memory", memory).data
+
+
 def init(capacity: int, example: Transition) -> Replay:
     data = jax.tree_util.tree_map(
         lambda x: jnp.zeros((capacity,) + jnp.shape(x), jnp.asarray(x).dtype), example)

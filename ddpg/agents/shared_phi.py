@@ -33,7 +33,8 @@ import optax
 from ddpg.agents import losses, networks, replay
 from ddpg.agents.agent import Agent, keep_only, learning_starts
 from ddpg.agents.config import DDPGConfig
-from ddpg.agents.ddpg import end_episode, init_memory, make_explore, make_learn, make_store
+from ddpg.agents.ddpg import (end_episode, init_memory, make_explore, make_learn, make_store,
+                              unweighted)
 from ddpg.agents.networks import Network, copy_tree, soft_update
 
 
@@ -55,18 +56,18 @@ class SharedPhiState(NamedTuple):
 def make_phi(size: int):
     """phi(s): the first hidden layer of both networks, initialised as the thesis's are."""
     def phi(obs):
-        return jax.nn.relu(networks._linear(size, "phi", obs.shape[-1])(obs))
+        return jax.nn.relu(networks.linear(size, "phi", obs.shape[-1])(obs))
     return hk.without_apply_rng(hk.transform(phi))
 
 
 def make_heads(observation_size: int, hidden: int, final_init: float):
     """The optional heads on phi: V(phi) and M(phi, a) -> s' (one hidden layer of `hidden`)."""
     def heads(features, action):
-        w_init = networks._final_init(final_init)
+        w_init = networks.final_init(final_init)
         value = hk.Linear(1, w_init=w_init, b_init=w_init, name="value")(features)[..., 0]
         x = jnp.concatenate([features, action], axis=-1)
-        x = jax.nn.relu(networks._linear(hidden, "model_hidden", x.shape[-1])(x))
-        next_obs = networks._linear(observation_size, "model", hidden)(x)
+        x = jax.nn.relu(networks.linear(hidden, "model_hidden", x.shape[-1])(x))
+        next_obs = networks.linear(observation_size, "model", hidden)(x)
         return value, next_obs
     return hk.without_apply_rng(hk.transform(heads))
 
@@ -185,13 +186,10 @@ def build_shared_phi(config: DDPGConfig, observation_size: int, action_size: int
         metrics = {"critic_loss": td_loss, "actor_loss": pi_loss, "q_mean": jnp.mean(q_tm1)}
         return new_state, metrics, y - q_tm1
 
-    def update(state, batch):
-        new_state, metrics, _ = weighted_update(state, batch)
-        return new_state, metrics
-
     agent = Agent(init=init, explore=make_explore(config, greedy), greedy=greedy,
                   acting=lambda s: keep_only(s, "phi", "actor"), env_action=lambda a: a,
-                  end_episode=end_episode, store=make_store(config), update=update,
+                  end_episode=end_episode, store=make_store(config),
+                  update=unweighted(weighted_update),
                   learn=make_learn(config, weighted_update), targets=targets,
                   example_action=example_action,
                   learning_starts=learning_starts(config.warmup_steps, config.batch_size))

@@ -9,7 +9,7 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
-from ddpg.agents import networks
+from ddpg.agents import networks, replay
 from ddpg.agents.config import DDPGConfig
 from ddpg.experiments import manifest as manifest_lib, store
 from ddpg.experiments.analyses import Analysis, CriticRanking, ExplorationReach
@@ -160,7 +160,7 @@ def explore_without_learning(agent_config, task, trials, steps: int,
     for i in range(steps // chunk_steps):
         carry, (chunk_returns, _) = chunk(carry, jnp.int32(i * chunk_steps))
         returns.append(layout.to_seeds(chunk_returns))  # (trials, episodes of the chunk)
-    memory = layout.to_seeds(carry.agent.replay.data)   # leaves (trials, capacity, ...)
+    memory = layout.to_seeds(replay.transitions(carry.agent.replay))  # (trials, capacity, ...)
     returns = np.concatenate(returns, axis=1)           # (trials, episodes)
     episodes = steps // task.episode_length
     shape = (len(trials), episodes, task.episode_length)

@@ -181,3 +181,12 @@ def test_a_killed_prioritized_run_resumes_bit_identical(tmp_path):
     for a, b in zip(jax.tree_util.tree_leaves(straight.final_state.replay),
                     jax.tree_util.tree_leaves(resumed.final_state.replay)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_the_stored_transitions_read_alike_from_a_uniform_and_a_prioritised_memory():
+    example = replay.Transition(jnp.zeros(2), jnp.zeros(1), jnp.zeros(()), jnp.zeros(2),
+                                jnp.zeros((), bool))
+    uniform = replay.add(replay.init(4, example), example._replace(reward=jnp.float32(2.0)))
+    wrapped = prioritized.PrioritizedReplay(uniform, jnp.zeros(8), jnp.float32(1.0))
+    for memory in (uniform, wrapped):
+        assert float(replay.transitions(memory).reward[0]) == 2.0

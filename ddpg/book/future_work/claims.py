@@ -19,6 +19,8 @@ from ddpg.book.tables import whole
 
 REFERENCE = "baseline"
 BATCH_NORM = ("batch_norm_canonical", "batch_norm_ddpg_paper")
+# How a measurement names each batch-norm placement (as the evaluation chapter does).
+BATCH_NORM_LABELS = {"batch_norm_canonical": "canonical", "batch_norm_ddpg_paper": "as in the DDPG paper"}
 EARLY = 0.5  # "sooner": the test returns over the first half of the budget
 
 
@@ -48,7 +50,7 @@ def _balances_where_batch_norm_does_not(name: str):
         others = {n: float(np.mean(final_outcomes(s[n].result)["balances"])) for n in BATCH_NORM}
         ok = ok and all(share > o for o in others.values())
         return ok, (f"{measured}; {share:.0%} of trials balance, batch norm "
-                    + ", ".join(f"{n.removeprefix('batch_norm_')} {o:.0%}" for n, o in others.items()))
+                    + ", ".join(f"{BATCH_NORM_LABELS[n]} {o:.0%}" for n, o in others.items()))
     return check
 
 
