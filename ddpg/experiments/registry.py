@@ -57,8 +57,8 @@ class Experiment(Declared):
     # Whether the stored result keeps the final networks (what load_policy needs); the
     # profile's `keep_networks`. Storage only: not in the hash.
     keep_networks: bool = True
-    # Whether each group's final policies are scored on dm_control's cartpole.swingup when
-    # its run ends, the scores stored in its metrics and its networks not kept (the
+    # Whether each group's final policies are scored on dm_control's cartpole.swingup as
+    # it is stored, the scores kept in its metrics and its networks not kept (the
     # experiment's `native_score`: `ddpg.experiments.scoring`). Storage only: not in the hash.
     native_score: bool = False
 

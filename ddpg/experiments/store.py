@@ -277,9 +277,11 @@ def read_params(result: ExperimentResult) -> dict[str, np.ndarray]:
     """The final networks of the stored trials, name -> (trials, ...) arrays."""
     if not result.has_networks:
         experiment = result.experiment
+        why = ("the experiment declares native_score: its policies' scores are in its metrics"
+               if experiment.native_score else f"profile {experiment.profile!r} has "
+               "keep_networks: false in the experiments file")
         raise ValueError(f"{experiment.name} [{experiment.profile}]: the stored result keeps no "
-                         f"network parameters (profile {experiment.profile!r} has keep_networks: "
-                         "false in the experiments file), so no policy can be loaded from it; "
+                         f"network parameters ({why}), so no policy can be loaded from it; "
                          "run it in a profile that keeps them")
     return read_npz(result.folder, PARAMS, result.experiment.command)
 

@@ -6,6 +6,7 @@ from dm_control import suite
 
 from conftest import tiny_yaml
 from ddpg.experiments import runner, scoring, store
+from ddpg.experiments.loading import load_policy
 from ddpg.experiments.registry import load_registry
 from tasks.cartpole import thesis_state
 
@@ -75,6 +76,9 @@ def test_a_native_score_experiment_stores_its_policies_scores_in_place_of_its_ne
     for trial in (0, 1):
         np.testing.assert_array_equal(stored[trial], from_policies[trial])
         assert stored[trial].shape == (scoring.EPISODES,) and np.all(stored[trial] >= 0)
+    with pytest.raises(ValueError, match="keeps no network parameters \\(the experiment declares "
+                                         "native_score: its policies' scores are in its metrics"):
+        load_policy("tiny", "smoke", 0, registry=registry)
     with pytest.raises(ValueError, match="episodes: 'tiny' \\(smoke\\) stored its scores over 10"):
         scoring.swingup_scores("tiny", "smoke", episodes=3, registry=registry)
     # A group without the scores or the networks to compute them does not merge into it.
