@@ -167,7 +167,7 @@ def merge_command(args) -> int:
                   "copied whole, or run again, not merged)")
             continue
         experiment = registry.resolve(name, profile)
-        merged = store.import_result(experiment, folder, score=scoring.score_networks)
+        merged = store.import_result(experiment, folder, score=scoring.with_native_scores)
         print(f"merged {name} [{profile}]: now trials {format_trials(merged.trials)} "
               f"of {len(experiment.run.seeds)}")
     return 0
@@ -340,7 +340,7 @@ def compact_command(args) -> int:
             folder = store.result_folder(profile, name)
             before = _folder_bytes(folder)
             try:
-                if store.rewrite(experiment, score=scoring.score_networks) is None:
+                if store.rewrite(experiment, score=scoring.with_native_scores) is None:
                     continue
             except DamagedResult as damage:
                 # One damaged result (left as it is) does not stop the others.

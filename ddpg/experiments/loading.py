@@ -1,5 +1,5 @@
 """The door from a chapter to the experiments: `run_or_load`, `load_stored`,
-`load_policy`, `load_policies` and `load_analysis`.
+`load_policy`, `load_policies`, `swingup_scores` and `load_analysis`.
 
 `results_at(folder)` points them all at a scratch store for a block (the playground's).
 
@@ -15,9 +15,12 @@ import contextlib
 import os
 from pathlib import Path
 
+import numpy as np
+
 from ddpg.experiments import analysis_run, runner, store, throughput
-from ddpg.experiments.registry import REPO_ROOT, Experiment, Registry, load_registry
-from ddpg.experiments.policy import Policy, policies_from  # noqa: F401 (Policy: the door's type)
+from ddpg.experiments.registry import REPO_ROOT, Registry, load_registry
+from ddpg.experiments.scoring import (EPISODES, METRIC, Policy, policies_from,  # noqa: F401
+                                      trial_scores)  # (Policy: the door's type)
 from ddpg.experiments.store import DamagedResult, ExperimentResult
 from ddpg.experiments.trials import format_trials
 
@@ -127,3 +130,19 @@ def load_policies(name: str, profile: str, trials: tuple[int, ...] | None = None
                              f"{format_trials(stored.trials)} of {name!r} ({profile}), "
                              f"got {trial!r}")
     return policies_from(experiment, store.read_params(stored), stored.trials, trials)
+
+
+def swingup_scores(name: str, profile: str, episodes: int = EPISODES,
+                   registry: Registry | None = None) -> dict[int, np.ndarray]:
+    """Trial -> its final policy's returns on dm_control's cartpole.swingup (`episodes`
+    each, `ddpg.experiments.scoring`): read from the metrics where the run stored them (a
+    native_score experiment), else scored here from the stored networks."""
+    registry = registry or load_registry()
+    stored = load_stored(name, profile, registry)
+    if stored is not None and METRIC in stored.metrics:
+        if episodes != EPISODES:
+            raise ValueError(f"episodes: {name!r} ({profile}) stored its scores over "
+                             f"{EPISODES} episodes per trial, not {episodes!r}")
+        return dict(zip(stored.trials, np.asarray(stored.metrics[METRIC])))
+    policies = load_policies(name, profile, registry=registry)
+    return dict(zip(sorted(policies), trial_scores(policies, episodes)))

@@ -96,7 +96,7 @@ def _run_group(experiment, trials, show_progress, checkpoint_interval_s) -> Expe
         # networks are not kept).
         stored = store.write_trials(experiment, trials, result.arrays(),
                                     outputs.flatten_params(result.final_state), group,
-                                    score=scoring.score_networks)
+                                    score=scoring.with_native_scores)
     except BaseException as error:
         status.update(state="failed" if isinstance(error, Exception) else "interrupted",
                       error=repr(error)[:500], finished=manifest_lib.now())

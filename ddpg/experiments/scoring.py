@@ -1,4 +1,10 @@
-"""Final policies scored on dm_control's own ``cartpole.swingup`` task.
+"""Final policies, rebuilt from stored networks, and scored on dm_control's own
+``cartpole.swingup`` task.
+
+Both the store's reader (`ddpg.experiments.loading.load_policies`) and the store itself,
+as it merges a group of a native_score experiment (`score_networks`), build policies here
+(`policies_from`), the same way, so that a score computed at either point is the same
+number.
 
 Whatever reward and control step an experiment trained with, its final policies can be
 run, unchanged, on the benchmark task that published results use: dm_control's suite
@@ -8,24 +14,58 @@ trained on, built from the suite's physics, and acts at its own control step (ho
 each action for that many of the suite's steps).
 
 An experiment declared with ``native_score: true`` keeps no networks: each group's
-policies are scored here when the store merges it (`score_networks`), and the scores
-are stored in its metrics under `METRIC`. `swingup_scores` reads them there, or scores the stored
-policies of any other experiment, by the same protocol.
+policies are scored here when the store merges it (`with_native_scores`), and the scores
+are stored in its metrics under `METRIC`. `ddpg.experiments.loading.swingup_scores` reads
+them there, or scores the stored policies of any other experiment, by the same protocol.
 """
 from __future__ import annotations
 
+import jax
 import numpy as np
 from dm_control import suite
 
-from ddpg.experiments import store
-from ddpg.experiments.policy import Policy, policies_from
-from ddpg.experiments.registry import Experiment, Registry, load_registry
+from ddpg.experiments.registry import Experiment
+from ddpg.training.dm_control_loop import evaluate_dm, greedy_action
+from ddpg.training.outputs import restore_params
 from ddpg.training.run_config import fresh_start_seed
+from ddpg.training.train import make_agent
 from tasks.cartpole import observe, physics_steps_per_control
+from tasks.config import TaskConfig
 
 SUITE_CONTROL_TIMESTEP = 0.01  # cartpole.swingup acts every physics step
 EPISODES = 10  # per trial: the protocol of every stored score
-METRIC = store.NATIVE_SCORES  # (trials, EPISODES), in the metrics of a native_score experiment
+METRIC = "swingup_returns"  # (trials, EPISODES), in the metrics of a native_score experiment
+
+
+class Policy:
+    """A trained trial's deterministic policy: `policy(obs) -> action` in [-1, 1]."""
+
+    def __init__(self, experiment: Experiment, trial: int, agent, state, act=None):
+        self.experiment, self.trial, self.agent, self.state = experiment, trial, agent, state
+        self._act = act or greedy_action(agent)  # policies of one experiment share it
+        # What the policy reads of the state (`Agent.acting`): the same actions, at a
+        # fraction of the per-call cost of passing the whole state, once per step.
+        self._acting = agent.acting(state)
+
+    def __call__(self, obs):
+        return np.asarray(self._act(self._acting, np.asarray(obs, np.float32)))
+
+    def evaluate(self, episodes: int = 2, seed: int = 0, task: TaskConfig | None = None):
+        """Returns and the first trajectory (a, s0, s1/pi) on the dm_control task."""
+        return evaluate_dm(self.agent, self._acting, task or self.experiment.task, episodes,
+                           seed, greedy=self._act)
+
+
+def policies_from(experiment: Experiment, params: dict[str, np.ndarray],
+                  held: tuple[int, ...], trials: tuple[int, ...]) -> dict[int, Policy]:
+    """Trial -> final policy, for `trials`, from `params` (name -> arrays whose leading
+    axis runs over the trials `held`, as `ddpg.training.outputs.flatten_params` names
+    them); the policies share one agent and one compiled action."""
+    agent = make_agent(experiment.agent, experiment.task)
+    template = agent.init(jax.random.PRNGKey(0))
+    act = greedy_action(agent)
+    return {t: Policy(experiment, t, agent, restore_params(template, params, held.index(t)), act)
+            for t in trials}
 
 
 def swingup_returns(policy, episodes: int, seed: int) -> np.ndarray:
@@ -64,18 +104,15 @@ def score_networks(experiment: Experiment, params: dict[str, np.ndarray],
     return trial_scores(policies_from(experiment, params, trials, trials))
 
 
-def swingup_scores(name: str, profile: str, episodes: int = EPISODES,
-                   registry: Registry | None = None) -> dict[int, np.ndarray]:
-    """Trial -> its final policy's returns on dm_control's cartpole.swingup (`episodes`
-    each): read from the metrics where the run stored them, else scored here."""
-    from ddpg.experiments import loading  # the door to the runner, which imports this module
-
-    registry = registry or load_registry()
-    stored = loading.load_stored(name, profile, registry)
-    if stored is not None and METRIC in stored.metrics:
-        if episodes != EPISODES:
-            raise ValueError(f"episodes: {name!r} ({profile}) stored its scores over "
-                             f"{EPISODES} episodes per trial, not {episodes!r}")
-        return dict(zip(stored.trials, np.asarray(stored.metrics[METRIC])))
-    policies = loading.load_policies(name, profile, registry=registry)
-    return dict(zip(sorted(policies), trial_scores(policies, episodes)))
+def with_native_scores(experiment: Experiment, part):
+    """A part of a native_score experiment's result, (trials, metrics, params, groups) as
+    `ddpg.experiments.store.merge` merges it, with its scores in its metrics: computed from
+    its networks (`score_networks`) where they are not there yet."""
+    trials, metrics, params, groups = part
+    if METRIC in metrics:
+        return part
+    if not params:
+        raise ValueError(f"{experiment.name} [{experiment.profile}]: a group to merge holds no "
+                         f"{METRIC} and no networks to compute them from (the experiment "
+                         "declares native_score); rerun that group")
+    return trials, {**metrics, METRIC: score_networks(experiment, params, tuple(trials))}, params, groups

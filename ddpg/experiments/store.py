@@ -37,9 +37,6 @@ METRICS = "metrics.npz"
 PARAMS = "final_params.npz"
 # The per-trial arrays of metrics.npz all lead with the trial axis; these do not.
 SHARED_METRICS = ("eval_steps", "trajectory_steps")
-# The final policies' returns on dm_control's cartpole.swingup, (trials, episodes): in the
-# metrics of an experiment declared with native_score (`ddpg.experiments.scoring`).
-NATIVE_SCORES = "swingup_returns"
 # Test trajectories are kept at this many evaluations spread evenly over training, the
 # first and the last included (every 10th of a full run's 101): what the book draws (the
 # trajectory figure's few points, the outcome at the end), at a tenth of the size of all.
@@ -341,10 +338,9 @@ def write_trials(experiment: Experiment, trials, metrics: dict[str, np.ndarray],
 
 def merge(experiment: Experiment, parts, score=None) -> ExperimentResult:
     """Merge parts [(trials, metrics, params, groups)] into the stored result of this
-    config; no trial may come twice. For a native_score experiment, a part (the stored
-    result included) whose metrics lack its scores is scored from its networks by
-    `score(experiment, params, trials) -> (trials, episodes)` (`ddpg.experiments.scoring.
-    score_networks`), which the store cannot import: it reaches the policies' code."""
+    config; no trial may come twice. A native_score experiment's parts (the stored one too)
+    pass through `score` (`ddpg.experiments.scoring.with_native_scores`, which the store
+    cannot import: it reaches the policies' code)."""
     folder = result_folder(experiment.profile, experiment.name)
     with file_lock(work_folder(experiment.profile, experiment.name) / "store.lock"):
         try:
@@ -363,8 +359,11 @@ def merge(experiment: Experiment, parts, score=None) -> ExperimentResult:
             raise ValueError(f"{experiment.name} [{experiment.profile}]: trials "
                              f"{format_trials(twice)} would be stored twice; the stored result "
                              f"has {format_trials(stored.trials) if stored else 'none'}")
-        if experiment.native_score:
-            parts = [_with_native_scores(experiment, part, score) for part in parts]
+        if experiment.native_score:  # each part scored where it is not yet
+            if score is None:
+                raise ValueError(f"{experiment.name}: declares native_score; merging its groups "
+                                 "takes score=ddpg.experiments.scoring.with_native_scores")
+            parts = [score(experiment, part) for part in parts]
         order = np.argsort(trials, kind="stable")
         metrics = _concatenate([thin_trajectories(p[1]) for p in parts], order, SHARED_METRICS,
                                experiment, "metrics")
@@ -396,28 +395,11 @@ def merge(experiment: Experiment, parts, score=None) -> ExperimentResult:
 def rewrite(experiment: Experiment, score=None) -> ExperimentResult | None:
     """Write the stored result of this config again, in the current storage format (its
     trials, metrics and groups unchanged; trajectories thinned, networks dropped where the
-    experiment keeps none, a native_score experiment's scores computed by `score` where
-    they are missing: see `merge`). None when there is no result of this config."""
+    experiment keeps none, a native_score experiment's scores added by `score`: see
+    `merge`). None when there is no result of this config."""
     if load(experiment) is None:
         return None
     return merge(experiment, [], score)
-
-
-def _with_native_scores(experiment: Experiment, part, score):
-    trials, metrics, params, groups = part
-    if NATIVE_SCORES in metrics:
-        return part
-    if params and score is None:
-        raise ValueError(f"{experiment.name} [{experiment.profile}]: a group to merge holds "
-                         f"no {NATIVE_SCORES}, and no score was given to compute them from its "
-                         "networks (score=ddpg.experiments.scoring.score_networks)")
-    if not params:
-        raise ValueError(f"{experiment.name} [{experiment.profile}]: a group to merge holds "
-                         f"no {NATIVE_SCORES} and no networks to compute them from, and this "
-                         "experiment keeps its final policies' scores instead of its networks "
-                         "(native_score); rerun that group")
-    return (trials, {**metrics, NATIVE_SCORES: score(experiment, params, tuple(trials))},
-            params, groups)
 
 
 def trajectory_indices(evaluations: int) -> np.ndarray:

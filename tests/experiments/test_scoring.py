@@ -5,7 +5,7 @@ import pytest
 from dm_control import suite
 
 from conftest import tiny_yaml
-from ddpg.experiments import runner, scoring, store
+from ddpg.experiments import loading, runner, scoring, store
 from ddpg.experiments.loading import load_policy
 from ddpg.experiments.registry import load_registry
 from tasks.cartpole import thesis_state
@@ -61,18 +61,18 @@ def test_a_native_score_experiment_stores_its_policies_scores_in_place_of_its_ne
     plain_store = tmp_path / "plain"
     monkeypatch.setenv("DDPG_RESULTS", str(plain_store))
     runner.run_experiment(plain, show_progress=False)
-    from_policies = scoring.swingup_scores("tiny", "smoke", registry=plain_registry)
+    from_policies = loading.swingup_scores("tiny", "smoke", registry=plain_registry)
     assert sorted(from_policies) == [0, 1]
     # The native_score experiment scores the same policies as each group is stored.
     registry = tiny_registry(declared)
     first = runner.run_experiment(lean, trials=(1,), show_progress=False)
     assert not first.has_networks and not (first.folder / "final_params.npz").exists()
-    assert first.metrics[store.NATIVE_SCORES].shape == (1, scoring.EPISODES)
+    assert first.metrics[scoring.METRIC].shape == (1, scoring.EPISODES)
     merged = runner.run_experiment(lean, show_progress=False)  # and groups merge
     assert merged.trials == (0, 1)
     with monkeypatch.context() as patch:
-        patch.setattr(scoring, "trial_scores", None)  # read from the metrics, not scored again
-        stored = scoring.swingup_scores("tiny", "smoke", registry=registry)
+        patch.setattr(loading, "trial_scores", None)  # read from the metrics, not scored again
+        stored = loading.swingup_scores("tiny", "smoke", registry=registry)
     for trial in (0, 1):
         np.testing.assert_array_equal(stored[trial], from_policies[trial])
         assert stored[trial].shape == (scoring.EPISODES,) and np.all(stored[trial] >= 0)
@@ -80,22 +80,22 @@ def test_a_native_score_experiment_stores_its_policies_scores_in_place_of_its_ne
                                          "native_score: its policies' scores are in its metrics"):
         load_policy("tiny", "smoke", 0, registry=registry)
     with pytest.raises(ValueError, match="episodes: 'tiny' \\(smoke\\) stored its scores over 10"):
-        scoring.swingup_scores("tiny", "smoke", episodes=3, registry=registry)
+        loading.swingup_scores("tiny", "smoke", episodes=3, registry=registry)
     # A group without the scores or the networks to compute them does not merge into it.
-    without = {k: v[:1] for k, v in merged.metrics.items() if k != store.NATIVE_SCORES
+    without = {k: v[:1] for k, v in merged.metrics.items() if k != scoring.METRIC
                and k not in store.SHARED_METRICS}
     without.update({k: merged.metrics[k] for k in store.SHARED_METRICS if k in merged.metrics})
     with pytest.raises(ValueError, match="a group to merge holds no swingup_returns and no "
                                          "networks to compute them from"):
-        store.merge(lean, [((5,), without, {}, [])], scoring.score_networks)
+        store.merge(lean, [((5,), without, {}, [])], scoring.with_native_scores)
     # A result stored with its networks becomes a native_score one when written again: the
     # same scores, computed from its networks, which are then dropped.
     monkeypatch.setenv("DDPG_RESULTS", str(plain_store))
-    with pytest.raises(ValueError, match="holds no swingup_returns, and no score was given"):
+    with pytest.raises(ValueError, match="declares native_score; merging its groups takes score="):
         store.rewrite(lean)
-    rewritten = store.rewrite(lean, score=scoring.score_networks)
+    rewritten = store.rewrite(lean, score=scoring.with_native_scores)
     assert not rewritten.has_networks and not (rewritten.folder / "final_params.npz").exists()
-    np.testing.assert_array_equal(rewritten.metrics[store.NATIVE_SCORES],
+    np.testing.assert_array_equal(rewritten.metrics[scoring.METRIC],
                                   np.stack([from_policies[0], from_policies[1]]))
     with pytest.raises(ValueError, match="experiment 'tiny': native_score: must be true or false, "
                                          "got 'yes'"):

@@ -16,7 +16,7 @@ from ddpg.book.future_work.claims import FUTURE_CLAIMS, REFERENCE
 from ddpg.book.glance import NOT_RUN
 from ddpg.book.results import Shown
 from ddpg.book.tables import whole
-from ddpg.experiments import scoring, throughput
+from ddpg.experiments import loading, throughput
 from ddpg.training.train import make_agent
 
 # Each section of the chapter: its figure's label, the runs it draws beside the
@@ -89,7 +89,7 @@ def native_scores(shown: Shown) -> np.ndarray:
     """Per trial (in order), the median return of its final policy over its episodes on
     dm_control's cartpole.swingup (`ddpg.experiments.scoring`)."""
     e = shown.result.experiment
-    scores = scoring.swingup_scores(e.name, shown.profile)
+    scores = loading.swingup_scores(e.name, shown.profile)
     return np.array([float(np.median(scores[t])) for t in sorted(scores)])
 
 
