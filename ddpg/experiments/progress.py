@@ -300,8 +300,8 @@ def size_line(by_profile: dict[str, list[Progress]]) -> str:
     if any(b is not None for b in projected.values()) and not all(r.complete for r in rows):
         total = sum(b or 0 for b in projected.values())  # a projection >= what is stored
         line += (f", about {total / 1e6:.0f} MB once every declared trial is (each "
-                 "experiment at its stored size per trial, one with none at the mean of its "
-                 "profile's, less the networks where it keeps none)")
+                 "experiment at its size per trial, or its profile's mean less the networks "
+                 "it will not keep)")
         # A profile with nothing stored has no size per trial to project from: say so
         # rather than count it as nothing.
         unknown = [p for p, b in projected.items() if b is None]

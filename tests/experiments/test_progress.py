@@ -249,19 +249,18 @@ def test_the_results_size_is_projected_per_profile_at_each_experiments_size_per_
                                      row(0, 10, 0, keeps=False)]) == 5_000_000 + 2_000_000
     assert progress.size_line({"full": full, "pilot": pilot}) == (
         "results: 7.0 MB stored under the current configs, about 21 MB once every declared "
-        "trial is (each experiment at its stored size per trial, one with none at the mean "
-        "of its profile's, less the networks where it keeps none); the limit is 100 MB")
+        "trial is (each experiment at its size per trial, or its profile's mean less the "
+        "networks it will not keep); the limit is 100 MB")
     assert progress.size_line({"full": full, "pilot": [row(0, 4, 0)]}) == (
         "results: 7.0 MB stored under the current configs, about 21 MB once every declared "
-        "trial is (each experiment at its stored size per trial, one with none at the mean "
-        "of its profile's, less the networks where it keeps none) and more for pilot "
+        "trial is (each experiment at its size per trial, or its profile's mean less the "
+        "networks it will not keep) and more for pilot "
         "(nothing stored there yet); the limit is 100 MB")
     assert progress.size_line({"full": [row(10, 10, 5_000_000)]}) == (
         "results: 5.0 MB stored under the current configs; the limit is 100 MB")
     assert progress.size_line({"full": [row(1, 200, 1_000_000)]}).endswith(
-        "about 200 MB once every declared trial is (each experiment at its stored size per "
-        "trial, one with none at the mean of its profile's, less the networks where it keeps "
-        "none); OVER the limit of 100 MB")
+        "about 200 MB once every declared trial is (each experiment at its size per trial, "
+        "or its profile's mean less the networks it will not keep); OVER the limit of 100 MB")
 
 
 def test_the_profile_left_out_of_the_size_is_the_one_git_never_commits():
