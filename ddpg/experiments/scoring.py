@@ -2,7 +2,7 @@
 ``cartpole.swingup`` task.
 
 Both the store's reader (`ddpg.experiments.loading.load_policies`) and the store itself,
-as it merges a group of a native_score experiment (`score_networks`), build policies here
+as it merges a group of a native_score experiment (`with_native_scores`), build policies here
 (`policies_from`), the same way, so that a score computed at either point is the same
 number.
 
@@ -69,7 +69,7 @@ def policies_from(experiment: Experiment, params: dict[str, np.ndarray],
 
 
 def swingup_returns(policy, episodes: int, seed: int) -> np.ndarray:
-    """Returns of `policy` (a ddpg.experiments.policy.Policy) over `episodes` episodes of
+    """Returns of `policy` (a `Policy`) over `episodes` episodes of
     dm_control's cartpole.swingup, the suite's own starts drawn from `seed`."""
     task = policy.experiment.task
     hold = physics_steps_per_control(task.control_timestep) // physics_steps_per_control(
