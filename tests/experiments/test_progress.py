@@ -597,3 +597,16 @@ def test_a_shape_run_only_on_another_cpu_is_priced_there_scaled_by_the_two_cpus_
     # Where this CPU ran nothing to compare by: the slowest CPU that ran the suite.
     rate, source = progress.rate_for(rows[-1], rows[2:], "here")
     assert source == "the suite's groups on the slowest CPU that ran them (there)"
+
+
+def test_a_cpu_named_by_its_vendor_line_alone_is_told_apart_by_family_and_model():
+    from ddpg.experiments.manifest import cpu_model
+
+    def info(family, model):
+        return (f"processor\t: 0\nvendor_id\t: AuthenticAMD\ncpu family\t: {family}\n"
+                f"model\t\t: {model}\nmodel name\t: AMD EPYC\n\nprocessor\t: 1\n"
+                f"cpu family\t: 99\nmodel\t\t: 9\nmodel name\t: other\n")
+
+    assert cpu_model(info(26, 2)) == "AMD EPYC (family 26, model 2)"
+    assert cpu_model(info(26, 2)) != cpu_model(info(25, 1))
+    assert cpu_model("model name\t: Apple M2\n") == "Apple M2"  # no numbers: the name alone
