@@ -279,16 +279,23 @@ def decide(claim: Claim, shown: dict[str, Shown]) -> tuple[str, str]:
 
     The verdict is ``reproduced`` or ``not reproduced`` only when every experiment the
     claim rests on comes from the full profile; otherwise ``not tested`` (a smoke run is
-    shorter than the warm-up, so it can neither confirm nor refute a claim), with what
-    the rule gives on the data shown. A verdict on results that hold only some of their
+    shorter than the warm-up, so it can neither confirm nor refute a claim), with the
+    profile shown (and for how many of the claim's runs, where some are full) and what the
+    rule gives on the data shown. A verdict on results that hold only some of their
     trials says so: provisional, and how many."""
     holds, measured = claim.check(shown)
     names = claim.experiments
     profiles = sorted({shown[n].profile for n in names})
     full = profiles == [DEFAULT_PROFILE]
     partial = [n for n in names if not shown[n].result.complete]
+    # Where only some runs are full-profile, the verdict counts the others rather than
+    # listing profiles: "full, smoke profile" read as if the full runs were untested too.
+    smoke = sum(shown[n].profile != DEFAULT_PROFILE for n in names)
+    where = (f"{', '.join(profiles)} profile" if smoke == len(names) else
+             f"{'/'.join(p for p in profiles if p != DEFAULT_PROFILE)} profile for {smoke} of "
+             f"its {len(names)} runs")
     verdict = ("reproduced" if holds else "not reproduced") if full else \
-        f"not tested ({', '.join(profiles)} profile; the rule {'holds' if holds else 'fails'})"
+        f"not tested ({where}; the rule {'holds' if holds else 'fails'})"
     if full and partial:
         # Where the claim compares runs, the count names the run that is partial.
         counts = ", ".join((f"{shown[n].result.experiment.name} " if len(names) > 1 else "")

@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 
 from ddpg import book
+from ddpg.book import glance
 from ddpg.experiments.registry import load_registry
 from ddpg.experiments.store import ExperimentResult
 
@@ -106,6 +107,11 @@ def test_verdicts_follow_the_stated_rules_on_full_results_only():
                                f"p = {2 / 184_756:.2g}, 10 vs 10 trials)")
     smoke = book.reproduction_rows(_all("smoke"))
     assert all(r["verdict"].startswith("not tested (smoke profile") for r in smoke)
+    # A comparison with one run full and one smoke counts the smoke one, not "full, smoke".
+    shown["no_target_network"] = _shown("no_target_network", "smoke", 0, -300.0)
+    row = book.reproduction_rows(shown)[2]
+    assert row["verdict"] == "not tested (smoke profile for 1 of its 2 runs; the rule holds)"
+    assert glance.short_verdict(row["verdict"])[0] == "not tested (smoke profile for 1 of its 2 runs)"
 
 
 def test_the_reward_bias_claim_reads_which_reward_starts_at_zero_off_the_data():
