@@ -1,10 +1,13 @@
 """The fast path: a whole training run on the MJX twin, compiled, seeds side by side.
 
-A chunk of `eval_every` steps is one `lax.scan` of one seed's training; the tests on the
-step (still warming up? end of an episode?) are real branches (`lax.cond`), since every
-seed of a run shares its step count: the warm-up computes no update and no step computes
-a reset it does not use. The seeds are laid out over the devices by `ddpg.training.seed_layout`
-(`pmap` across devices; `lax.map` on the CPU, `vmap` on an accelerator, within one).
+A chunk of `eval_every` steps is one `lax.scan` of one seed's training: a scan of whole
+episodes, each a scan of its steps and then the restart, since every episode has one
+length and every seed of a run shares its step count. The warm-up computes no update: a
+chunk that starts in it tests each step with a real branch (`lax.cond`); a chunk whose
+first step learns is a second program without it, since XLA copies the networks (and
+prioritized replay's sum tree) out of a branch at every step. The seeds are laid out
+over the devices by `ddpg.training.seed_layout` (`pmap` across devices; `lax.map` on
+the CPU, `vmap` on an accelerator, within one).
 The host only sees chunk boundaries: there it evaluates, reports progress and
 checkpoints.
 """
@@ -67,22 +70,35 @@ def make_seed_functions(agent: Agent, env: CartPoleMJX, run: RunConfig):
         return agent_state, jax.tree_util.tree_map(
             lambda s: jnp.zeros(s.shape, s.dtype), metric_shapes)
 
-    def chunk(carry, t0):
-        def body(c, t):
+    def chunk(carry, t0, every_step_learns: bool = False):
+        def step(c, t):
             c, reward = act(c)
-            # Episodes have one constant length and start together, so the restart is a
-            # branch on the step alone, shared by all seeds (also under vmap).
-            c = jax.lax.cond((t + 1) % episode_length == 0, restart, lambda x: x, c)
             # t + 1 transitions are now stored; learn (lines 8-13) once they reach
             # learning_starts.
             learning = t + 1 >= agent.learning_starts
-            agent_state, metrics = jax.lax.cond(learning, agent.learn, skip_learning, c.agent)
+            if every_step_learns:
+                # No branch where the caller knows every step learns: XLA gives a branch's
+                # result a buffer of its own, so each step copied what `learn` changes in
+                # place (the networks, and prioritized replay's 4 MB sum tree) back into
+                # the loop's state.
+                agent_state, metrics = agent.learn(c.agent)
+            else:
+                agent_state, metrics = jax.lax.cond(learning, agent.learn, skip_learning,
+                                                    c.agent)
             return c._replace(agent=agent_state), (reward, metrics, learning)
 
-        carry, (rewards, metrics, learning) = jax.lax.scan(
-            body, carry, t0 + jnp.arange(chunk_size, dtype=jnp.int32))
-        # Chunks hold whole episodes: rewards (chunk,) -> returns (episodes,).
-        train_returns = rewards.reshape(chunk_size // episode_length, episode_length).sum(1)
+        def episode(c, first):
+            # Chunks hold whole episodes, of one length, which all seeds start together: an
+            # episode is a scan of its steps, then the restart, with no branch per step.
+            c, outputs = jax.lax.scan(step, c, first + jnp.arange(episode_length, dtype=jnp.int32))
+            return restart(c), outputs
+
+        firsts = t0 + episode_length * jnp.arange(chunk_size // episode_length, dtype=jnp.int32)
+        carry, (rewards, metrics, learning) = jax.lax.scan(episode, carry, firsts)
+        # rewards (episodes, episode_length) -> returns (episodes,); the rest per step.
+        train_returns = rewards.sum(1)
+        metrics, learning = jax.tree_util.tree_map(
+            lambda m: m.reshape((chunk_size,) + m.shape[2:]), (metrics, learning))
         count = jnp.sum(learning)
         mean_metrics = jax.tree_util.tree_map(
             lambda m: jnp.where(count > 0, jnp.sum(m, 0) / jnp.maximum(count, 1), jnp.nan), metrics)
@@ -114,9 +130,21 @@ def make_functions(agent: Agent, env: CartPoleMJX, run: RunConfig, layout: SeedL
     layout's (devices, per_device) leading axes (see `SeedLayout.to_devices`)."""
     init, chunk, evaluate = make_seed_functions(agent, env, run)
     devices = layout.devices
-    return (jax.pmap(layout.over_seeds(init), devices=devices),
-            jax.pmap(layout.over_seeds(chunk, (0, None)), in_axes=(0, None),
-                     donate_argnums=0, devices=devices),
+
+    def compiled_chunk(every_step_learns: bool):
+        return jax.pmap(layout.over_seeds(lambda c, t0: chunk(c, t0, every_step_learns),
+                                          (0, None)),
+                        in_axes=(0, None), donate_argnums=0, devices=devices)
+
+    warming, learning = compiled_chunk(False), compiled_chunk(True)
+
+    def any_chunk(carry, t0):
+        """The chunk from step t0: the branch-free program once its first step learns (then
+        all do), which computes the same numbers faster; each is compiled on first use."""
+        return (learning if int(t0) + 1 >= agent.learning_starts else warming)(carry, t0)
+
+    any_chunk.warming, any_chunk.learning = warming, learning  # each program, for tests
+    return (jax.pmap(layout.over_seeds(init), devices=devices), any_chunk,
             jax.pmap(layout.over_seeds(evaluate), devices=devices))
 
 

@@ -54,6 +54,29 @@ def test_fast_path_warmup_does_not_update_then_updates_every_step():
     assert any(not np.array_equal(a, b) for a, b in zip(_leaves(warm.actor), _leaves(trained.actor)))
 
 
+@pytest.mark.parametrize("sampling", ["uniform", "prioritized"])
+def test_a_chunk_that_learns_throughout_runs_without_the_branch_and_gives_the_same_numbers(sampling):
+    """Once a chunk's first step learns, `chunk` runs the program compiled without the
+    learning branch (faster: no copy of the agent per step); the branching program, run on
+    the same carry, must agree with it to the bit."""
+    agent = make_ddpg(DDPGConfig(**TINY, replay_sampling=sampling), TASK.observation_size)
+    run = RunConfig(total_steps=30, seeds=(0, 1), eval_every=10, eval_episodes=1)
+    layout = seed_layout(len(run.seeds), max_devices=1)
+    init, chunk, _ = make_functions(agent, CartPoleMJX(TASK), run, layout)
+    keys = layout.to_devices(np.stack([np.asarray(seed_keys(s)) for s in run.seeds]))
+    ends = []
+    for program in (chunk.learning, chunk.warming):
+        carry = init(keys[:, :, 0], keys[:, :, 1])
+        for t0 in (0, 10):
+            carry, _ = chunk(carry, np.int32(t0))
+        carry, (returns, metrics) = program(carry, np.int32(20))
+        ends.append(_leaves(layout.to_seeds(carry)) + _leaves((returns, metrics)))
+    assert _adam_count(layout.to_seeds(carry.agent).critic_opt) == 10
+    assert len(ends[0]) == len(ends[1])
+    for a, b in zip(*ends):
+        np.testing.assert_array_equal(a, b)
+
+
 def test_host_loop_warmup_and_layout():
     agent = make_ddpg(DDPGConfig(**TINY), TASK.observation_size)
     run = RunConfig(total_steps=30, seeds=(0,), eval_every=10, eval_episodes=2, backend="dm_control")
