@@ -201,8 +201,10 @@ CLAIMS = (
                   "its end. Without the L2, the actors may still pin at a rail and the critics "
                   "go flat, as appendix B finds with the 10k warm-up. Its twin with both "
                   "remedies asks it again.")),
-    Claim("A reward that is negative while the pole hangs learns more consistently than the "
-          "same reward shifted so that the initial policy scores about zero (section 5.1)",
+    # Said of two rewards a constant apart, not of "the reward" and "its shift": the thesis
+    # shifts its negative reward up to zero, the chosen setting shifts its zero one down.
+    Claim("Of two rewards a constant apart, the one negative while the pole hangs learns more "
+          "consistently than the one near zero there (section 5.1)",
           ("baseline", "reward_shift"),
           "a larger share of trials balances at the last evaluation with the reward whose "
           "initial policy scores further below zero", _bias_helps,
@@ -280,8 +282,7 @@ def decide(claim: Claim, shown: dict[str, Shown]) -> tuple[str, str]:
     The verdict is ``reproduced`` or ``not reproduced`` only when every experiment the
     claim rests on comes from the full profile; otherwise ``not tested`` (a smoke run is
     shorter than the warm-up, so it can neither confirm nor refute a claim), with the
-    profile shown (and for how many of the claim's runs, where some are full) and what the
-    rule gives on the data shown. A verdict on results that hold only some of their
+    profile shown (and for how many of the claim's runs, where some are full). A verdict on results that hold only some of their
     trials says so: provisional, and how many."""
     holds, measured = claim.check(shown)
     names = claim.experiments
@@ -293,9 +294,9 @@ def decide(claim: Claim, shown: dict[str, Shown]) -> tuple[str, str]:
     smoke = sum(shown[n].profile != DEFAULT_PROFILE for n in names)
     where = (f"{', '.join(profiles)} profile" if smoke == len(names) else
              f"{'/'.join(p for p in profiles if p != DEFAULT_PROFILE)} profile for {smoke} of "
-             f"its {len(names)} runs")
-    verdict = ("reproduced" if holds else "not reproduced") if full else \
-        f"not tested ({where}; the rule {'holds' if holds else 'fails'})"
+             f"the {len(names)} runs it compares")
+    # What the rule gives on a smoke run is left out: beside "not tested" it read as a verdict.
+    verdict = ("reproduced" if holds else "not reproduced") if full else f"not tested ({where})"
     if full and partial:
         # Where the claim compares runs, the count names the run that is partial.
         counts = ", ".join((f"{shown[n].result.experiment.name} " if len(names) > 1 else "")

@@ -145,7 +145,8 @@ def _sparse(name):
                 f"{_in_band(s[name])} reach the band.")
         freed = s.get(name + REMEDIED)
         if freed is not None:
-            text += f" With both remedies: {_in_band(freed)} reach it."
+            # Figure 5.9's rule counts the trials that balance: reaching the band is not it.
+            text += f" With both remedies: {_in_band(freed)} reach it, {_balance(freed)} balance."
         return text
     return reason
 
@@ -278,7 +279,7 @@ def short_verdict(verdict: str) -> tuple[str, str]:
                  verdict.startswith(s)), verdict)
     notes = []
     if side == "not tested":
-        notes.append(verdict[len("not tested ("):].split(";")[0])
+        notes.append(verdict[len("not tested ("):].split(")")[0])
     if "(provisional: " in verdict:
         count = verdict.split("(provisional: ", 1)[1].rstrip(")")
         # "sparse_k1_warmup10k_freed 2 of 10 trials": a compared run's name is for the

@@ -79,7 +79,7 @@ def families_figure(title: str, pairs: list[tuple[str, Shown]], line=None):
 def comparison_figure(panels: list[tuple[str, list[tuple[str, Shown]]]], mark: float | None = None):
     """One panel per (title, [(label, Shown)]), side by side on one return scale, each run
     as median and interquartile range in the same colour in every panel (the first, the
-    reference, in grey). `mark` draws a dashed vertical line at that step, in every panel."""
+    reference, in near-black). `mark` draws a dashed vertical line at that step, in every panel."""
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, len(panels), figsize=(max(6.4, 4.2 * len(panels)), 3.8),
@@ -88,7 +88,8 @@ def comparison_figure(panels: list[tuple[str, list[tuple[str, Shown]]]], mark: f
     palette = iter(("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple"))
     for ax, (title, named) in zip(axes[0], panels):
         for label, shown in named:
-            colour = colours.setdefault(label, "0.45" if not colours else next(palette))
+            # The reference in near-black: the warm-up strip behind it is light grey.
+            colour = colours.setdefault(label, "0.15" if not colours else next(palette))
             plot_returns(ax, shown, colour=colour, label=label)
         # Each run sets the axis to its own length; the panel spans the longest.
         ax.set_xlim(0, max(shown.result.eval_steps[-1] for _, shown in named))

@@ -110,8 +110,8 @@ def test_verdicts_follow_the_stated_rules_on_full_results_only():
     # A comparison with one run full and one smoke counts the smoke one, not "full, smoke".
     shown["no_target_network"] = _shown("no_target_network", "smoke", 0, -300.0)
     row = book.reproduction_rows(shown)[2]
-    assert row["verdict"] == "not tested (smoke profile for 1 of its 2 runs; the rule holds)"
-    assert glance.short_verdict(row["verdict"])[0] == "not tested (smoke profile for 1 of its 2 runs)"
+    assert row["verdict"] == "not tested (smoke profile for 1 of the 2 runs it compares)"
+    assert glance.short_verdict(row["verdict"])[0] == "not tested (smoke profile for 1 of the 2 runs it compares)"
 
 
 def test_the_reward_bias_claim_reads_which_reward_starts_at_zero_off_the_data():
@@ -294,8 +294,8 @@ def test_a_figure_of_several_experiments_names_each_with_its_own_note():
 
 def test_the_verdict_tally_counts_a_provisional_verdict_with_its_side_and_apart():
     rows = [{"verdict": v} for v in ("reproduced", "reproduced (provisional: 8 of 10 trials)",
-                                     "not reproduced", "not tested (smoke profile; the rule holds)",
-                                     "not tested (smoke profile; the rule fails)")]
+                                     "not reproduced", "not tested (smoke profile)",
+                                     "not tested (smoke profile)")]
     assert book.verdict_tally(rows) == (
         "Of the 5 verdicts, the results this build had reproduce 2, do not reproduce 1, and "
         "leave 2 not tested. 1 of these verdicts is provisional: its result holds only some "

@@ -115,7 +115,7 @@ def test_a_glance_cell_shows_the_verdicts_side_first_and_is_classed_by_it():
     assert glance.short_verdict("reproduced") == ("reproduced", "verdict-yes")
     assert glance.short_verdict("not reproduced (provisional: 2 of 10 trials)") == (
         "not reproduced (2 of 10 trials so far)", "verdict-no")
-    assert glance.short_verdict("not tested (smoke profile; the rule holds)") == (
+    assert glance.short_verdict("not tested (smoke profile)") == (
         "not tested (smoke profile)", "verdict-none")
     assert glance.short_verdict(glance.NOT_RUN) == ("not run", "verdict-none")
     html = glance.table_html(glance.rows(_everything(baseline=9, baseline_literal=0)))

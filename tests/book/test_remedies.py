@@ -79,7 +79,7 @@ def test_the_sentence_says_what_the_change_alone_did():
                            "one processor model. They are 3 of 10 so far: the count is "
                            "provisional.")
     assert text.endswith("With both remedies, 1 of the 3 ends above an actor at rest's return "
-                         "at the last evaluation, against 0 without. 1 holds the goal through "
+                         "at the last evaluation, against 0 without. 1 stays above it through "
                          "the later half, against 0. From the same seeds, the change alone "
                          "makes that difference in these trials.")
     rows = remedies.whole_run_rows(_thesis(), _freed(), ("thesis", "remedied"))
@@ -115,7 +115,7 @@ def test_an_actor_that_found_the_goal_and_lost_it_does_not_hold_it():
         "there.")
     assert remedies.whole_run_sentence(lost, _freed(), "more").endswith(
         "With more, 1 of the 2 ends above an actor at rest's return at the last evaluation, "
-        "against 0 without. 1 holds the goal through the later half, against 0. From the same "
+        "against 0 without. 1 stays above it through the later half, against 0. From the same "
         "seeds, the change alone makes that difference in these trials.")
     assert remedies.whole_run_sentence(_freed(), _freed(), "nothing").endswith(
         "The change does not make more of them end above an actor at rest's return or hold "
@@ -134,12 +134,12 @@ def test_more_trials_at_the_goal_by_the_end_count_even_where_none_holds_it():
     # Two end above rest against none, though neither holds the goal throughout.
     assert remedies.whole_run_sentence(nothing, dips, "both").endswith(
         "With both, 2 of the 2 end above an actor at rest's return at the last evaluation, "
-        "against 0 without. 0 hold the goal through the later half, against 0. From the same "
+        "against 0 without. 0 stay above it through the later half, against 0. From the same "
         "seeds, the change alone makes that difference in these trials.")
     # More at the goal by the end but fewer holding it: the sentence says the counts part.
     assert remedies.whole_run_sentence(one_holds, dips, "both").endswith(
         "With both, 2 of the 2 end above an actor at rest's return at the last evaluation, "
-        "against 1 without. 0 hold the goal through the later half, against 1. The two counts "
+        "against 1 without. 0 stay above it through the later half, against 1. The two counts "
         "part, so the change does not help on both.")
     # As many at the goal by the end, and fewer holding it: no help.
     assert remedies.whole_run_sentence(one_holds, ends_up, "both").endswith(

@@ -333,8 +333,9 @@ def test_the_two_by_two_sentence_names_each_change_by_what_it_did_with_either_ot
         none, cell(leaky, True, False, frozen), cell(wall, False, True, frozen),
         cell({**leaky, **wall}, False, False, moving))
     assert text == (
-        "The four reruns start from the same 2 trials and run 20,000 steps. So the saturation "
-        "cost leaves fewer actors pinned, with either critic. And the leaky critic goes flat "
+        "The four reruns start from the same 2 trials and run 20,000 steps. Their counts show "
+        "it: the saturation cost leaves fewer actors pinned, with either critic. And the leaky "
+        "critic goes flat "
         "less often, with either actor. Only with both changes does every trial keep "
         "changing. None of them scores above 0 at the last evaluation, freed or not. 1 of the "
         "8 runs did at an earlier one and fell back. Whether a freed actor holds the goal "
@@ -343,5 +344,5 @@ def test_the_two_by_two_sentence_names_each_change_by_what_it_did_with_either_ot
     same = dead_critics.two_by_two_sentence(none, cell(leaky, True, False, frozen),
                                             cell(wall, True, True, frozen),
                                             cell({**leaky, **wall}, False, False, frozen))
-    assert "So the leaky critic goes flat less often, with either actor." in same
+    assert "Their counts show it: the leaky critic goes flat less often, with either actor." in same
     assert "saturation cost leaves" not in same and "Only with both" not in same

@@ -253,7 +253,7 @@ def two_by_two_sentence(none: dict, leaky: dict, wall: dict, both: dict) -> str:
     if f["leaky"]["flat"] < f["none"]["flat"] and f["both"]["flat"] < f["wall"]["flat"]:
         found.append("the leaky critic goes flat less often, with either actor")
     for i, finding in enumerate(found):
-        text += (" So " if i == 0 else " And ") + finding + "."
+        text += (" Their counts show it: " if i == 0 else " And ") + finding + "."
     if f["both"]["still"] == 0 and min(f[c]["still"] for c in ("none", "leaky", "wall")) > 0:
         text += " Only with both changes does every trial keep changing."
     if max(c["above"] for c in f.values()) == 0:

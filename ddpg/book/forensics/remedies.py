@@ -146,7 +146,7 @@ def _verdict(a: dict, b: dict, n: int, steps: int, change: str, cause: str) -> s
     fewer = a["above"] < b["above"] or a["holds"] < b["holds"]
     counts = (f"With {change}, {a['above']} of the {n} {_verb(a['above'], 'end')} above an "
               f"actor at rest's return at the last evaluation, against {b['above']} without. "
-              f"{a['holds']} {_verb(a['holds'], 'hold')} the goal through the later half, "
+              f"{a['holds']} {_verb(a['holds'], 'stay')} above it through the later half, "
               f"against {b['holds']}.")
     if more and not fewer:
         return f"{counts} {cause}"

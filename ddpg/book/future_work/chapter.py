@@ -14,7 +14,7 @@ from ddpg.agents.networks import count_parameters
 from ddpg.book.claims import Claim, decide
 from ddpg.book.future_work.claims import FUTURE_CLAIMS, REFERENCE
 from ddpg.book.glance import NOT_RUN
-from ddpg.book.results import Shown
+from ddpg.book.results import DEFAULT_PROFILE, Shown
 from ddpg.book.tables import whole
 from ddpg.experiments import loading, throughput
 from ddpg.training.train import make_agent
@@ -25,7 +25,7 @@ SECTIONS = {
     "fig-normalization": ("weight_norm", "layer_norm"),
     "fig-prioritized": ("prioritized_replay",),
     "fig-shared": ("shared_phi", "shared_phi_model_value"),
-    "fig-freed": ("baseline_freed",),
+    "fig-reference-freed": ("baseline_freed",),
 }
 
 
@@ -34,21 +34,34 @@ def section_claims(label: str) -> list[Claim]:
     return [c for c in FUTURE_CLAIMS if c.anchor.endswith("#" + label)]
 
 
+SMOKE_ONLY = "only a smoke run so far, too short to measure"
+
+
+def outcome(claim: Claim, shown: dict[str, Shown]) -> tuple[str, str]:
+    """A future-work claim's verdict (`claims.decide`, the rule the thesis's own claims are
+    decided by) and what was measured: "not run" where one of its experiments has no result
+    shown. Where a smoke run stands in for one, what its rule measured is left out: a
+    p-value of a few thousand steps against a million would read as evidence."""
+    if any(n not in shown for n in claim.experiments):
+        return NOT_RUN, "no full-length result yet"
+    verdict, measured = decide(claim, shown)
+    if any(shown[n].profile != DEFAULT_PROFILE for n in claim.experiments):
+        measured = SMOKE_ONLY
+    return verdict, measured
+
+
 def verdict_sentence(claim: Claim, shown: dict[str, Shown]) -> str:
     """A section's first line for one claim: the hope, its verdict, what was measured."""
-    verdict, measured = decide(claim, shown)
+    verdict, measured = outcome(claim, shown)
     return f"{claim.text}: {verdict}. Measured: {measured}."
 
 
 def claim_rows(shown: dict[str, Shown]) -> list[dict[str, str]]:
     """One row per future-work claim: the hope, its rule, what was measured, the verdict
-    (`claims.decide`, the rule the thesis's own claims are decided by); "not run" where
-    one of its experiments has no result shown."""
+    (`outcome`)."""
     rows = []
     for claim in FUTURE_CLAIMS:
-        missing = [n for n in claim.experiments if n not in shown]
-        verdict, measured = (NOT_RUN, "no result of " + ", ".join(missing)) if missing else \
-            decide(claim, shown)
+        verdict, measured = outcome(claim, shown)
         rows.append({"the thesis hoped": claim.text, "rule": claim.rule, "measured": measured,
                      "verdict": verdict})
     return rows
@@ -150,5 +163,5 @@ def best_variant(named: list[tuple[str, Shown]]) -> tuple[str, float]:
 
 
 __all__ = ["PUBLISHED", "Parameters", "REFERENCE", "SECTIONS", "best_variant", "claim_rows",
-           "native_rows", "native_scores", "parameter_rows", "parameters", "published_rows",
-           "section_claims", "speed_rows", "verdict_sentence"]
+           "native_rows", "native_scores", "outcome", "parameter_rows", "parameters",
+           "published_rows", "section_claims", "speed_rows", "verdict_sentence"]

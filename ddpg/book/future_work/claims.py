@@ -123,7 +123,7 @@ FUTURE_CLAIMS = (
           "a lower median change of action per step in the last test episode, and a higher "
           "median final return, than the reference",
           _smoother_and_higher("baseline_freed"),
-          figure="remedies", anchor="future_work#fig-freed",
+          figure="remedies", anchor="future_work#fig-reference-freed",
           measure="action change per step; final return"),
 )
 
