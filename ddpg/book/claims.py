@@ -298,8 +298,9 @@ def decide(claim: Claim, shown: dict[str, Shown]) -> tuple[str, str]:
     # What the rule gives on a smoke run is left out: beside "not tested" it read as a verdict.
     verdict = ("reproduced" if holds else "not reproduced") if full else f"not tested ({where})"
     if full and partial:
-        # Where the claim compares runs, the count names the run that is partial.
-        counts = ", ".join((f"{shown[n].result.experiment.name} " if len(names) > 1 else "")
+        # Where the claim compares runs, the count says it is one of them (its name is an
+        # experiment's, for the status page, not for a reader of the verdict).
+        counts = "; ".join(("a compared run has " if len(names) > 1 else "")
                            + f"{len(shown[n].result.trials)} of "
                            f"{shown[n].result.trials_declared} trials" for n in partial)
         verdict += f" (provisional: {counts})"

@@ -282,11 +282,6 @@ def short_verdict(verdict: str) -> tuple[str, str]:
         notes.append(verdict[len("not tested ("):].split(")")[0])
     if "(provisional: " in verdict:
         count = verdict.split("(provisional: ", 1)[1].rstrip(")")
-        # "sparse_k1_warmup10k_freed 2 of 10 trials": a compared run's name is for the
-        # summary's table; here it says only that one of the claim's runs is partial.
-        named = count.split(" ")[0]
-        if not named[:1].isdigit():
-            count = "a compared run has " + count[len(named) + 1:]
         notes.append(count + " so far")
     text = side + (f" ({'; '.join(notes)})" if notes else "")
     css = {"reproduced": "verdict-yes", "not reproduced": "verdict-no"}.get(side, "verdict-none")

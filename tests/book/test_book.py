@@ -112,6 +112,13 @@ def test_verdicts_follow_the_stated_rules_on_full_results_only():
     row = book.reproduction_rows(shown)[2]
     assert row["verdict"] == "not tested (smoke profile for 1 of the 2 runs it compares)"
     assert glance.short_verdict(row["verdict"])[0] == "not tested (smoke profile for 1 of the 2 runs it compares)"
+    # A partial run among those compared is counted without its experiment's name.
+    shown["no_target_network"] = _shown("no_target_network", "full", 0, -300.0)
+    shown["no_target_network"].result.manifest["trials"] = list(range(8))
+    row = book.reproduction_rows(shown)[2]
+    assert row["verdict"] == "reproduced (provisional: a compared run has 8 of 10 trials)"
+    assert glance.short_verdict(row["verdict"])[0] == (
+        "reproduced (a compared run has 8 of 10 trials so far)")
 
 
 def test_the_reward_bias_claim_reads_which_reward_starts_at_zero_off_the_data():
