@@ -155,10 +155,13 @@ def fast_path_rate(seeds: int, steps: int, max_devices=None, batching=None,
     init, chunk, _ = make_functions(agent, env, run, layout)
     keys = layout.to_devices(np.stack([np.asarray(seed_keys(s)) for s in run.seeds]))
     carry = init(keys[:, :, 0], keys[:, :, 1])
-    carry, out = chunk(carry, jnp.int32(0))  # compiles; fills past the first batch
-    jax.block_until_ready(out)
+    # The first chunk compiles the program with the warm-up's branch and fills past the
+    # first batch; the second compiles the one every later chunk runs (`make_functions`).
+    for i in range(2):
+        carry, out = chunk(carry, jnp.int32(i * steps))
+        jax.block_until_ready(out)
     rates = []
-    for i in range(1, rounds + 1):
+    for i in range(2, rounds + 2):
         start = time.perf_counter()
         carry, out = chunk(carry, jnp.int32(i * steps))
         jax.block_until_ready(out)

@@ -61,7 +61,8 @@ def compiled_chunk(name: str, steps: int):
         box["i"] += 1
         return time.perf_counter() - start
 
-    timed()  # compiles, and fills past the first batch
+    timed()  # compiles the warm-up's program, and fills past the first batch
+    timed()  # compiles the program of every later chunk (`make_functions`)
     return timed
 
 

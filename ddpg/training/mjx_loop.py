@@ -4,8 +4,8 @@ A chunk of `eval_every` steps is one `lax.scan` of one seed's training: a scan o
 episodes, each a scan of its steps and then the restart, since every episode has one
 length and every seed of a run shares its step count. The warm-up computes no update: a
 chunk that starts in it tests each step with a real branch (`lax.cond`); a chunk whose
-first step learns is a second program without it, since XLA copies the networks (and
-prioritized replay's sum tree) out of a branch at every step. The seeds are laid out
+first step learns is a second program without it, which XLA compiles with fewer copies of
+the agent's state per step (a few per cent faster, the same numbers to the bit). The seeds are laid out
 over the devices by `ddpg.training.seed_layout` (`pmap` across devices; `lax.map` on
 the CPU, `vmap` on an accelerator, within one).
 The host only sees chunk boundaries: there it evaluates, reports progress and
@@ -78,9 +78,8 @@ def make_seed_functions(agent: Agent, env: CartPoleMJX, run: RunConfig):
             learning = t + 1 >= agent.learning_starts
             if every_step_learns:
                 # No branch where the caller knows every step learns: XLA gives a branch's
-                # result a buffer of its own, so each step copied what `learn` changes in
-                # place (the networks, and prioritized replay's 4 MB sum tree) back into
-                # the loop's state.
+                # result a buffer of its own, and copied prioritized replay's 4 MB sum tree
+                # out of it back into the loop's state at every step.
                 agent_state, metrics = agent.learn(c.agent)
             else:
                 agent_state, metrics = jax.lax.cond(learning, agent.learn, skip_learning,
