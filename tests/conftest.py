@@ -15,6 +15,20 @@ def pytest_addoption(parser):
                           "smoke results they load)")
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _free_compiled_programs_after_each_file():
+    """A test worker runs file after file in one process, and every compiled program keeps
+    memory mappings of its machine code (about 2,500 for one DDPG run). Kept to the end of
+    the suite they reached the kernel's limit (vm.max_map_count, 65,530) in the worker that
+    runs the DQN learning test, which then crashed inside XLA while loading or storing its
+    program. Each file's programs are dropped after it, as `run --all` drops each
+    experiment's; the persistent cache on disk reloads any that a later file needs."""
+    yield
+    from ddpg.training.train import free_compiled_programs
+
+    free_compiled_programs()
+
+
 def pytest_collection_modifyitems(config, items):
     opt_in = {"slow": "--run-slow", "notebooks": "--run-notebooks"}
     for marker, option in opt_in.items():
