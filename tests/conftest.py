@@ -15,14 +15,15 @@ def pytest_addoption(parser):
                           "smoke results they load)")
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _free_compiled_programs_after_each_file():
-    """A test worker runs file after file in one process, and every compiled program keeps
-    memory mappings of its machine code (about 2,500 for one DDPG run). Kept to the end of
-    the suite they reached the kernel's limit (vm.max_map_count, 65,530) in the worker that
-    runs the DQN learning test, which then crashed inside XLA while loading or storing its
-    program. Each file's programs are dropped after it, as `run --all` drops each
-    experiment's; the persistent cache on disk reloads any that a later file needs."""
+@pytest.fixture(autouse=True)
+def _free_compiled_programs_after_each_test():
+    """A test process runs test after test, and every compiled program keeps memory
+    mappings of its machine code (about 2,400 for one tiny training run). Kept, they
+    reached the kernel's limit (vm.max_map_count, 65,530) in the worker that runs the DQN
+    learning test and in test_store.py's process, which then crashed inside XLA while
+    loading or storing a program. Each test's programs are dropped after it, as `run --all`
+    drops each experiment's; the persistent cache on disk reloads any that a later test
+    needs."""
     yield
     from ddpg.training.train import free_compiled_programs
 
