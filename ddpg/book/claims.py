@@ -282,8 +282,8 @@ def decide(claim: Claim, shown: dict[str, Shown]) -> tuple[str, str]:
     The verdict is ``reproduced`` or ``not reproduced`` only when every experiment the
     claim rests on comes from the full profile; otherwise ``not tested`` (a smoke run is
     shorter than the warm-up, so it can neither confirm nor refute a claim), with the
-    profile shown (and for how many of the claim's runs, where some are full). A verdict on results that hold only some of their
-    trials says so: provisional, and how many."""
+    profile shown (and for how many of the claim's runs, where some are full). A verdict
+    on results that hold only some of their trials says so: provisional, and how many."""
     holds, measured = claim.check(shown)
     names = claim.experiments
     profiles = sorted({shown[n].profile for n in names})
