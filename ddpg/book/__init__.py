@@ -17,7 +17,8 @@ from ddpg.book.listings import algorithm_html, source_of
 from ddpg.book.measures import (FULL_FORCE, PINNED, UPRIGHT, FinalComparison, action_change,
                                 balances, compare_final_returns, final_outcomes, full_force_share, late_balance_share,
                                 late_balanced_counts, pinned, pinned_over_training, reward_offset, stays_pinned,
-                                swings_up, trial_returns, unshifted_final_returns, upright_band, upright_band_steps)
+                                swings_up, trial_returns, unshifted_final_returns, upright_band, upright_band_steps,
+                                band_entries)
 from ddpg.book.plots import (final_episodes_figure, paired_trials_figure, pinned_figure,
                              plot_returns, returns_figure, trajectories_figure)
 
@@ -33,5 +34,5 @@ __all__ = [
     "profile_notice", "reproduction_rows", "results", "returns_figure", "reward_offset",
     "source_of",
     "stays_pinned", "stays_pinned_cases", "stays_pinned_phrase", "swings_up", "trajectories_figure",
-    "trial_returns", "unshifted_final_returns", "upright_band", "upright_band_steps",
+    "trial_returns", "unshifted_final_returns", "upright_band", "upright_band_steps", "band_entries",
     "verdict_tally", "whole"]

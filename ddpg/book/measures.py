@@ -82,6 +82,13 @@ def upright_band_steps(result: ExperimentResult) -> np.ndarray:
     return (np.abs(angle) < upright_band(result)).sum(axis=-1)
 
 
+def band_entries(results) -> tuple[int, int]:
+    """Over the trials of several sparse results: how many enter the upright band at their
+    last test (`upright_band_steps` above 0), and how many trials there are."""
+    entered = [upright_band_steps(r) > 0 for r in results]
+    return int(sum(e.sum() for e in entered)), sum(len(e) for e in entered)
+
+
 def final_outcomes(result: ExperimentResult) -> dict:
     """Per trial, at the last evaluation: return, swung up, balanced."""
     final = result.test_trajectories[:, -1]  # (trials, steps, 3), the first test episode
