@@ -10,6 +10,8 @@ from ddpg.book.tables import whole
 from ddpg.book.significance import rank_sum_p
 from ddpg.experiments.store import ExperimentResult
 from ddpg.training.result import TRAJECTORY_FIELDS
+from tasks import cartpole_dm
+from tasks.config import TaskConfig
 from tasks.rewards import reward_parameters
 
 ANGLE = TRAJECTORY_FIELDS.index("pole_angle_over_pi")
@@ -214,6 +216,24 @@ def one_way_share(actions, full_force: float = FULL_FORCE) -> np.ndarray:
     actions = np.asarray(actions)
     return np.maximum((actions >= full_force).mean(axis=-1),
                       (actions <= -full_force).mean(axis=-1))
+
+
+def constant_push_returns(task: TaskConfig, starts: int = 10) -> np.ndarray:
+    """(2, starts): the return of one episode that pushes at full force one way throughout,
+    whatever the pole does (a = +1 in the first row, -1 in the second), from the hanging
+    starts of dm_control seeds 0 to starts - 1. This is what an actor pinned at a rail
+    scores: a final return near it says the actor learned nothing past the push."""
+    return np.array([[cartpole_dm.episode_record(task, lambda _, a=a: np.array([a]), seed)[2]
+                      for seed in range(starts)] for a in (1.0, -1.0)])
+
+
+def within_push_range(push: np.ndarray, named: list[tuple[str, ExperimentResult]]) -> list[str]:
+    """The labels of the named results whose median final return, in whole units as the
+    tables show it, lies in the range of the constant push's returns (`push`, from
+    `constant_push_returns`), rounded outward to whole units."""
+    low, high = np.floor(np.min(push)), np.ceil(np.max(push))
+    return [label for label, result in named
+            if low <= round(float(np.median(final_outcomes(result)["return"]))) <= high]
 
 
 def pinned(result: ExperimentResult, evaluation: int = -1,

@@ -416,6 +416,29 @@ def test_a_pinned_episode_is_at_full_force_one_way_for_at_least_the_pinned_share
     assert not book.pinned(shown.result, 0).any()  # the stored first evaluation is untouched
 
 
+def test_a_constant_push_pays_the_action_cost_every_step_and_never_the_goal():
+    from ddpg.book.measures import constant_push_returns
+    from tasks.config import TaskConfig
+
+    # The sparse reward pays k only in the band |s1| < 0.01, which a push against a rail
+    # never reaches from the hanging start; its cost is 0.03 a^2 at every step.
+    task = TaskConfig(reward="sparse", episode_length=200)
+    np.testing.assert_allclose(constant_push_returns(task, starts=2), -0.03 * 200, rtol=1e-5)
+    # dm_control's reward pays nothing while the pole hangs still, so a push that swings it
+    # a little scores above zero, and far below the 1,000 of balancing throughout.
+    pushed = constant_push_returns(TaskConfig(reward="swingup"), starts=2)
+    assert pushed.shape == (2, 2) and np.all((pushed > 0) & (pushed < 200))
+
+
+def test_the_runs_within_the_push_range_are_those_whose_rounded_median_lies_in_it():
+    from ddpg.book.measures import within_push_range
+
+    push = np.array([[74.1, 75.4], [76.3, 74.9]])  # rounded outward: 74 to 77
+    named = [(f"median {r}", _shown("baseline", "full", 0, r).result)
+             for r in (73.4, 73.6, 75.0, 77.4, 77.6, 400.0)]
+    assert within_push_range(push, named) == ["median 73.6", "median 75.0", "median 77.4"]
+
+
 def test_pinned_over_training_counts_each_kept_evaluation_and_whether_it_stays_pinned():
     shown = _shown("baseline", "full", 0, 0.0, trials=3)    # kept at steps 0, 10 and 20
     actions = shown.result.test_trajectories[..., 0]
