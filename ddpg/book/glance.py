@@ -16,8 +16,8 @@ import numpy as np
 from ddpg.book.claims import CLAIMS, FAILS, SWINGS, Claim, decide, with_twins
 from ddpg.book.future_work.claims import FUTURE_CLAIMS, future_claim_experiments
 from ddpg.book.tables import whole
-from ddpg.book.measures import (final_outcomes, late_balance_share, pinned, trial_returns,
-                                upright_band_steps)
+from ddpg.book.measures import (constant_push_returns, final_outcomes, late_balance_share, pinned,
+                                trial_returns, upright_band_steps)
 from ddpg.book.results import EVALUATION_EXPERIMENTS, Shown, book_profile, results
 from ddpg.book import reward_objective
 from ddpg.experiments.loading import ExperimentNotRun, load_analysis, load_stored
@@ -133,8 +133,10 @@ def _worse(name):
     def reason(s):
         m = float(np.median(final_outcomes(s[name].result)["return"]))
         q25 = float(np.percentile(final_outcomes(s["baseline"].result)["return"], 25))
+        push = constant_push_returns(s[name].result.experiment.task)
         return (f"Median final return {whole(m)}, against the reference's lower quartile "
-                f"{whole(q25)}; {_pins(s[name])} actors end pinned at a rail.")
+                f"{whole(q25)}; {_pins(s[name])} end pinned at a rail, where a constant push "
+                f"scores {whole(push.min())} to {whole(push.max())}.")
     return reason
 
 

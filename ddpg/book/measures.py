@@ -222,7 +222,18 @@ def constant_push_returns(task: TaskConfig, starts: int = 10) -> np.ndarray:
     """(2, starts): the return of one episode that pushes at full force one way throughout,
     whatever the pole does (a = +1 in the first row, -1 in the second), from the hanging
     starts of dm_control seeds 0 to starts - 1. This is what an actor pinned at a rail
-    scores: a final return near it says the actor learned nothing past the push."""
+    scores: a final return near it says the actor learned nothing past the push. Kept per
+    task and count, since several pages ask for it and each call runs 2 x starts episodes."""
+    key = (repr(task), starts)
+    if key not in _PUSH_RETURNS:
+        _PUSH_RETURNS[key] = _push_returns(task, starts)
+    return _PUSH_RETURNS[key].copy()
+
+
+_PUSH_RETURNS: dict = {}
+
+
+def _push_returns(task: TaskConfig, starts: int) -> np.ndarray:
     return np.array([[cartpole_dm.episode_record(task, lambda _, a=a: np.array([a]), seed)[2]
                       for seed in range(starts)] for a in (1.0, -1.0)])
 
