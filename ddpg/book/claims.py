@@ -37,6 +37,9 @@ class Claim:
     figure: str = ""    # the thesis's figure (or section) the claim is read from
     anchor: str = ""    # the book's figure that shows it: "page#label"
     measure: str = ""   # what the rule reads, in a few words, for the at-a-glance table
+    # A short name for each of `experiments`, in its order, where there are several: what
+    # a count per run is labelled with (never the experiment's name, which is for the CLI).
+    labels: tuple[str, ...] = ()
 
 
 def _median(shown: Shown) -> float:
@@ -64,10 +67,11 @@ def _consistent(name):
 
 def _batch_norm(s):
     parts, ok = [], True
-    for name in ("batch_norm_canonical", "batch_norm_ddpg_paper"):
+    for name, label in (("batch_norm_canonical", "canonical"),
+                        ("batch_norm_ddpg_paper", "the DDPG paper's")):
         u, b = _fraction(s[name], "swings_up"), _fraction(s[name], "balances")
         ok &= u >= SWINGS and b <= FAILS
-        parts.append(f"{name.removeprefix('batch_norm_')}: {u:.0%} swing up, {b:.0%} balance")
+        parts.append(f"{label}: {u:.0%} swing up, {b:.0%} balance")
     return ok, "; ".join(parts)
 
 
@@ -115,10 +119,13 @@ def _bias_helps(s):
     # How surely the two differ at all, beside the rule: the final returns with each
     # reward's shift taken out (exact: every episode runs the full length) are on one scale.
     c = compare_final_returns(biased.result, zero.result)
+
+    def which(x):
+        shift = float(x.result.experiment.task.reward_params.get("shift", 0.0))
+        return f"the reward shifted by {shift:+g}" if shift else "the unshifted reward"
     return fb > fz, (f"{fb:.0%} of trials balance with the negative start "
-                     f"({biased.result.experiment.name}, initial median "
-                     f"{whole(_initial_median(biased))}) "
-                     f"vs {fz:.0%} with the zero start ({zero.result.experiment.name}, "
+                     f"({which(biased)}, initial median {whole(_initial_median(biased))}) "
+                     f"vs {fz:.0%} with the zero start ({which(zero)}, "
                      f"{whole(_initial_median(zero))}); final returns without the shift, "
                      f"{c.medians_text()}")
 
@@ -142,6 +149,7 @@ CLAIMS = (
           "balance", _batch_norm,
           figure="5.3", anchor="evaluation#fig-batch-norm",
           measure="trials swinging up and balancing, each placement",
+          labels=("canonical", "the DDPG paper's"),
           if_not=("Here an update normalises with the minibatch's statistics, and acting uses "
                   "the running averages; the thesis does not say which it acted with. The DDPG "
                   "paper's placement pins its actors at a rail before they swing up. Appendix A "
@@ -150,6 +158,7 @@ CLAIMS = (
           _WORSE, _worse("no_target_network"),
           figure="5.4", anchor="evaluation#fig-no-target",
           measure="median final return against the reference's lower quartile",
+          labels=("no target networks", "the reference"),
           if_not=("Table 4.1's tau of 1e-3 makes value spread slowly; the bridge's tau_1e-3 "
                   "point measures what that costs on this pole. Without target networks the "
                   "targets move at once. Within one budget that can help as much as their "
@@ -158,6 +167,7 @@ CLAIMS = (
           _WORSE, _worse("no_replay"),
           figure="5.5", anchor="evaluation#fig-no-replay",
           measure="median final return against the reference's lower quartile",
+          labels=("no replay", "the reference"),
           if_not=("Training on the last minibatch makes the updates correlated and nearly "
                   "on-policy, which the claim expects to hurt. If it does not here, the "
                   "reference may be too variable for its lower quartile to separate the two: see "
@@ -176,17 +186,19 @@ CLAIMS = (
           "more steps (median) in the reward's upright band in the last test episode with "
           "k = 4", _k4_helps,
           figure="5.7", anchor="evaluation#fig-sparse-k4",
-          measure="median steps in the upright band, last test",
+          measure="median steps in the upright band, last test", labels=("k = 1", "k = 4"),
           if_not=("The thesis's networks may let the actors pin at a rail and the critics' units "
                   "die, and then k is not what these runs test: appendices A and B count both. "
                   "Adam's steps hardly depend on the loss's scale, so k matters mainly against "
-                  "what does not scale with it, such as Table 4.1's L2. The same pair of runs "
-                  "with both remedies asks the question of an agent that survives.")),
+                  "what does not scale with it: here the action cost, which every step pays. "
+                  "The same pair of runs with both remedies asks the question of an agent that "
+                  "survives.")),
     Claim("A longer warm-up (50k rather than 10k) helps", ("sparse_k4_warmup10k", "sparse_k4_warmup50k"),
           "more steps (median) in the reward's upright band in the last test episode with "
           "the 50k warm-up", _warmup_helps,
           figure="5.8", anchor="evaluation#fig-sparse-50k",
           measure="median steps in the upright band, last test",
+          labels=("10k warm-up", "50k warm-up"),
           if_not=("A longer warm-up fills the memory with the initial policy's transitions. It "
                   "helps only where those reach the reward's band; the evaluation chapter "
                   "measures how often the author's noise does. With the thesis's networks the "
@@ -209,7 +221,7 @@ CLAIMS = (
           "a larger share of trials balances at the last evaluation with the reward whose "
           "initial policy scores further below zero", _bias_helps,
           figure="section 5.1", anchor="evaluation#fig-shift-noise",
-          measure="trials balancing at the last test",
+          measure="trials balancing at the last test", labels=("unshifted", "shifted"),
           if_not=("A constant shift changes no policy's ranking. It changes learning because an "
                   "episode's last step is stored as terminal, so the shifted values depend on "
                   "the steps left, which the state does not show. It also moves the targets away "
@@ -315,9 +327,13 @@ def with_twins(shown: dict[str, Shown], twins: dict[str, str]) -> dict[str, Show
 
 def pinned_counts(claim: Claim, shown: dict[str, Shown]) -> str:
     """The actors pinned at a rail at the last test, per experiment of the claim: the first
-    obstacle a verdict may be measuring instead of the claim (the evaluation's appendix A)."""
-    return "; ".join(f"{int(pinned(shown[n].result).sum())}/{len(shown[n].result.trials)}"
-                     for n in claim.experiments)
+    obstacle a verdict may be measuring instead of the claim (the evaluation's appendix A).
+    Where the claim compares runs, each count is named by the claim's label for its run."""
+    counts = [f"{int(pinned(shown[n].result).sum())}/{len(shown[n].result.trials)}"
+              for n in claim.experiments]
+    if len(counts) > 1 and len(claim.labels) == len(counts):
+        counts = [f"{label}: {count}" for label, count in zip(claim.labels, counts)]
+    return "; ".join(counts)
 
 
 def reproduction_rows(shown: dict[str, Shown], twins: dict[str, str] | None = None) -> list[dict]:

@@ -130,8 +130,9 @@ def test_the_reward_bias_claim_reads_which_reward_starts_at_zero_off_the_data():
     shown = _all("full", reward_shift=3, baseline=9)
     (row,) = [r for r in book.reproduction_rows(shown) if "(section 5.1)" in r["claim of the thesis"]]
     assert row["verdict"] == "reproduced"
-    assert row["measured"].startswith("90% of trials balance with the negative start (baseline")
-    assert "vs 30% with the zero start (reward_shift, 0)" in row["measured"]
+    assert row["measured"].startswith("90% of trials balance with the negative start (the "
+                                      "unshifted reward")
+    assert "vs 30% with the zero start (the reward shifted by -0.5, 0)" in row["measured"]
     # Beside the rule, the final returns on one scale: reward_shift's 0 is 500 without its
     # shift of -0.5 on each of 1000 steps, above every one of the baseline's 400s.
     assert book.reward_offset(shown["reward_shift"].result) == -500.0
@@ -144,7 +145,8 @@ def test_the_reward_bias_claim_reads_which_reward_starts_at_zero_off_the_data():
     shown["baseline"] = _shown("baseline", "full", 9, 400.0, initial_return=-1.0)
     (row,) = [r for r in book.reproduction_rows(shown) if "(section 5.1)" in r["claim of the thesis"]]
     assert row["verdict"] == "not reproduced"
-    assert row["measured"].startswith("30% of trials balance with the negative start (reward_shift")
+    assert row["measured"].startswith("30% of trials balance with the negative start (the "
+                                      "reward shifted by -0.5")
 
 
 def test_the_sparse_claims_count_upright_steps_not_the_return_over_k():
@@ -437,6 +439,19 @@ def test_the_runs_within_the_push_range_are_those_whose_rounded_median_lies_in_i
     named = [(f"median {r}", _shown("baseline", "full", 0, r).result)
              for r in (73.4, 73.6, 75.0, 77.4, 77.6, 400.0)]
     assert within_push_range(push, named) == ["median 73.6", "median 75.0", "median 77.4"]
+
+
+def test_every_claim_that_compares_runs_names_each_runs_pinned_count():
+    from ddpg.book.claims import CLAIMS, pinned_counts
+
+    shown = _all("full")
+    for claim in CLAIMS:
+        counts = pinned_counts(claim, shown).split("; ")
+        assert len(counts) == len(claim.experiments), claim.text
+        if len(claim.experiments) > 1:
+            assert [c.split(": ")[0] for c in counts] == list(claim.labels), claim.text
+        else:
+            assert counts == ["0/10"], claim.text
 
 
 def test_pinned_over_training_counts_each_kept_evaluation_and_whether_it_stays_pinned():

@@ -30,11 +30,12 @@ def test_each_claims_row_is_its_decided_verdict_a_missing_run_is_not_run_and_a_s
     assert row == {"the thesis hoped": "Prioritized replay learns sooner than the reference",
                    "rule": row["rule"], "measured": "no full-length result yet",
                    "verdict": "not run"}
-    # A smoke run standing in: not tested, and no p-value of a few thousand steps shown.
+    # A smoke run standing in: not run, as the summary says, and no p-value of a few
+    # thousand steps shown.
     shown["prioritized_replay"] = _shown("prioritized_replay", "smoke", 0, 0.0)
     row = chapter.claim_rows(shown)[[c.experiments[0] for c in FUTURE_CLAIMS].index(
         "prioritized_replay")]
-    assert row["verdict"] == "not tested (smoke profile for 1 of the 2 runs it compares)"
+    assert row["verdict"] == "not run"
     assert row["measured"] == chapter.SMOKE_ONLY
     # Each section decides the claims that point at its figure, and every claim has one.
     sectioned = [c for label in chapter.SECTIONS for c in chapter.section_claims(label)]

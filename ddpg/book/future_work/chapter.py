@@ -40,14 +40,14 @@ SMOKE_ONLY = "only a smoke run so far, too short to measure"
 def outcome(claim: Claim, shown: dict[str, Shown]) -> tuple[str, str]:
     """A future-work claim's verdict (`claims.decide`, the rule the thesis's own claims are
     decided by) and what was measured: "not run" where one of its experiments has no result
-    shown. Where a smoke run stands in for one, what its rule measured is left out: a
-    p-value of a few thousand steps against a million would read as evidence."""
+    shown. Where a smoke run stands in for one, it is "not run" too, as the summary's table
+    of these hopes says (it reads full-length results only), and what its rule measured is
+    left out: a p-value of a few thousand steps against a million would read as evidence."""
     if any(n not in shown for n in claim.experiments):
         return NOT_RUN, "no full-length result yet"
-    verdict, measured = decide(claim, shown)
     if any(shown[n].profile != DEFAULT_PROFILE for n in claim.experiments):
-        measured = SMOKE_ONLY
-    return verdict, measured
+        return NOT_RUN, SMOKE_ONLY
+    return decide(claim, shown)
 
 
 def verdict_sentence(claim: Claim, shown: dict[str, Shown]) -> str:
