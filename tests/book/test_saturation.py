@@ -86,8 +86,8 @@ def test_the_sentence_counts_frozen_pinned_actors_and_the_zero_steps_of_the_rest
                "b": {0: _s(0, 1.0, True), 1: _s(1, 0.3, False, 2.0)}}
     assert saturation.frozen_sentence(by_name) == (
         "Of the 3 final actors pinned on their episode, 2 have a gradient through the tanh "
-        "that is exactly zero on every step of it. The other 1 have it on a median of 50% of "
-        "their steps. The 2 not pinned have it on a median of 20% of theirs.")
+        "that is exactly zero on every step of it. The other one has it on 50% of its steps. "
+        "The 2 not pinned have it on a median of 20% of theirs.")
     assert saturation.frozen_sentence({"b": {1: _s(1, 0.3, False)}}) == (
         "None of the 1 final actors is pinned on its episode. The 1 not pinned have it on a "
         "median of 30% of theirs.")

@@ -106,15 +106,15 @@ def test_rankings_and_the_sentence_read_the_stored_arrays():
         "steps with the actor's rail best": "100%", "steps with a exactly at a rail": "0%"}
     text = dead_critics.dead_sentence(found, (400, 300), 1, 0.03)
     assert text.startswith(
-        "Of the 2 critics, 1 have no live unit left where the action enters, on their actor's "
+        "Of the 2 critics, 1 has no live unit left where the action enters, on their actor's "
         "fresh episode (300 units): 1 of the 1 pinned on it, and 0 of the 1 not pinned on it. "
-        "The other 1 keep a median of 120 live units in that layer. Such a critic returns one "
+        "The other one keeps 120 live units in that layer. Such a critic returns one "
         "number whatever the action.")
     assert text.endswith("the action cost of 0.03 cannot reach it through them.")
     assert dead_critics.dead_sentence(found[1:], (400, 300), 1) == (
-        "Of the 1 critics, 0 have no live unit left where the action enters, on their actor's "
-        "fresh episode (300 units): 0 of the 1 not pinned on it. The other 1 keep a median of "
-        "120 live units in that layer.")
+        "None of the 1 critic has lost every unit where the action enters, on their actor's "
+        "fresh episode (300 units): 0 of the 1 not pinned on it. It keeps 120 live units in "
+        "that layer.")
     # A pinned actor whose critic still depends on the action: what that critic ranks.
     held = dataclasses.replace(found[1], pinned=True)
     assert dead_critics.dead_sentence([found[0], held], (400, 300), 1, 0.03).endswith(

@@ -95,13 +95,22 @@ def dead_sentence(found: list[Ranking], sizes, action_layer: int,
     median_alive = np.median([r.alive[action_layer] for r in living]) if living else 0
     dead_count = sum(dead(r) for r in found)
     # A sentence never opens on a numeral: it reads as the end of the one before.
-    text = (f"Of the {len(found)} critics, {dead_count} have no live unit left where the action "
-            f"enters, on their actor's fresh episode ("
-            f"{', '.join(str(n) for n in sizes[action_layer:])} units): "
-            + ", and ".join(parts) + ".")
+    where = (f"where the action enters, on their actor's fresh episode ("
+             f"{', '.join(str(n) for n in sizes[action_layer:])} units)")
+    critics = f"{len(found)} critic{'' if len(found) == 1 else 's'}"
+    if dead_count:
+        text = (f"Of the {critics}, {dead_count} {'has' if dead_count == 1 else 'have'} no live "
+                f"unit left {where}: ")
+    else:
+        text = f"None of the {critics} has lost every unit {where}: "
+    text += ", and ".join(parts) + "."
     if living:
-        text += (f" The other {len(living)} keep a median of {median_alive:.0f} live "
-                 f"unit{'' if median_alive == 1 else 's'} in that layer.")
+        units = f"{median_alive:.0f} live unit{'' if median_alive == 1 else 's'} in that layer"
+        if dead_count == 0:
+            text += (f" {'It keeps' if len(living) == 1 else 'They keep a median of'} {units}.")
+        else:
+            text += (f" The other {'one keeps' if len(living) == 1 else f'{len(living)} keep a median of'}"
+                     f" {units}.")
     if dead_count:
         text += (" Such a critic returns one number whatever the action. Its gradient in the "
                  "action, all that the actor's update follows, is then exactly zero on the "

@@ -145,7 +145,9 @@ def frozen_sentence(by_name: dict[str, dict[int, Saturation]]) -> str:
                  "exactly zero on every step of it"]
         thawed = [s.zero_share for s in pinned if not s.frozen]
         if thawed:
-            parts.append(f"The other {len(thawed)} have it on a median of "
+            parts.append(f"The other one has it on {thawed[0]:.0%} of its steps"
+                         if len(thawed) == 1 else
+                         f"The other {len(thawed)} have it on a median of "
                          f"{np.median(thawed):.0%} of their steps")
     else:
         parts = [f"None of the {len(found)} final actors is pinned on its episode"]
