@@ -143,7 +143,7 @@ def _worse(name):
 def _sparse(name):
     """A sparse claim on one experiment: where its actors end, with and without the remedies."""
     def reason(s):
-        text = (f"Thesis's agent: {_pins(s[name])} actors end pinned at a rail, "
+        text = (f"Thesis's networks: {_pins(s[name])} actors end pinned at a rail, "
                 f"{_in_band(s[name])} reach the band.")
         freed = s.get(name + REMEDIED)
         if freed is not None:
@@ -160,7 +160,7 @@ def _band_median(s: Shown) -> str:
 def _sparse_pair(before, after, label_before, label_after):
     """A sparse claim that `after` beats `before`: the band's steps, with the remedies too."""
     def reason(s):
-        text = (f"Thesis's agent ({label_after}): {_pins(s[after])} pinned at a rail, "
+        text = (f"Thesis's networks ({label_after}): {_pins(s[after])} pinned at a rail, "
                 f"{_in_band(s[after])} in the band.")
         freed = [s.get(n + REMEDIED) for n in (before, after)]
         if None not in freed:
