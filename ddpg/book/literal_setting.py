@@ -159,9 +159,10 @@ def critic_sentence(result: ExperimentResult, analysis: dict | None) -> str:
     own, hanging = worth(final), worth(test.hanging)
     episodes = metrics["train_returns"]  # (trials, episodes)
     text = (f"At the end the critic's median mean estimate on its minibatches is "
-            f"{estimate:.1f}. An exact critic that samples every step of the replay memory "
-            f"alike would give a constant reward at the rate of the median final test return "
-            f"{own:.1f}, and at hanging still's {hanging:.1f}. The best of the "
+            f"{estimate:.1f}. Suppose every step paid the same reward, and the critic were "
+            f"exact over a replay memory it samples evenly. At the rate of the median final "
+            f"test return it would estimate {own:.1f}, and at hanging still's "
+            f"{hanging:.1f}. The best of the "
             f"{episodes.shape[0]} x {episodes.shape[1]:,} training episodes, noise on, scores "
             f"{whole(np.nanmax(episodes))}, against {whole(test.swing_up)} for the swing-up.")
     if abs(estimate - own) <= HANGING_Q_TOLERANCE * max(abs(own), 1.0) and own < hanging:
@@ -171,19 +172,27 @@ def critic_sentence(result: ExperimentResult, analysis: dict | None) -> str:
     return text
 
 
-def literal_finding(result: ExperimentResult, analysis: dict | None,
-                    found: dict[int, Breakdown]) -> str:
-    """The sentences above, in order, for the literal setting's result: the objective,
-    the outcome, the split by term (where `found` has breakdowns) and the critic."""
+def literal_parts(result: ExperimentResult, analysis: dict | None,
+                  found: dict[int, Breakdown]) -> dict[str, str]:
+    """The sentences above for the literal setting's result, by what they say: the
+    objective, the outcome, the split by term (where `found` has breakdowns) and the
+    critic ('' for a part the results cannot give)."""
     task = result.experiment.task
     hanging = None if analysis is None else hanging_return(analysis, task)
-    parts = (objective_sentence(result, analysis), outcome_sentence(result, hanging),
-             breakdown_sentence(found, task), critic_sentence(result, analysis))
-    return " ".join(p for p in parts if p)
+    return {"objective": objective_sentence(result, analysis),
+            "outcome": outcome_sentence(result, hanging),
+            "split": breakdown_sentence(found, task),
+            "critic": critic_sentence(result, analysis)}
 
 
-def chapter_finding(shown, split: bool = True) -> str:
-    """`literal_finding` for a chapter's shown literal result (`book.results`), with the
+def literal_finding(result: ExperimentResult, analysis: dict | None,
+                    found: dict[int, Breakdown]) -> str:
+    """`literal_parts` in order, as one text."""
+    return " ".join(p for p in literal_parts(result, analysis, found).values() if p)
+
+
+def chapter_parts(shown, split: bool = True) -> dict[str, str]:
+    """`literal_parts` for a chapter's shown literal result (`book.results`), with the
     reward_objective analysis where it is stored; `split`: run the final policies for the
     split by term (an episode per trial), or leave it out."""
     try:
@@ -191,4 +200,9 @@ def chapter_finding(shown, split: bool = True) -> str:
     except ExperimentNotRun:
         analysis = None
     name = shown.result.experiment.name
-    return literal_finding(shown.result, analysis, breakdowns(name, shown.profile) if split else {})
+    return literal_parts(shown.result, analysis, breakdowns(name, shown.profile) if split else {})
+
+
+def chapter_finding(shown, split: bool = True) -> str:
+    """`chapter_parts` in order, as one text."""
+    return " ".join(p for p in chapter_parts(shown, split).values() if p)

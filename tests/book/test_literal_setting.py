@@ -132,7 +132,8 @@ def test_the_critic_sentence_says_the_search_fails_only_where_the_critic_is_righ
 
     right = book_literal.critic_sentence(with_critic(own * 1.05), objective)
     assert f"minibatches is {own * 1.05:.1f}" in right
-    assert f"median final test return {own:.1f}, and at hanging still's {hanging:.1f}" in right
+    assert (f"median final test return it would estimate {own:.1f}, and at hanging still's "
+            f"{hanging:.1f}") in right
     assert "2 x 2 training episodes, noise on, scores -527, against 13 for the swing-up" in right
     assert "what fails is the search for a better policy" in right
     wrong = book_literal.critic_sentence(with_critic(own * 1.5), objective)
