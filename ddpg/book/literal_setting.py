@@ -201,8 +201,3 @@ def chapter_parts(shown, split: bool = True) -> dict[str, str]:
         analysis = None
     name = shown.result.experiment.name
     return literal_parts(shown.result, analysis, breakdowns(name, shown.profile) if split else {})
-
-
-def chapter_finding(shown, split: bool = True) -> str:
-    """`chapter_parts` in order, as one text."""
-    return " ".join(p for p in chapter_parts(shown, split).values() if p)
