@@ -125,7 +125,7 @@ def _bias_helps(s):
         return f"the reward shifted by {shift:+g}" if shift else "the unshifted reward"
     return fb > fz, (f"{fb:.0%} of trials balance with the negative start "
                      f"({which(biased)}, initial median {whole(_initial_median(biased))}) "
-                     f"vs {fz:.0%} with the zero start ({which(zero)}, "
+                     f"vs {fz:.0%} with the zero start ({which(zero)}, initial median "
                      f"{whole(_initial_median(zero))}); final returns without the shift, "
                      f"{c.medians_text()}")
 
@@ -360,6 +360,22 @@ def reproduction_rows(shown: dict[str, Shown], twins: dict[str, str] | None = No
     return rows
 
 
+def reversed_later(shown: dict[str, Shown]) -> list[tuple[Claim, int, int]]:
+    """The claims whose verdict most of the later half's evaluations would reverse, each
+    with (claim, evaluations at which its rule holds, evaluations): such a verdict depends
+    on where training stopped. Only verdicts on full-profile results count."""
+    found = []
+    for claim in CLAIMS:
+        verdict, _ = decide(claim, shown)
+        if not verdict.startswith(("reproduced", "not reproduced")):
+            continue
+        held, late = later_half_holds(claim, shown)
+        agree = held if verdict.startswith("reproduced") else late - held
+        if late and 2 * agree < late:
+            found.append((claim, held, late))
+    return found
+
+
 def verdict_tally(rows: list[dict]) -> str:
     """The verdicts of `reproduction_rows` counted, as a sentence. A provisional verdict (a
     result that holds only some of its trials) counts with its side, and apart too."""
@@ -367,9 +383,13 @@ def verdict_tally(rows: list[dict]) -> str:
     counts = {side: sum(v.startswith(side) for v in verdicts)
               for side in ("not reproduced", "not tested", "reproduced")}
     provisional = sum("(provisional" in v for v in verdicts)
-    sentence = (f"Of the {len(rows)} verdicts, the results this build had reproduce "
-                f"{counts['reproduced']}, do not reproduce {counts['not reproduced']}, and "
-                f"leave {counts['not tested']} not tested.")
+    untested = counts["not tested"]
+    failed = counts["not reproduced"]
+    sentence = (f"Of the {len(rows)} verdicts, {counts['reproduced']} "
+                f"reproduce{'s' if counts['reproduced'] == 1 else ''} the thesis and "
+                f"{failed} {'does' if failed == 1 else 'do'} not"
+                + (f"; {untested} {'is' if untested == 1 else 'are'} not tested." if untested
+                   else "."))
     if provisional == 0:
         return sentence + " None of these verdicts is provisional."
     if provisional == 1:

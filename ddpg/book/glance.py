@@ -197,8 +197,11 @@ def _beside_ddpg(name, what):
 
 
 def _cross_check(s):
-    return (f"Stock settings on dm_control's reward: {_balance(s['sb3_defaults'])} balance; "
-            "a defect in the agent would show here.")
+    # What the count says of the agent: stock settings that learn rule out a gross defect.
+    learns = final_outcomes(s["sb3_defaults"].result)["balances"].mean() >= 0.5
+    return (f"Stock settings on dm_control's reward: {_balance(s['sb3_defaults'])} balance, "
+            + ("so the agent has no gross defect." if learns else
+               "too few: look for a defect in the agent first."))
 
 
 # The book's own comparisons, not claims of the thesis: (what it is, its experiments, the
@@ -321,8 +324,11 @@ def tally(found: list[GlanceRow]) -> str:
     claimed = [r.verdicts[1] for r in found if r.figure and not r.future]
     n = {side: sum(v.startswith(side) for v in claimed)
          for side in ("reproduced", "not reproduced", "not tested")}
+    untested = (f", and {n['not tested']} {'is' if n['not tested'] == 1 else 'are'} not tested"
+                if n["not tested"] else "")
     return (f"On the chosen setting, {n['reproduced']} of the thesis's {len(claimed)} claims "
-            f"reproduce, {n['not reproduced']} do not, and {n['not tested']} are not tested.")
+            f"reproduce{'s' if n['reproduced'] == 1 else ''}, {n['not reproduced']} "
+            f"{'does' if n['not reproduced'] == 1 else 'do'} not{untested}.")
 
 
 __all__ = ["COLUMNS", "GlanceRow", "LITERAL", "REASON_WORDS", "REMEDIED", "counterparts",

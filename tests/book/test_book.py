@@ -132,7 +132,8 @@ def test_the_reward_bias_claim_reads_which_reward_starts_at_zero_off_the_data():
     assert row["verdict"] == "reproduced"
     assert row["measured"].startswith("90% of trials balance with the negative start (the "
                                       "unshifted reward")
-    assert "vs 30% with the zero start (the reward shifted by -0.5, 0)" in row["measured"]
+    assert "vs 30% with the zero start (the reward shifted by -0.5, initial median 0)" in \
+        row["measured"]
     # Beside the rule, the final returns on one scale: reward_shift's 0 is 500 without its
     # shift of -0.5 on each of 1000 steps, above every one of the baseline's 400s.
     assert book.reward_offset(shown["reward_shift"].result) == -500.0
@@ -228,6 +229,21 @@ def test_the_later_half_check_applies_the_rule_at_each_late_evaluation():
     assert claims.later_half_holds(claim, {**shown, "no_target_network": variant}) == (1, 3)
 
 
+def test_a_verdict_is_named_as_reversed_only_where_most_late_evaluations_disagree():
+    from ddpg.book import claims
+
+    def reversed_figures(counts):
+        shown = {**_all("full"), "baseline": _over_budget("baseline", counts)}
+        return [(c.figure, held, late) for c, held, late in claims.reversed_later(shown)]
+
+    # Reproduced at the end (8 of 10), and at 1 of 3 late evaluations: most would reverse it.
+    assert ("5.2", 1, 3) in reversed_figures([5, 5, 8])
+    # Reproduced at 2 of 3: the later half backs it.
+    assert "5.2" not in [f for f, _, _ in reversed_figures([9, 5, 8])]
+    # Not reproduced at the end (5 of 10), and the rule holds at 2 of 3: reversed again.
+    assert ("5.2", 2, 3) in reversed_figures([9, 9, 5])
+
+
 def test_book_profile_names_the_setting(monkeypatch):
     monkeypatch.setenv(book.PROFILE_ENV, "fulll")
     with pytest.raises(ValueError, match=book.PROFILE_ENV):
@@ -306,16 +322,15 @@ def test_the_verdict_tally_counts_a_provisional_verdict_with_its_side_and_apart(
                                      "not reproduced", "not tested (smoke profile)",
                                      "not tested (smoke profile)")]
     assert book.verdict_tally(rows) == (
-        "Of the 5 verdicts, the results this build had reproduce 2, do not reproduce 1, and "
-        "leave 2 not tested. 1 of these verdicts is provisional: its result holds only some "
-        "of its trials.")
+        "Of the 5 verdicts, 2 reproduce the thesis and 1 does not; 2 are not tested. 1 of these "
+        "verdicts is provisional: its result holds only some of its trials.")
     rows[2]["verdict"] = "not reproduced (provisional: 3 of 10 trials)"
     assert book.verdict_tally(rows).endswith(
-        "do not reproduce 1, and leave 2 not tested. 2 of these verdicts are provisional: "
+        "1 does not; 2 are not tested. 2 of these verdicts are provisional: "
         "their results hold only some of their trials.")
     assert book.verdict_tally(rows[3:]) == (
-        "Of the 2 verdicts, the results this build had reproduce 0, do not reproduce 0, and "
-        "leave 2 not tested. None of these verdicts is provisional.")
+        "Of the 2 verdicts, 0 reproduce the thesis and 0 do not; 2 are not tested. None of "
+        "these verdicts is provisional.")
 
 
 def test_every_claim_that_differs_is_discussed_and_the_untested_are_named():

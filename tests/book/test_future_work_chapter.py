@@ -53,7 +53,8 @@ def test_the_glance_table_shows_the_hopes_apart_from_the_thesiss_claims():
         assert "rank-sum" not in row.reason
     held = sum(r.verdicts[1] == "reproduced" for r in found if r.figure and not r.future)
     assert glance.tally(found) == (f"On the chosen setting, {held} of the thesis's 9 claims "
-                                   f"reproduce, {9 - held} do not, and 0 are not tested.")
+                                   f"reproduce{'s' if held == 1 else ''}, {9 - held} "
+                                   f"{'does' if 9 - held == 1 else 'do'} not.")
     html = glance.table_html(found)
     assert 'href="future_work.html#fig-normalization">future §5.2</a>' in html
     assert "future" not in glance.which(found)

@@ -79,7 +79,8 @@ def test_every_reason_is_short_and_every_row_links_its_figure():
         assert f'href="{page}.html#{label}"' in html
     held = sum(r.verdicts[1] == "reproduced" for r in found if r.figure)
     assert glance.tally(found) == (f"On the chosen setting, {held} of the thesis's 9 claims "
-                                   f"reproduce, {9 - held} do not, and 0 are not tested.")
+                                   f"reproduce{'s' if held == 1 else ''}, {9 - held} "
+                                   f"{'does' if 9 - held == 1 else 'do'} not.")
 
 
 def test_the_summary_label_names_the_setting_its_experiment_ran_on():
