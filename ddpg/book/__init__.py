@@ -10,15 +10,15 @@ from ddpg.book.results import (DEFAULT_PROFILE, EVALUATION_EXPERIMENTS, FALLBACK
                                PROFILE_ENV, REMEDIES, Shown, book_profile, profile_notice, results)
 from ddpg.book.claims import (CLAIMS, Claim, claim_experiments, comparable,
                               comparison_sentence, differing_verdicts, later_half_holds, outcome_sentence,
-                              pinned_sentence, pinned_threshold_rows, reproduction_rows, stays_pinned_cases,
-                              stays_pinned_phrase, verdict_tally)
+                              reproduction_rows, verdict_tally)
 from ddpg.book.tables import whole
 from ddpg.book.listings import algorithm_html, source_of
 from ddpg.book.measures import (FULL_FORCE, PINNED, UPRIGHT, FinalComparison, action_change,
                                 balances, compare_final_returns, final_outcomes, full_force_share, late_balance_share,
                                 late_balanced_counts, pinned, pinned_over_training, reward_offset, stays_pinned,
                                 swings_up, trial_returns, unshifted_final_returns, upright_band, upright_band_steps,
-                                band_entries)
+                                band_entries, pinned_sentence, pinned_threshold_rows, stays_pinned_cases,
+                                stays_pinned_phrase)
 from ddpg.book.plots import (final_episodes_figure, paired_trials_figure, pinned_figure,
                              plot_returns, returns_figure, trajectories_figure)
 

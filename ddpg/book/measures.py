@@ -314,3 +314,50 @@ def outcome_rows(named: list[tuple[str, ExperimentResult]]) -> list[dict[str, st
             "median final return": whole(float(np.median(o["return"]))),
         })
     return rows
+
+
+def stays_pinned_phrase(stayed: int, was: int) -> str:
+    """`measures.stays_pinned`'s (stayed, pinned) counts, one result's or summed over
+    several, as a clause: how many pinned test episodes that had a later evaluation were
+    followed by a pinned one."""
+    if not was:
+        return "no test episode with a later evaluation was pinned"
+    return (f"{stayed} of the {was} pinned test episodes that had a later evaluation "
+            f"({stayed / was:.0%}) were followed by a pinned one")
+
+
+def stays_pinned_cases(stayed: int, was: int) -> str:
+    """The same counts as "in ___" of a sentence: "42 of 45 cases", or, where no episode
+    had a later one to follow it, a plain "no case" with the reason (not "0 of 0 cases")."""
+    if not was:
+        return "no case (no test episode with a later evaluation was pinned)"
+    return f"{stayed} of {was} cases"
+
+
+def pinned_threshold_rows(results: dict[str, ExperimentResult],
+                          looser: tuple[float, ...] = (0.98, 0.95)) -> list[dict[str, str]]:
+    """How much the counts of trials pinned at the last evaluation rest on where full force
+    begins (FULL_FORCE): per result, its count at that bound and at each looser one. An
+    actor whose tanh sits at 0.98-1.0 on every step is as stuck as one at 0.99-1.0."""
+    rows = []
+    for name, result in results.items():
+        row = {"run": name}
+        for bound in (FULL_FORCE, *looser):
+            row[f"pinned from |a| ≥ {bound:g}"] = (f"{int(pinned(result, full_force=bound).sum())}"
+                                                  f"/{len(result.trials)}")
+        rows.append(row)
+    return rows
+
+
+def pinned_sentence(result: ExperimentResult) -> str:
+    """How a result's trials were pinned at full force one way, as a clause: at the last
+    evaluation, at any stored one, and whether a pinned episode was followed by another."""
+    ever = pinned_over_training(result).any(axis=1)
+    n = len(ever)
+    if not ever.any():
+        return (f"none of the {n} trials was pinned at full force one way at any stored "
+                "evaluation")
+    k = int(ever.sum())
+    return (f"{int(pinned(result).sum())} of {n} trials ended with the actor pinned at full "
+            f"force one way and {k} {'was' if k == 1 else 'were'} pinned at some stored "
+            f"evaluation; " + stays_pinned_phrase(*stays_pinned(result)))
