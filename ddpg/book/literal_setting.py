@@ -185,12 +185,6 @@ def literal_parts(result: ExperimentResult, analysis: dict | None,
             "critic": critic_sentence(result, analysis)}
 
 
-def literal_finding(result: ExperimentResult, analysis: dict | None,
-                    found: dict[int, Breakdown]) -> str:
-    """`literal_parts` in order, as one text."""
-    return " ".join(p for p in literal_parts(result, analysis, found).values() if p)
-
-
 def chapter_parts(shown, split: bool = True) -> dict[str, str]:
     """`literal_parts` for a chapter's shown literal result (`book.results`), with the
     reward_objective analysis where it is stored; `split`: run the final policies for the

@@ -111,8 +111,8 @@ def test_the_objective_sentence_says_whether_discounting_reverses_the_order():
     same = book_literal.objective_sentence(result, _objective(13.0, -500.0, -40.0, -50.0))
     assert "the order is the same" in same
     assert book_literal.objective_sentence(result, None) == ""
-    finding = book_literal.literal_finding(result, _objective(13.0, -500.0, -86.0, -50.0), {})
-    assert "1 of 1 score below hanging still" in finding
+    parts = book_literal.literal_parts(result, _objective(13.0, -500.0, -86.0, -50.0), {})
+    assert "1 of 1 score below hanging still" in parts["outcome"]
 
 
 def test_the_critic_sentence_says_the_search_fails_only_where_the_critic_is_right():
