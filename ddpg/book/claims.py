@@ -358,20 +358,22 @@ def reproduction_rows(shown: dict[str, Shown], twins: dict[str, str] | None = No
     return rows
 
 
+def reversed_in_later_half(claim: Claim, shown: dict[str, Shown]) -> tuple[int, int] | None:
+    """(evaluations at which the rule holds, evaluations) where most of the later half's
+    evaluations would reverse the claim's verdict, which then depends on where training
+    stopped; else None. Only a verdict on full-profile results counts."""
+    verdict, _ = decide(claim, shown)
+    if not verdict.startswith(("reproduced", "not reproduced")):
+        return None
+    held, late = later_half_holds(claim, shown)
+    agree = held if verdict.startswith("reproduced") else late - held
+    return (held, late) if late and 2 * agree < late else None
+
+
 def reversed_later(shown: dict[str, Shown]) -> list[tuple[Claim, int, int]]:
-    """The claims whose verdict most of the later half's evaluations would reverse, each
-    with (claim, evaluations at which its rule holds, evaluations): such a verdict depends
-    on where training stopped. Only verdicts on full-profile results count."""
-    found = []
-    for claim in CLAIMS:
-        verdict, _ = decide(claim, shown)
-        if not verdict.startswith(("reproduced", "not reproduced")):
-            continue
-        held, late = later_half_holds(claim, shown)
-        agree = held if verdict.startswith("reproduced") else late - held
-        if late and 2 * agree < late:
-            found.append((claim, held, late))
-    return found
+    """Each claim that `reversed_in_later_half` finds, with its two counts."""
+    found = [(claim, reversed_in_later_half(claim, shown)) for claim in CLAIMS]
+    return [(claim, *counts) for claim, counts in found if counts]
 
 
 def verdict_tally(rows: list[dict]) -> str:

@@ -196,9 +196,13 @@ def _beside_ddpg(name, what):
     return reason
 
 
+# The cross-check passes when at least this share of its trials balances at the end.
+STOCK_LEARNS = 0.5
+
+
 def _cross_check(s):
     # What the count says of the agent: stock settings that learn rule out a gross defect.
-    learns = final_outcomes(s["sb3_defaults"].result)["balances"].mean() >= 0.5
+    learns = final_outcomes(s["sb3_defaults"].result)["balances"].mean() >= STOCK_LEARNS
     return (f"Stock settings on dm_control's reward: {_balance(s['sb3_defaults'])} balance, "
             + ("so the agent has no gross defect." if learns else
                "too few: look for a defect in the agent first."))

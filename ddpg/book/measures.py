@@ -84,6 +84,16 @@ def upright_band_steps(result: ExperimentResult) -> np.ndarray:
     return (np.abs(angle) < upright_band(result)).sum(axis=-1)
 
 
+BAND_FOUND = 0.8  # a run "finds the band" when this share of its trials enters it at the end
+
+
+def finds_band(result: ExperimentResult) -> bool:
+    """Whether at least BAND_FOUND of a sparse result's trials enter the upright band at
+    their last test: the goal is found, so what a larger k or a longer warm-up could add
+    is not finding it."""
+    return bool(np.mean(upright_band_steps(result) > 0) >= BAND_FOUND)
+
+
 def band_entries(results) -> tuple[int, int]:
     """Over the trials of several sparse results: how many enter the upright band at their
     last test (`upright_band_steps` above 0), and how many trials there are."""

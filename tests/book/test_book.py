@@ -244,6 +244,14 @@ def test_a_verdict_is_named_as_reversed_only_where_most_late_evaluations_disagre
     assert ("5.2", 2, 3) in reversed_figures([9, 9, 5])
 
 
+def test_a_sparse_run_finds_the_band_when_the_stated_share_of_its_trials_enters_it():
+    from ddpg.book.measures import BAND_FOUND, finds_band
+
+    at_least = int(np.ceil(BAND_FOUND * 10))  # the fewest of 10 trials that find it
+    assert finds_band(_shown("sparse_k1_warmup10k", "full", at_least, 0.0).result)
+    assert not finds_band(_shown("sparse_k1_warmup10k", "full", at_least - 1, 0.0).result)
+
+
 def test_book_profile_names_the_setting(monkeypatch):
     monkeypatch.setenv(book.PROFILE_ENV, "fulll")
     with pytest.raises(ValueError, match=book.PROFILE_ENV):

@@ -106,11 +106,12 @@ def dead_sentence(found: list[Ranking], sizes, action_layer: int,
     text += ", and ".join(parts) + "."
     if living:
         units = f"{median_alive:.0f} live unit{'' if median_alive == 1 else 's'} in that layer"
-        if dead_count == 0:
-            text += (f" {'It keeps' if len(living) == 1 else 'They keep a median of'} {units}.")
+        if len(living) == 1:
+            keep = "It keeps" if dead_count == 0 else "The other one keeps"
         else:
-            text += (f" The other {'one keeps' if len(living) == 1 else f'{len(living)} keep a median of'}"
-                     f" {units}.")
+            keep = ("They keep" if dead_count == 0 else f"The other {len(living)} keep") + \
+                " a median of"
+        text += f" {keep} {units}."
     if dead_count:
         text += (" Such a critic returns one number whatever the action. Its gradient in the "
                  "action, all that the actor's update follows, is then exactly zero on the "
