@@ -10,7 +10,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ddpg.book.tables import signed_whole, whole
+from ddpg.book.tables import agree, signed_whole, whole
 from ddpg.book.measures import trial_returns
 from ddpg.book.significance import rank_sum_p
 from ddpg.experiments.loading import load_stored
@@ -83,12 +83,12 @@ def bridge_status(rows: list[BridgeRow]) -> str:
         return f"All {len(rows)} points of the bridge have all their trials stored"
     counts = [f"{len(full)} of the bridge's {len(rows)} points have all their trials stored"]
     if some:
-        counts.append(f"{len(some)} {'has' if len(some) == 1 else 'have'} some of them")
+        counts.append(f"{len(some)} {agree(len(some), 'has', 'have')} some of them")
     if damaged:
-        counts.append(f"{len(damaged)} {'is' if len(damaged) == 1 else 'are'} damaged")
+        counts.append(f"{len(damaged)} {agree(len(damaged), 'is', 'are')} damaged")
     unrun = len(rows) - len(full) - len(some) - len(damaged)
     if unrun:
-        counts.append(f"{unrun} {'has' if unrun == 1 else 'have'} not run yet")
+        counts.append(f"{unrun} {agree(unrun, 'has', 'have')} not run yet")
     return "So far " + ", ".join(counts[:-1]) + (" and " if len(counts) > 1 else "") + counts[-1]
 
 
@@ -212,7 +212,7 @@ def bridge_takeaway(rows: list[BridgeRow]) -> str:
             counts = ", ".join(f"{_learned(r)[0]} of {_learned(r)[1]}" for r in learners)
             parts.append(f"Undone alone at the Table 4.1 end{among}, only "
                          f"{_names(r.change for r in learners)} "
-                         f"{'makes' if len(learners) == 1 else 'make'} trials learn ({counts}).")
+                         f"{agree(len(learners), 'makes', 'make')} trials learn ({counts}).")
         else:
             parts.append(f"No single stock value{among} makes Table 4.1 learn within the budget.")
     end, points, total = _ends(rows, "stock")
@@ -221,7 +221,7 @@ def bridge_takeaway(rows: list[BridgeRow]) -> str:
         among = "" if len(points) == total else f" (of the {len(points)} run so far)"
         parts.append(f"Added alone at the stock end{among}, "
                      + (f"only {_names(r.change for r in breakers)} "
-                        f"{'brings' if len(breakers) == 1 else 'bring'} the median final return "
+                        f"{agree(len(breakers), 'brings', 'bring')} the median final return "
                         "below the threshold." if breakers else
                         "no single Table 4.1 value brings the median final return below the "
                         "threshold."))

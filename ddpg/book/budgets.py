@@ -29,6 +29,7 @@ import math
 import numpy as np
 
 from ddpg.book.measures import trial_returns
+from ddpg.book.tables import counted
 from ddpg.experiments.loading import load_stored
 from ddpg.experiments.registry import Registry
 from ddpg.experiments.store import DamagedResult
@@ -193,10 +194,6 @@ def setting_budget_table(registry: Registry, rows: list):
         .set_index("budget (steps per trial)")
 
 
-def _plural(n: int, word: str) -> str:
-    return f"{n} {word}" + ("" if n == 1 else "s")
-
-
 def setting_budget_takeaway(registry: Registry, rows: list) -> str:
     """What the budget rule gives the recorded setting's experiments on the pilot's reward,
     in short; which experiments get which budget is `setting_budget_table`'s."""
@@ -210,7 +207,7 @@ def setting_budget_takeaway(registry: Registry, rows: list) -> str:
     return (f"The chosen pilot's curve is {curve.phrase()}"
             + (", so the rule caps the budget at its most. " if curve.still_moving else ". ")
             + "The rule gives " + " and ".join(
-                f"{budget:,} steps per trial to {_plural(n, 'experiment')}"
+                f"{budget:,} steps per trial to {counted(n, 'experiment')}"
                 for budget, n in sorted(by_budget.items())) + " on the pilot's reward."
             + (" A longer budget would have to be shown to pay." if curve.still_moving else ""))
 
@@ -274,7 +271,7 @@ def reference_budget_sentence(registry: Registry, name: str = "baseline") -> str
         return ""
     e = stored.experiment
     curve = settling(stored.eval_steps, trial_returns(stored), e.agent.warmup_steps)
-    trials = (_plural(len(stored.trials), "trial") if stored.complete
+    trials = (counted(len(stored.trials), "trial") if stored.complete
               else f"the {len(stored.trials)} of {stored.trials_declared} trials stored")
     title = e.title[0].lower() + e.title[1:] + ("," if "," in e.title else "")
     where = f"By the same rule, the full-profile curve ({trials}) of {title} is"

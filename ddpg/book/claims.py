@@ -8,7 +8,7 @@ from typing import Callable
 
 import numpy as np
 
-from ddpg.book.tables import whole
+from ddpg.book.tables import agree, of_trials, whole
 from ddpg.book.measures import (FinalComparison, as_of, compare_final_returns, final_outcomes,
                                 late_balance_share, late_evaluations, pinned, trial_returns,
                                 upright_band_steps)
@@ -48,6 +48,11 @@ def _fraction(shown: Shown, key: str) -> float:
     return float(np.mean(final_outcomes(shown.result)[key]))
 
 
+def _of(shown: Shown, key: str) -> str:
+    """How many of the trials an outcome holds for at the last evaluation, as "4 of 10"."""
+    return of_trials(final_outcomes(shown.result)[key])
+
+
 def _sparse_magnitude(shown: Shown) -> float:
     return float(shown.result.experiment.task.reward_params.get("magnitude", 1.0))
 
@@ -59,7 +64,7 @@ def _initial_median(shown: Shown) -> float:
 def _consistent(name):
     def check(s):
         b = _fraction(s[name], "balances")
-        return b >= CONSISTENT, f"{b:.0%} of trials balance"
+        return b >= CONSISTENT, f"{_of(s[name], 'balances')} trials balance"
     return check
 
 
@@ -69,7 +74,8 @@ def _batch_norm(s):
                         ("batch_norm_ddpg_paper", "the DDPG paper's")):
         u, b = _fraction(s[name], "swings_up"), _fraction(s[name], "balances")
         ok &= u >= SWINGS and b <= FAILS
-        parts.append(f"{label}: {u:.0%} swing up, {b:.0%} balance")
+        parts.append(f"{label}: {_of(s[name], 'swings_up')} swing up, "
+                     f"{_of(s[name], 'balances')} balance")
     return ok, "; ".join(parts)
 
 
@@ -88,7 +94,7 @@ def _sparse_nothing(s):
     x = s["sparse_k1_warmup10k"]
     gain, b = _median(x) - _initial_median(x), _fraction(x, "balances")
     return gain < SPARSE_GAIN_STEPS * _sparse_magnitude(x) and b <= FAILS, \
-        f"median gain {whole(gain)} over the initial policy, {b:.0%} balance"
+        f"median gain {whole(gain)} over the initial policy, {_of(x, 'balances')} balance"
 
 
 def _more_in_band(before: str, after: str, label_before: str, label_after: str):
@@ -121,9 +127,9 @@ def _bias_helps(s):
     def which(x):
         shift = float(x.result.experiment.task.reward_params.get("shift", 0.0))
         return f"the reward shifted by {shift:+g}" if shift else "the unshifted reward"
-    return fb > fz, (f"{fb:.0%} of trials balance with the negative start "
+    return fb > fz, (f"{_of(biased, 'balances')} trials balance with the negative start "
                      f"({which(biased)}, initial median {whole(_initial_median(biased))}) "
-                     f"vs {fz:.0%} with the zero start ({which(zero)}, initial median "
+                     f"vs {_of(zero, 'balances')} with the zero start ({which(zero)}, initial median "
                      f"{whole(_initial_median(zero))}); final returns without the shift, "
                      f"{c.medians_text()}")
 
@@ -386,9 +392,9 @@ def verdict_tally(rows: list[dict]) -> str:
     untested = counts["not tested"]
     failed = counts["not reproduced"]
     sentence = (f"Of the {len(rows)} verdicts, {counts['reproduced']} "
-                f"reproduce{'s' if counts['reproduced'] == 1 else ''} the thesis and "
-                f"{failed} {'does' if failed == 1 else 'do'} not"
-                + (f"; {untested} {'is' if untested == 1 else 'are'} not tested." if untested
+                f"{agree(counts['reproduced'], 'reproduces', 'reproduce')} the thesis and "
+                f"{failed} {agree(failed, 'does', 'do')} not"
+                + (f"; {untested} {agree(untested, 'is', 'are')} not tested." if untested
                    else "."))
     if provisional == 0:
         return sentence + " None of these verdicts is provisional."

@@ -15,7 +15,7 @@ import numpy as np
 
 from ddpg.book.claims import CLAIMS, FAILS, SWINGS, Claim, decide, with_twins
 from ddpg.book.future_work.claims import FUTURE_CLAIMS, future_claim_experiments
-from ddpg.book.tables import whole
+from ddpg.book.tables import agree, whole
 from ddpg.book.measures import (constant_push_returns, final_outcomes, late_balance_share, pinned,
                                 trial_returns, upright_band_steps)
 from ddpg.book.results import EVALUATION_EXPERIMENTS, Shown, book_profile, results
@@ -328,11 +328,11 @@ def tally(found: list[GlanceRow]) -> str:
     claimed = [r.verdicts[1] for r in found if r.figure and not r.future]
     n = {side: sum(v.startswith(side) for v in claimed)
          for side in ("reproduced", "not reproduced", "not tested")}
-    untested = (f", and {n['not tested']} {'is' if n['not tested'] == 1 else 'are'} not tested"
+    untested = (f", and {n['not tested']} {agree(n['not tested'], 'is', 'are')} not tested"
                 if n["not tested"] else "")
     return (f"On the chosen setting, {n['reproduced']} of the thesis's {len(claimed)} claims "
-            f"reproduce{'s' if n['reproduced'] == 1 else ''}, {n['not reproduced']} "
-            f"{'does' if n['not reproduced'] == 1 else 'do'} not{untested}.")
+            f"{agree(n['reproduced'], 'reproduces', 'reproduce')}, {n['not reproduced']} "
+            f"{agree(n['not reproduced'], 'does', 'do')} not{untested}.")
 
 
 __all__ = ["COLUMNS", "GlanceRow", "LITERAL", "REASON_WORDS", "REMEDIED", "counterparts",

@@ -6,7 +6,7 @@ import dataclasses
 
 import numpy as np
 
-from ddpg.book.tables import whole
+from ddpg.book.tables import agree, whole
 from ddpg.book.significance import rank_sum_p
 from ddpg.experiments.store import ExperimentResult
 from ddpg.training.result import TRAJECTORY_FIELDS
@@ -80,7 +80,13 @@ def upright_band_steps(result: ExperimentResult) -> np.ndarray:
     return divided by k does not: the action cost (0.03 a^2 a step) is not scaled by k, so
     an actor pinned at a rail, which never reaches the band, scores -30 whatever k is,
     -7.5 "per k" at k = 4 against -30 at k = 1."""
-    angle = result.test_trajectories[:, -1, :, ANGLE].astype(float) * np.pi
+    return band_steps_over_training(result)[:, -1]
+
+
+def band_steps_over_training(result: ExperimentResult) -> np.ndarray:
+    """(trials, kept evaluations): `upright_band_steps` at each kept evaluation (the steps
+    `trajectory_steps` gives), so that a figure can draw what the sparse rules compare."""
+    angle = result.test_trajectories[..., ANGLE].astype(float) * np.pi
     return (np.abs(angle) < upright_band(result)).sum(axis=-1)
 
 
@@ -369,5 +375,5 @@ def pinned_sentence(result: ExperimentResult) -> str:
                 "evaluation")
     k = int(ever.sum())
     return (f"{int(pinned(result).sum())} of {n} trials ended with the actor pinned at full "
-            f"force one way and {k} {'was' if k == 1 else 'were'} pinned at some stored "
+            f"force one way and {k} {agree(k, 'was', 'were')} pinned at some stored "
             f"evaluation; " + stays_pinned_phrase(*stays_pinned(result)))

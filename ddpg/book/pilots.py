@@ -10,7 +10,7 @@ import numpy as np
 
 from ddpg.agents.config import DDPGConfig
 from ddpg.book.bridge import critic_estimates
-from ddpg.book.tables import TABLE_4_1_ROWS, whole
+from ddpg.book.tables import TABLE_4_1_ROWS, agree, whole
 from ddpg.book.measures import final_outcomes, late_balance_share, turns_over_top
 from ddpg.book.reward_objective import Verdict, verdicts
 from ddpg.experiments.loading import load_stored
@@ -184,7 +184,7 @@ def pilot_findings(rows: list[PilotRow]) -> str:
         holds = int(o["balances"].sum())
         parts.append(f"With {title_of(row.experiment)}, {int(o['swings_up'].sum())} of "
                      f"{trials_phrase(row.result)} swing the pole up at the end and {holds} "
-                     f"{'holds' if holds == 1 else 'hold'} it.")
+                     f"{agree(holds, 'holds', 'hold')} it.")
     return " ".join(parts)
 
 

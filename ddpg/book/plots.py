@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ddpg.book.measures import pinned_over_training, trial_returns
+from ddpg.book.measures import band_steps_over_training, pinned_over_training, trial_returns
 from ddpg.book.results import Shown
 from ddpg.training.result import TRAJECTORY_FIELDS
 
@@ -59,21 +59,49 @@ def legend_below(fig, ax, columns: int = 4) -> None:
     fig.legend(handles, labels, loc="lower center", ncol=columns, fontsize=8, frameon=False)
 
 
-def families_figure(title: str, pairs: list[tuple[str, Shown]], line=None):
+def families_figure(title: str, pairs: list[tuple[str, Shown]], line=None, band: bool = False):
     """One thesis figure with both families' curves (label, Shown) in one panel: the
-    thesis's agent and the one with the remedies, each as median and interquartile range."""
+    thesis's agent and the one with the remedies, each as median and interquartile range.
+    `band` adds a second panel, for a sparse reward: the steps of each test episode inside
+    its upright band, what the reward pays k for and what the sparse rules compare."""
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6.4, 3.6))
+    fig, axes = plt.subplots(1, 2 if band else 1, figsize=(9.6 if band else 6.4, 3.6),
+                             squeeze=False)
+    ax = axes[0][0]
     colours = ("tab:blue", "tab:orange", "tab:green")
     for (label, shown), colour in zip(pairs, colours):
         plot_returns(ax, shown, colour=colour, label=label)
     if line is not None:
         ax.axhline(line[0], color="0.3", ls=":", lw=1, label=line[1])
-    ax.set_title(title, fontsize=10)
+    if band:
+        ax.set_title("test return", fontsize=9)
+        right = axes[0][1]
+        for (label, shown), colour in zip(pairs, colours):
+            plot_band_steps(right, shown, colour)
+        right.set_xlim(ax.get_xlim())
+        fig.suptitle(title, fontsize=10)
+    else:
+        ax.set_title(title, fontsize=10)
     fig.tight_layout(rect=(0, 0.1, 1, 1))
     legend_below(fig, ax, columns=3)
     return fig
+
+
+def plot_band_steps(ax, shown: Shown, colour: str) -> None:
+    """Median and interquartile range over trials of the steps in the sparse reward's
+    upright band, in the test episode of each kept evaluation (`band_steps_over_training`)."""
+    result = shown.result
+    steps = np.asarray(result.trajectory_steps)
+    q25, q50, q75 = np.percentile(band_steps_over_training(result), [25, 50, 75], axis=0)
+    ax.fill_between(steps, q25, q75, color=colour, alpha=0.3, lw=0)
+    ax.plot(steps, q50, color=colour, marker=".", ms=3)
+    warmup = getattr(result.experiment.agent, "warmup_steps", 0)
+    if warmup:
+        ax.axvspan(0, min(warmup, steps[-1]), color="0.9", zorder=0)
+    steps_axis(ax)
+    ax.set_ylabel("steps in the upright band")
+    ax.set_title("steps in the band, per test episode", fontsize=9)
 
 
 def comparison_figure(panels: list[tuple[str, list[tuple[str, Shown]]]], mark: float | None = None):

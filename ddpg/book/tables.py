@@ -24,6 +24,23 @@ def signed_whole(x: float) -> str:
     return f"{n:+d}" if n else "0"
 
 
+def counted(n: int, noun: str, plural: str | None = None) -> str:
+    """A count with its noun in the right number: "1 trial", "3 trials", "0 trials"."""
+    return f"{n} {noun if n == 1 else plural or noun + 's'}"
+
+
+def agree(n: int, singular: str, plural: str) -> str:
+    """The word of the two that agrees with a count: agree(1, "holds", "hold") is "holds"."""
+    return singular if n == 1 else plural
+
+
+def of_trials(flags) -> str:
+    """How many of a run's trials a per-trial flag holds for, as "4 of 10": a count, not a
+    share, so that a run with 2 of its 10 trials stored does not read "100%"."""
+    flags = [bool(f) for f in flags]
+    return f"{sum(flags)} of {len(flags)}"
+
+
 # (row label of the thesis's Table 4.1, config field, note)
 TABLE_4_1_ROWS = [
     ("Minibatch size m", "batch_size", ""),

@@ -94,7 +94,7 @@ def test_verdicts_follow_the_stated_rules_on_full_results_only():
     rows = book.reproduction_rows(shown)
     verdicts = [r["verdict"] for r in rows]
     assert verdicts[0] == "reproduced"            # 9 of 10 trials balance
-    assert rows[0]["measured"] == "90% of trials balance"
+    assert rows[0]["measured"] == "9 of 10 trials balance"
     # Batch norm: nobody swings up in these hand-built episodes, so the claim fails.
     assert verdicts[1] == "not reproduced"
     assert verdicts[2] == "not reproduced"        # no target networks: as good as the reference
@@ -130,9 +130,9 @@ def test_the_reward_bias_claim_reads_which_reward_starts_at_zero_off_the_data():
     shown = _all("full", reward_shift=3, baseline=9)
     (row,) = [r for r in book.reproduction_rows(shown) if "(section 5.1)" in r["claim of the thesis"]]
     assert row["verdict"] == "reproduced"
-    assert row["measured"].startswith("90% of trials balance with the negative start (the "
+    assert row["measured"].startswith("9 of 10 trials balance with the negative start (the "
                                       "unshifted reward")
-    assert "vs 30% with the zero start (the reward shifted by -0.5, initial median 0)" in \
+    assert "vs 3 of 10 with the zero start (the reward shifted by -0.5, initial median 0)" in \
         row["measured"]
     # Beside the rule, the final returns on one scale: reward_shift's 0 is 500 without its
     # shift of -0.5 on each of 1000 steps, above every one of the baseline's 400s.
@@ -146,7 +146,7 @@ def test_the_reward_bias_claim_reads_which_reward_starts_at_zero_off_the_data():
     shown["baseline"] = _shown("baseline", "full", 9, 400.0, initial_return=-1.0)
     (row,) = [r for r in book.reproduction_rows(shown) if "(section 5.1)" in r["claim of the thesis"]]
     assert row["verdict"] == "not reproduced"
-    assert row["measured"].startswith("30% of trials balance with the negative start (the "
+    assert row["measured"].startswith("3 of 10 trials balance with the negative start (the "
                                       "reward shifted by -0.5")
 
 
@@ -553,6 +553,29 @@ def test_the_pinned_figure_draws_each_result_as_a_share_of_its_own_trials():
     np.testing.assert_allclose(lines[1].get_ydata(), [0, 0.5, 0.5])
     np.testing.assert_allclose(lines[1].get_xdata(), [0, 10, 20])
     plt.close(fig)
+
+
+def test_the_sparse_figure_draws_the_band_steps_each_rule_compares():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    thesis = _shown("sparse_k4_warmup10k", "full", 0, -30.0, initial_return=0.0)
+    remedied = _shown("sparse_k4_warmup10k_freed", "full", 0, 100.0, initial_return=0.0)
+    # In the band (|s1 / pi| < 0.00318) for 30 steps of 6 remedied trials, from the second
+    # evaluation on; the rest, and the thesis's networks, hang.
+    remedied.result.test_trajectories[:6, 1:, -30:, 2] = 0.003
+    np.testing.assert_array_equal(book.measures.band_steps_over_training(remedied.result)[:, -1],
+                                  book.upright_band_steps(remedied.result))
+    fig = book.plots.families_figure("Fig.", [("thesis", thesis), ("remedied", remedied)],
+                                     band=True)
+    returns, band = fig.axes
+    assert band.get_ylabel() == "steps in the upright band"
+    medians = [line.get_ydata() for line in band.get_lines()]
+    np.testing.assert_allclose(medians[0], [0, 0, 0])
+    np.testing.assert_allclose(medians[1], [0, 30, 30])  # 6 of 10 at 30: the median is 30
+    plt.close(fig)
+    assert len(book.plots.families_figure("Fig.", [("thesis", thesis)]).axes) == 1
 
 
 def test_the_book_check_names_a_table_pandas_cut_short_and_the_chapters_fix_passes(tmp_path):

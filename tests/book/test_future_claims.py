@@ -39,9 +39,16 @@ def test_a_normalization_verdict_flips_with_its_balancing_share(name):
     assert decide(_claim(name), shown)[0] == "reproduced"
     shown[name] = _shown(name, "full", 0, 400.0)  # balances no more often than batch norm
     verdict, measured = decide(_claim(name), shown)
-    assert verdict == "not reproduced" and "0% of trials balance" in measured
+    assert verdict == "not reproduced" and "0 of 10 trials balance, against batch norm's 0 of 10 in each placement" in measured
     shown[name] = _shown(name, "full", 8, 100.0)  # balances, but far below the reference
     assert decide(_claim(name), shown)[0] == "not reproduced"
+    # A partial run is counted, not given as a share: 2 of its 2 stored trials, not "100%".
+    shown[name] = _shown(name, "full", 2, 400.0, trials=2)
+    assert "; 2 of 2 trials balance, against batch norm's 0 of 10 in each placement" \
+        in decide(_claim(name), shown)[1]
+    shown["batch_norm_ddpg_paper"] = _shown("batch_norm_ddpg_paper", "full", 1, 400.0)
+    assert decide(_claim(name), shown)[1].endswith(
+        "against batch norm's 0 of 10 (canonical) and 1 of 10 (the DDPG paper's)")
 
 
 def test_the_prioritized_verdict_reads_the_early_curve():

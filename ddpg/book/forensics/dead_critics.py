@@ -12,6 +12,7 @@ import types
 import numpy as np
 
 from ddpg.book import measures
+from ddpg.book.tables import agree, counted
 from ddpg.experiments.manifest import processor_model
 from tasks.rewards import reward_parameters
 
@@ -97,15 +98,15 @@ def dead_sentence(found: list[Ranking], sizes, action_layer: int,
     # A sentence never opens on a numeral: it reads as the end of the one before.
     where = (f"where the action enters, on their actor's fresh episode ("
              f"{', '.join(str(n) for n in sizes[action_layer:])} units)")
-    critics = f"{len(found)} critic{'' if len(found) == 1 else 's'}"
+    critics = counted(len(found), "critic")
     if dead_count:
-        text = (f"Of the {critics}, {dead_count} {'has' if dead_count == 1 else 'have'} no live "
+        text = (f"Of the {critics}, {dead_count} {agree(dead_count, 'has', 'have')} no live "
                 f"unit left {where}: ")
     else:
         text = f"None of the {critics} has lost every unit {where}: "
     text += ", and ".join(parts) + "."
     if living:
-        units = f"{median_alive:.0f} live unit{'' if median_alive == 1 else 's'} in that layer"
+        units = f"{counted(round(median_alive), 'live unit')} in that layer"
         if len(living) == 1:
             keep = "It keeps" if dead_count == 0 else "The other one keeps"
         else:

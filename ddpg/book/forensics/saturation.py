@@ -27,6 +27,7 @@ import optax
 from ddpg.agents import networks
 from ddpg.agents.config import DDPGConfig
 from ddpg.book import measures
+from ddpg.book.tables import agree
 from ddpg.experiments.loading import Policy, load_policies
 from ddpg.experiments.registry import Registry
 from ddpg.training.run_config import fresh_start_seed
@@ -141,7 +142,7 @@ def frozen_sentence(by_name: dict[str, dict[int, Saturation]]) -> str:
         frozen = sum(s.frozen for s in pinned)
         # Opening on "Of": a sentence that opens on a numeral reads as the end of the last.
         parts = [f"Of the {len(pinned)} final actors pinned on their episode, {frozen} "
-                 f"{'has' if frozen == 1 else 'have'} a gradient through the tanh that is "
+                 f"{agree(frozen, 'has', 'have')} a gradient through the tanh that is "
                  "exactly zero on every step of it"]
         thawed = [s.zero_share for s in pinned if not s.frozen]
         if thawed:

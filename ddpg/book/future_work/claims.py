@@ -15,12 +15,12 @@ import numpy as np
 from ddpg.book.claims import Claim
 from ddpg.book.measures import action_change, compare_final_returns, final_outcomes, trial_returns
 from ddpg.book.results import Shown
-from ddpg.book.tables import whole
+from ddpg.book.tables import of_trials, whole
 
 REFERENCE = "baseline"
 BATCH_NORM = ("batch_norm_canonical", "batch_norm_ddpg_paper")
 # How a measurement names each batch-norm placement (as the evaluation chapter does).
-BATCH_NORM_LABELS = {"batch_norm_canonical": "canonical", "batch_norm_ddpg_paper": "as in the DDPG paper"}
+BATCH_NORM_LABELS = {"batch_norm_canonical": "canonical", "batch_norm_ddpg_paper": "the DDPG paper's"}
 EARLY = 0.5  # "sooner": the test returns over the first half of the budget
 
 
@@ -46,11 +46,14 @@ def _balances_where_batch_norm_does_not(name: str):
 
     def check(s):
         ok, measured = as_well(s)
-        share = float(np.mean(final_outcomes(s[name].result)["balances"]))
-        others = {n: float(np.mean(final_outcomes(s[n].result)["balances"])) for n in BATCH_NORM}
-        ok = ok and all(share > o for o in others.values())
-        return ok, (f"{measured}; {share:.0%} of trials balance, batch norm "
-                    + ", ".join(f"{BATCH_NORM_LABELS[n]} {o:.0%}" for n, o in others.items()))
+        flags = {n: final_outcomes(s[n].result)["balances"] for n in (name,) + BATCH_NORM}
+        share = {n: float(np.mean(f)) for n, f in flags.items()}
+        ok = ok and all(share[name] > share[n] for n in BATCH_NORM)
+        # Counts, not shares: while the variant has 2 of its 10 trials, "2 of 2" says so.
+        counts = [of_trials(flags[n]) for n in BATCH_NORM]
+        against = (f"{counts[0]} in each placement" if len(set(counts)) == 1 else
+                   " and ".join(f"{c} ({BATCH_NORM_LABELS[n]})" for c, n in zip(counts, BATCH_NORM)))
+        return ok, f"{measured}; {of_trials(flags[name])} trials balance, against batch norm's {against}"
     return check
 
 
