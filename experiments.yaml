@@ -282,7 +282,7 @@ experiments:
   # ddpg/book/future_work/claims.py: each learns as well as the reference and balances
   # where batch normalization does not (Figure 5.3).
   weight_norm:
-    figure: "future work (5.3)"
+    figure: "future work (section 5.2)"
     title: Weight normalization on every hidden layer
     algorithm: ddpg
     overrides: {batch_norm: weight_norm}
@@ -290,7 +290,7 @@ experiments:
     native_score: true
 
   layer_norm:
-    figure: "future work (5.3)"
+    figure: "future work (section 5.2)"
     title: Layer normalization before every hidden non-linearity
     algorithm: ddpg
     overrides: {batch_norm: layer_norm}

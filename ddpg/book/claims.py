@@ -399,10 +399,11 @@ def verdict_tally(rows: list[dict]) -> str:
     if provisional == 0:
         return sentence + " None of these verdicts is provisional."
     if provisional == 1:
-        return sentence + (" 1 of these verdicts is provisional: its result holds only "
-                           "some of its trials.")
-    return sentence + (f" {provisional} of these verdicts are provisional: their results "
-                       "hold only some of their trials.")
+        return sentence + (" One of them is provisional: its result holds only some of its "
+                           "trials.")
+    # Never a sentence opening on a numeral: it reads as the end of the one before.
+    return sentence + (f" Of them, {provisional} are provisional: their results hold only "
+                       "some of their trials.")
 
 
 def differing_verdicts(rows: list[dict]) -> str:

@@ -162,7 +162,8 @@ def critic_sentence(result: ExperimentResult, analysis: dict | None) -> str:
             f"{estimate:.1f}. Suppose every step paid the same reward, and the critic were "
             f"exact over a replay memory it samples evenly. At the rate of the median final "
             f"test return it would estimate {own:.1f}, and at hanging still's "
-            f"{hanging:.1f}. The best of the "
+            f"{hanging:.1f}. Those are averages over the memory's steps, so they differ from "
+            f"the values at an episode's start. The best of the "
             f"{episodes.shape[0]} x {episodes.shape[1]:,} training episodes, noise on, scores "
             f"{whole(np.nanmax(episodes))}, against {whole(test.swing_up)} for the swing-up.")
     if abs(estimate - own) <= HANGING_Q_TOLERANCE * max(abs(own), 1.0) and own < hanging:

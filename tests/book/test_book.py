@@ -330,11 +330,11 @@ def test_the_verdict_tally_counts_a_provisional_verdict_with_its_side_and_apart(
                                      "not reproduced", "not tested (smoke profile)",
                                      "not tested (smoke profile)")]
     assert book.verdict_tally(rows) == (
-        "Of the 5 verdicts, 2 reproduce the thesis and 1 does not; 2 are not tested. 1 of these "
-        "verdicts is provisional: its result holds only some of its trials.")
+        "Of the 5 verdicts, 2 reproduce the thesis and 1 does not; 2 are not tested. One of them "
+        "is provisional: its result holds only some of its trials.")
     rows[2]["verdict"] = "not reproduced (provisional: 3 of 10 trials)"
     assert book.verdict_tally(rows).endswith(
-        "1 does not; 2 are not tested. 2 of these verdicts are provisional: "
+        "1 does not; 2 are not tested. Of them, 2 are provisional: "
         "their results hold only some of their trials.")
     assert book.verdict_tally(rows[3:]) == (
         "Of the 2 verdicts, 0 reproduce the thesis and 0 do not; 2 are not tested. None of "

@@ -71,6 +71,6 @@ def test_a_runs_rewarded_transitions_are_counted_where_its_returns_are_the_repla
                                            "other": other})
     assert rows[0]["rewarded transitions (median)"] == "5"
     assert rows[0]["trials whose returns agree"] == "2 of 2"
-    assert rows[1]["trials whose returns agree"] == "1 of 2; 1 step(s) on the band's edge differ"
+    assert rows[1]["trials whose returns agree"] == "1 of 2; 1 step on the band's edge differs"
     assert rows[2]["rewarded transitions (median)"] == "-"
     assert rows[2]["trials whose returns agree"] == "none: another run"

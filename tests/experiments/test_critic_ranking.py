@@ -106,15 +106,17 @@ def test_rankings_and_the_sentence_read_the_stored_arrays():
         "steps with the actor's rail best": "100%", "steps with a exactly at a rail": "0%"}
     text = dead_critics.dead_sentence(found, (400, 300), 1, 0.03)
     assert text.startswith(
-        "Of the 2 critics, 1 has no live unit left where the action enters, on their actor's "
-        "fresh episode (300 units): 1 of the 1 pinned on it, and 0 of the 1 not pinned on it. "
-        "The other one keeps 120 live units in that layer. Such a critic returns one "
+        "Of the 2 critics, 1 has no live unit left where the action enters (300 units), on a "
+        "fresh episode of its actor. That is 1 of the 1 whose actor is pinned on it, and 0 of "
+        "the 1 whose actor is not. The other one keeps 120 live units in that layer. Such a critic returns one "
         "number whatever the action.")
     assert text.endswith("the action cost of 0.03 cannot reach it through them.")
     assert dead_critics.dead_sentence(found[1:], (400, 300), 1) == (
-        "None of the 1 critic has lost every unit where the action enters, on their actor's "
-        "fresh episode (300 units): 0 of the 1 not pinned on it. It keeps 120 live units in "
-        "that layer.")
+        "None of the 1 critic has lost every unit where the action enters (300 units), on a "
+        "fresh episode of its actor. It keeps 120 live units in that layer.")
+    assert dead_critics.dead_sentence(found[:1], (400, 300), 1).startswith(
+        "Of the 1 critic, 1 has no live unit left where the action enters (300 units), on a "
+        "fresh episode of its actor. Every actor of theirs is pinned on it. Such a critic")
     # A pinned actor whose critic still depends on the action: what that critic ranks.
     held = dataclasses.replace(found[1], pinned=True)
     assert dead_critics.dead_sentence([found[0], held], (400, 300), 1, 0.03).endswith(
@@ -337,8 +339,8 @@ def test_the_two_by_two_sentence_names_each_change_by_what_it_did_with_either_ot
         "it: the saturation cost leaves fewer actors pinned, with either critic. And the leaky "
         "critic goes flat "
         "less often, with either actor. Only with both changes does every trial keep "
-        "changing. None of them scores above 0 at the last evaluation, freed or not. 1 of the "
-        "8 runs did at an earlier one and fell back. Whether a freed actor holds the goal "
+        "changing. None of them scores above 0 at the last evaluation, with a remedy or without. "
+        "Of the 8 runs, 1 did at an earlier one and fell back. Whether a remedied actor holds the goal "
         "over a full run is an experiment of its own.")
     # A change that helps with one value of the other only is not credited.
     same = dead_critics.two_by_two_sentence(none, cell(leaky, True, False, frozen),

@@ -87,24 +87,27 @@ def dead_sentence(found: list[Ranking], sizes, action_layer: int,
     def dead(r: Ranking) -> bool:
         return any(a == 0 for a in r.alive[action_layer:])
 
-    parts = []
-    for pinned, words in ((True, "pinned"), (False, "not pinned")):
-        group = [r for r in found if r.pinned == pinned]
-        if group:
-            parts.append(f"{sum(dead(r) for r in group)} of the {len(group)} {words} on it")
+    groups = [(pinned, [r for r in found if r.pinned == pinned]) for pinned in (True, False)]
+    groups = [(pinned, group) for pinned, group in groups if group]
     living = [r for r in found if not dead(r)]
     median_alive = np.median([r.alive[action_layer] for r in living]) if living else 0
     dead_count = sum(dead(r) for r in found)
     # A sentence never opens on a numeral: it reads as the end of the one before.
-    where = (f"where the action enters, on their actor's fresh episode ("
-             f"{', '.join(str(n) for n in sizes[action_layer:])} units)")
+    where = (f"where the action enters ({', '.join(str(n) for n in sizes[action_layer:])} "
+             "units), on a fresh episode of its actor")
     critics = counted(len(found), "critic")
     if dead_count:
         text = (f"Of the {critics}, {dead_count} {agree(dead_count, 'has', 'have')} no live "
-                f"unit left {where}: ")
+                f"unit left {where}.")
+        if len(groups) == 2:
+            (_, held), (_, free) = groups
+            text += (f" That is {sum(map(dead, held))} of the {len(held)} whose actor is "
+                     f"pinned on it, and {sum(map(dead, free))} of the {len(free)} whose actor "
+                     "is not.")
+        else:
+            text += f" {'Every' if groups[0][0] else 'No'} actor of theirs is pinned on it."
     else:
-        text = f"None of the {critics} has lost every unit {where}: "
-    text += ", and ".join(parts) + "."
+        text = f"None of the {critics} has lost every unit {where}."
     if living:
         units = f"{counted(round(median_alive), 'live unit')} in that layer"
         if len(living) == 1:
@@ -269,11 +272,12 @@ def two_by_two_sentence(none: dict, leaky: dict, wall: dict, both: dict) -> str:
         text += " Only with both changes does every trial keep changing."
     if max(c["above"] for c in f.values()) == 0:
         ever = sum(c["ever"] for c in f.values())
-        text += (" None of them scores above 0 at the last evaluation, freed or not."
-                 + (f" {ever} of the {4 * n} runs did at an earlier one and fell back."
+        text += (" None of them scores above 0 at the last evaluation, with a remedy or "
+                 "without."
+                 + (f" Of the {4 * n} runs, {ever} did at an earlier one and fell back."
                     if ever else "")
-                 + " Whether a freed actor holds the goal over a full run is an experiment of "
-                   "its own.")
+                 + " Whether a remedied actor holds the goal over a full run is an experiment "
+                   "of its own.")
     return text
 
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ddpg.book.tables import whole
+from ddpg.book.tables import agree, counted, whole
 from ddpg.experiments.analyses import OWN_EXPLORATION
 from ddpg.experiments.store import ExperimentResult
 
@@ -105,10 +105,11 @@ def replay_rows(found: dict, results: dict[str, ExperimentResult]) -> list[dict]
     rows = []
     for name, result in results.items():
         check = warmup_check(found, result)
-        counts, agree, same = check["counts"], check["agree"], check["same_run"]
-        agreement = f"{int(agree.sum())} of {len(agree)}"
+        counts, agreeing, same = check["counts"], check["agree"], check["same_run"]
+        agreement = f"{int(agreeing.sum())} of {len(agreeing)}"
         if check["edge_steps"]:
-            agreement += f"; {check['edge_steps']} step(s) on the band's edge differ"
+            edge = check["edge_steps"]
+            agreement += f"; {counted(edge, 'step')} on the band's edge {agree(edge, 'differs', 'differ')}"
         rows.append({"run": name, "warm-up": f"{result.experiment.agent.warmup_steps // 1000}k",
                      "k": whole(dict(result.experiment.task.reward_params)["magnitude"]),
                      "trials": len(counts),
