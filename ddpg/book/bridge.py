@@ -10,7 +10,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ddpg.book.tables import agree, signed_whole, whole
+from ddpg.book.tables import agree, shown_difference, signed_whole, whole
 from ddpg.book.measures import trial_returns
 from ddpg.book.significance import rank_sum_p
 from ddpg.experiments.loading import load_stored
@@ -246,7 +246,7 @@ def bridge_findings(rows: list[BridgeRow]) -> str:
             parts.append("None of them alone makes a trial learn within the budget.")
         best = max(points, key=_median)
         parts.append(f"Undoing {change_name(best.change)} moves the median most: to "
-                     f"{whole(_median(best))} ({signed_whole(_median(best) - _median(end))}; "
+                     f"{whole(_median(best))} ({signed_whole(shown_difference(_median(best), _median(end)))}; "
                      f"rank-sum p = {p_against_end(rows, best):.2f} against the end).")
         for pair in (r for r in rows if len(r.changes) == 2 and r.result is not None):
             parts.append(f"With {_names(pair.changes)} undone together, {_learned(pair)[0]} of "
@@ -309,8 +309,7 @@ def bridge_table(rows: list[BridgeRow]):
             m = learning_measures(row.result)
             passed = np.isfinite(m["first_above"])
             declared = row.result.trials_declared
-            entry.update({"trials": str(len(m["final"])) if row.result.complete
-                          else f"{len(m['final'])} of {declared}",
+            entry.update({"trials": f"{len(m['final'])} of {declared}",
                           "learned": f"{int(m['learned'].sum())} of {len(m['learned'])}",
                           "median final return": whole(np.median(m["final"])),
                           # Over the trials that passed, which a trial that fell back

@@ -16,8 +16,8 @@ import numpy as np
 from ddpg.book.claims import CLAIMS, FAILS, SWINGS, Claim, decide, with_twins
 from ddpg.book.future_work.claims import FUTURE_CLAIMS, future_claim_experiments
 from ddpg.book.tables import agree, whole
-from ddpg.book.measures import (constant_push_returns, final_outcomes, late_balance_share, pinned,
-                                trial_returns, upright_band_steps)
+from ddpg.book.measures import (constant_push_returns, final_outcomes,
+                                late_balance_text, pinned, trial_returns, upright_band_steps)
 from ddpg.book.results import EVALUATION_EXPERIMENTS, Shown, book_profile, results
 from ddpg.book import reward_objective
 from ddpg.experiments.loading import ExperimentNotRun, load_analysis, load_stored
@@ -104,9 +104,8 @@ def _in_band(s: Shown) -> str:
 
 
 def _reference(s, objective=None):
-    late = float(np.median(late_balance_share(s["baseline"].result)))
-    chosen = (f"Chosen setting: {_balance(s['baseline'])} balance at the end, "
-              f"{late:.0%} of later-half tests.")
+    chosen = (f"Chosen setting: {_balance(s['baseline'])} balance at the end; the median "
+              f"trial balances in {late_balance_text(s['baseline'].result)} later-half tests.")
     literal = s.get("baseline_literal")
     if literal is None:
         return chosen

@@ -313,10 +313,20 @@ def unchanged_over_later_half(result: ExperimentResult, since: float = 0.5) -> n
     return unchanged_since(result) <= since * result.experiment.run.total_steps
 
 
+LATE_COLUMN = "later-half tests balanced (median trial)"
+
+
+def late_balance_text(result: ExperimentResult) -> str:
+    """The median trial's count of balanced tests over the later half, out of the tests each
+    trial has there, as "4 of 6": a count, where a share would hide how few tests it is."""
+    tests = len(late_evaluations(result))
+    return f"{float(np.median(late_balance_share(result) * tests)):g} of {tests}"
+
+
 def outcome_rows(named: list[tuple[str, ExperimentResult]]) -> list[dict[str, str]]:
     """One row per (label, result) for a section's table: at the last evaluation how many
     trials swing up, balance and end pinned at a rail, the median final return, and over
-    the later half the median share of test episodes that balance."""
+    the later half the median trial's count of test episodes that balance."""
     rows = []
     for label, result in named:
         o = final_outcomes(result)
@@ -325,7 +335,7 @@ def outcome_rows(named: list[tuple[str, ExperimentResult]]) -> list[dict[str, st
             "run": label,
             "swing up": f"{int(o['swings_up'].sum())}/{n}",
             "balance at the end": f"{int(o['balances'].sum())}/{n}",
-            "balance, later half": f"{float(np.median(late_balance_share(result))):.0%}",
+            LATE_COLUMN: late_balance_text(result),
             "pinned at a rail": f"{int(pinned(result).sum())}/{n}",
             "median final return": whole(float(np.median(o["return"]))),
         })

@@ -24,6 +24,12 @@ def signed_whole(x: float) -> str:
     return f"{n:+d}" if n else "0"
 
 
+def shown_difference(a: float, b: float, digits: int = 0) -> float:
+    """a - b as the reader can check it: from a and b rounded to the `digits` the book
+    prints them with, so that "570 (+417)" beside 153 never reads +416."""
+    return round(float(a), digits) - round(float(b), digits)
+
+
 def counted(n: int, noun: str, plural: str | None = None) -> str:
     """A count with its noun in the right number: "1 trial", "3 trials", "0 trials"."""
     return f"{n} {noun if n == 1 else plural or noun + 's'}"

@@ -196,6 +196,16 @@ def _over_budget(name, balanced_per_evaluation, final_return=400.0, trials=10):
     return book.Shown(ExperimentResult(experiment, metrics, {}, None), "full", "full")
 
 
+def test_the_later_half_column_counts_the_median_trials_balanced_tests():
+    from ddpg.book.measures import LATE_COLUMN, late_balance_text
+
+    # Trials 0-4 balance at all 3 later-half tests, 5-7 at 2 of them, 8-9 at 1: median 2.5.
+    result = _over_budget("baseline", [10, 8, 5]).result
+    assert late_balance_text(result) == "2.5 of 3"
+    assert book.measures.outcome_rows([("run", result)])[0][LATE_COLUMN] == "2.5 of 3"
+    assert late_balance_text(_over_budget("baseline", [10, 10, 9]).result) == "3 of 3"
+
+
 def test_as_of_cuts_a_result_at_a_kept_evaluation():
     from ddpg.book.measures import as_of, late_evaluations
 

@@ -42,7 +42,7 @@ def test_shares_and_steps_in_the_band_are_counted_over_the_declared_episodes():
     assert own["episodes"] == 4 and own["entered the band"] == 0.25
     assert own["steps in the band (mean)"] == 0.75 and own["steps in the band (median)"] == 0
     assert exploration.reach_sentence(_found(BAND, RETURNS, LEAST)).startswith("Of the 4 episodes of ")
-    assert ", 25% entered the band at least once." in exploration.reach_sentence(
+    assert ", 1 (25%) entered the band at least once." in exploration.reach_sentence(
         _found(BAND, RETURNS, LEAST))
     nothing = _found(np.zeros((2, 100), int), RETURNS, LEAST)
     assert exploration.reach_sentence(nothing).startswith("No episode of")

@@ -167,8 +167,9 @@ def reach_sentence(found: dict) -> str:
     others = [r for name, r in rows.items() if name != own["exploration"]]
     best = max(others, key=lambda r: r["entered the band"]) if others else None
     # Opening on "Of": a sentence that opens on a numeral reads as the end of the last.
-    text = (f"Of the {own['episodes']} episodes of {own['exploration']}, {share:.0%} "
-            "entered the band at least once.")
+    entered = round(share * own["episodes"])
+    text = (f"Of the {own['episodes']} episodes of {own['exploration']}, {entered} "
+            f"({share:.0%}) entered the band at least once.")
     if best is not None:
         text += f" With {best['exploration']}, {best['entered the band']:.0%} did."
     return text
