@@ -18,7 +18,7 @@ from ddpg.book.results import DEFAULT_PROFILE, Shown
 CONSISTENT = 0.8      # "learns consistently": this share of trials balances at the end
 SWINGS = 0.5          # "swings up": at least this share of trials gets the pole upright
 FAILS = 0.2           # "fails to balance" / "learns nothing": at most this share balances
-SPARSE_GAIN_STEPS = 10  # "learns nothing": less gain than this many upright steps' reward
+SPARSE_GAIN_STEPS = 10  # "learns nothing": less gain than this many steps in the band pay
 
 
 @dataclasses.dataclass(frozen=True)
@@ -177,8 +177,8 @@ CLAIMS = (
                   "reference may be too variable for its lower quartile to separate the two: see "
                   "its later-half share in the evaluation chapter.")),
     Claim("A sparse reward with k = 1 and a 10k warm-up learns nothing", ("sparse_k1_warmup10k",),
-          f"median gain over the initial policy under {SPARSE_GAIN_STEPS} upright steps' "
-          f"reward, at most {FAILS:.0%} balance", _sparse_nothing,
+          f"a median gain over the initial policy below what {SPARSE_GAIN_STEPS} steps in the "
+          f"band pay, and at most {FAILS:.0%} of trials balance", _sparse_nothing,
           figure="5.6", anchor="evaluation#fig-sparse-k1",
           measure="gain over the initial policy; trials balancing",
           if_not=("The sparse reward is the thesis's, but the agent lacks the critic's L2, which "

@@ -122,9 +122,12 @@ def _batch_norm(s):
     for name, label in (("batch_norm_canonical", "Canonical"),
                         ("batch_norm_ddpg_paper", "DDPG paper's")):
         o = final_outcomes(s[name].result)
-        meets = o["swings_up"].mean() >= SWINGS and o["balances"].mean() <= FAILS
+        # Which half of the rule fails, so that a reader need not work it out from the counts.
+        why = ("meets the rule" if o["swings_up"].mean() >= SWINGS and o["balances"].mean() <= FAILS
+               else "swings up too rarely" if o["swings_up"].mean() < SWINGS
+               else "balances too often")
         parts.append(f"{label}: {_count(o['swings_up'])} swing up, {_count(o['balances'])} "
-                     f"balance, {_pins(s[name])} pin ({'meets' if meets else 'fails'} the rule).")
+                     f"balance, {_pins(s[name])} pin ({why}).")
     return " ".join(parts)
 
 

@@ -147,3 +147,12 @@ def test_the_summary_decides_a_sparse_claim_again_on_the_remedied_twins():
     # Every sparse claim twice, every other claim once.
     assert len(rows) == len(claims.CLAIMS) + 4
     assert all(r["actors pinned at a rail"] for r in rows)
+
+
+def test_the_batch_norm_reason_says_which_half_of_the_rule_each_placement_fails():
+    # Hand-built trials either hang all episode (no swing-up) or stay upright (both).
+    found = glance.rows(_everything(batch_norm_canonical=10, batch_norm_ddpg_paper=0))
+    reason = _row(found, "5.3").reason
+    assert "Canonical: 10/10 swing up, 10/10 balance" in reason
+    assert "(balances too often)" in reason and "(swings up too rarely)" in reason
+    assert "(meets the rule)" not in reason
