@@ -44,6 +44,19 @@ def test_each_claims_row_is_its_decided_verdict_a_missing_run_is_not_run_and_a_s
         FUTURE_CLAIMS[0].text + ": ")
 
 
+def test_a_verdict_that_fails_gives_its_hypothesis_and_one_that_holds_does_not():
+    (shared,) = chapter.section_claims("fig-shared")[:1]
+    assert all(c.if_not for c in FUTURE_CLAIMS)  # every hope says what may stop it
+    held = _future()
+    assert claims.decide(shared, held)[0] == "reproduced"
+    assert "hypothesis" not in chapter.verdict_sentence(shared, held)
+    failed = _future()
+    failed["shared_phi"] = _shown("shared_phi", "full", 0, -300.0)  # far below the reference
+    text = chapter.verdict_sentence(shared, failed)
+    assert text.startswith(shared.text + ": not reproduced. Measured: median -300 vs ")
+    assert text.endswith(f" Why it may not hold, a hypothesis: {shared.if_not}")
+
+
 def test_the_glance_table_shows_the_hopes_apart_from_the_thesiss_claims():
     found = glance.rows(_future())
     future = [r for r in found if r.future]

@@ -51,9 +51,13 @@ def outcome(claim: Claim, shown: dict[str, Shown]) -> tuple[str, str]:
 
 
 def verdict_sentence(claim: Claim, shown: dict[str, Shown]) -> str:
-    """A section's first line for one claim: the hope, its verdict, what was measured."""
+    """A section's first line for one claim: the hope, its verdict, what was measured; and
+    where the verdict is "not reproduced", what may explain it (`Claim.if_not`)."""
     verdict, measured = outcome(claim, shown)
-    return f"{claim.text}: {verdict}. Measured: {measured}."
+    text = f"{claim.text}: {verdict}. Measured: {measured}."
+    if verdict.startswith("not reproduced") and claim.if_not:
+        text += f" Why it may not hold, a hypothesis: {claim.if_not}"
+    return text
 
 
 def claim_rows(shown: dict[str, Shown]) -> list[dict[str, str]]:

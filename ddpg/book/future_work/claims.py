@@ -13,7 +13,8 @@ from __future__ import annotations
 import numpy as np
 
 from ddpg.book.claims import Claim
-from ddpg.book.measures import action_change, compare_final_returns, final_outcomes, trial_returns
+from ddpg.book.measures import (FinalComparison, action_change, compare_final_returns,
+                                final_outcomes, trial_returns)
 from ddpg.book.results import Shown
 from ddpg.book.tables import of_trials, whole
 
@@ -59,9 +60,12 @@ def _balances_where_batch_norm_does_not(name: str):
 
 def _sooner(name: str, reference: str = REFERENCE):
     def check(s):
-        a, b = (float(np.median(early_returns(s[n]))) for n in (name, reference))
+        early = FinalComparison(early_returns(s[name]), early_returns(s[reference]))
+        a, b = float(np.median(early.variant)), float(np.median(early.reference))
+        # The rank-sum test beside the rule, which has no margin: it says how surely the
+        # two groups of trials differ at all, and decides nothing.
         return a > b, (f"median mean test return over the first half of the budget: "
-                       f"{whole(a)} vs the reference's {whole(b)}")
+                       f"{whole(a)} vs the reference's {whole(b)} ({early.test_text()})")
     return check
 
 
@@ -90,6 +94,9 @@ FUTURE_CLAIMS = (
           "median final return not below the reference's lower quartile, and a larger share "
           "of trials balancing at the last test than either batch-norm placement",
           _balances_where_batch_norm_does_not("weight_norm"),
+          if_not=("Weight normalization changes only how the weights are written, and it "
+                  "starts equal to the plain network. So it keeps the reference's weaknesses: "
+                  "its actors can pin at a rail as the reference's do (appendix A)."),
           figure="section 5.2", anchor="future_work#fig-normalization",
           measure="final return; trials balancing against batch norm's"),
     Claim("Layer normalization learns as well as the reference and balances where batch "
@@ -98,6 +105,9 @@ FUTURE_CLAIMS = (
           "median final return not below the reference's lower quartile, and a larger share "
           "of trials balancing at the last test than either batch-norm placement",
           _balances_where_batch_norm_does_not("layer_norm"),
+          if_not=("Layer normalization rescales each sample's hidden units, and so the size "
+                  "of the critic's gradient in the action, which sets the actor's steps. "
+                  "Table 4.1's learning rates were chosen without it."),
           figure="section 5.2", anchor="future_work#fig-normalization",
           measure="final return; trials balancing against batch norm's"),
     Claim("Prioritized replay learns sooner than the reference",
@@ -105,6 +115,9 @@ FUTURE_CLAIMS = (
           "a higher median, over trials, of the mean test return over the first half of the "
           "budget",
           _sooner("prioritized_replay"),
+          if_not=("Early on the critic is wrong everywhere, so the largest TD errors need not "
+                  "mark useful transitions. The importance weights correct least then, while "
+                  "their exponent is small."),
           figure="section 6", anchor="future_work#fig-prioritized",
           measure="mean test return over the first half"),
     Claim("A first layer shared by actor and critic learns as well as the reference, with "
@@ -113,12 +126,19 @@ FUTURE_CLAIMS = (
           "median final return not below the reference's lower quartile (the parameters are "
           "fewer by construction, and counted beside it)",
           _as_well("shared_phi"),
+          if_not=("Each optimiser moves the shared layer by a step of Adam's size, whatever "
+                  "its gradient's scale. So the actor's step reshapes the features the "
+                  "critic's values rest on, once per update. A run with the actor's gradient "
+                  "stopped at the shared layer would test this."),
           figure="section 6", anchor="future_work#fig-shared",
           measure="median final return against the reference's lower quartile"),
     Claim("A value head and a model head on the shared layer help it learn",
           ("shared_phi_model_value", "shared_phi"),
           "a higher median final return than the shared layer without heads",
           _higher("shared_phi_model_value", "shared_phi", "the shared layer without heads"),
+          if_not=("The heads' losses move the shared layer too, with weights declared, not "
+                  "tuned. A model head weighted too heavily pulls the features toward "
+                  "predicting the next state rather than the value."),
           figure="section 6, Figure 6.1", anchor="future_work#fig-shared",
           measure="median final return against the shared layer's"),
     Claim("With both remedies the reference's final actions switch less and score higher",
@@ -126,6 +146,9 @@ FUTURE_CLAIMS = (
           "a lower median change of action per step in the last test episode, and a higher "
           "median final return, than the reference",
           _smoother_and_higher("baseline_freed"),
+          if_not=("Both remedies were chosen for the sparse reward. On the reference's reward "
+                  "a policy that switches from rail to rail can score well, so nothing asks "
+                  "its actions to change less."),
           figure="remedies", anchor="future_work#fig-reference-freed",
           measure="action change per step; final return"),
 )
