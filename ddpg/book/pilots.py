@@ -95,21 +95,23 @@ def _changed_fields(experiment: Experiment) -> list[tuple[str, object]]:
 
 
 def _differs_from_table_4_1(experiment: Experiment) -> str:
-    """The agent's fields that differ from Table 4.1's, as a table's cell: field and value."""
-    return ", ".join(f"{name} {value!r}" for name, value in _changed_fields(experiment)) \
-        or "nothing"
+    """The agent's fields that differ from Table 4.1's, as a table's cell: each by its row of
+    Table 4.1 ("Critic weight decay 0"), a field that the table lacks by its name."""
+    labels = {field: label for label, field, _ in TABLE_4_1_ROWS}
+    return ", ".join(f"{labels.get(name, name)} {_value(v)}"
+                     for name, v in _changed_fields(experiment)) or "nothing"
+
+
+def _value(v) -> str:
+    return f"{v:g}" if isinstance(v, float) else str(v)
 
 
 def _differs_in_words(experiment: Experiment) -> str:
     """The same, as prose names it: each field by its row of Table 4.1 ("the critic weight
     decay at 0"), a field that the table lacks by its name."""
     labels = {field: label for label, field, _ in TABLE_4_1_ROWS}
-
-    def value(v):
-        return f"{v:g}" if isinstance(v, float) else str(v)
-
     return ", ".join(f"the {labels.get(name, name)[0].lower() + labels.get(name, name)[1:]} "
-                     f"at {value(v)}" for name, v in _changed_fields(experiment)) or "nothing"
+                     f"at {_value(v)}" for name, v in _changed_fields(experiment)) or "nothing"
 
 
 def title_of(experiment: Experiment) -> str:
@@ -124,7 +126,8 @@ def pilot_table(rows: list[PilotRow], analysis: dict | None = None):
 
     table = []
     for row in rows:
-        entry = {"experiment": row.experiment.name, "setting": row.experiment.title,
+        # Rows by what each pilot is (its title); the status chapter maps titles to names.
+        entry = {"setting": row.experiment.title,
                  "Table 4.1 but": _differs_from_table_4_1(row.experiment) if row.deviation else ""}
         hanging = None if analysis is None else hanging_return(analysis, row.experiment.task)
         entry["hanging still scores"] = "" if hanging is None else whole(hanging)
@@ -149,10 +152,10 @@ def pilot_table(rows: list[PilotRow], analysis: dict | None = None):
                           "held in the later half": ", ".join(
                               f"{share:.0%}" for share in late_balance_share(stored))})
         table.append(entry)
-    columns = ["experiment", "setting", "Table 4.1 but", "trials", "swing up / hold at the end",
+    columns = ["setting", "Table 4.1 but", "trials", "swing up / hold at the end",
                "median final return", "hanging still scores", "turns over the top at the end",
                "held in the later half"]
-    return pd.DataFrame(table)[columns].set_index("experiment")
+    return pd.DataFrame(table)[columns].set_index("setting")
 
 
 def trials_phrase(result: ExperimentResult) -> str:
@@ -246,14 +249,14 @@ def pilot_critic_table(rows: list[PilotRow], analysis: dict | None):
     import pandas as pd
 
     readings = [] if analysis is None else list(_critic_readings(rows, analysis))
-    table = [{"experiment": row.experiment.name, "critic's mean Q at the end": f"{q:.1f}",
+    table = [{"setting": row.experiment.title, "critic's mean Q at the end": f"{q:.1f}",
               "hanging still's worth": f"{worth:.1f}",
               f"within {HANGING_Q_TOLERANCE:.0%}": "yes" if agrees else "no",
               "a swing-up worth more": "yes" if better else "no"}
              for row, q, worth, agrees, better in readings]
-    columns = ["experiment", "critic's mean Q at the end", "hanging still's worth",
+    columns = ["setting", "critic's mean Q at the end", "hanging still's worth",
                f"within {HANGING_Q_TOLERANCE:.0%}", "a swing-up worth more"]
-    return pd.DataFrame(table, columns=columns).set_index("experiment")
+    return pd.DataFrame(table, columns=columns).set_index("setting")
 
 
 def pilot_critic_finding(rows: list[PilotRow], analysis: dict | None) -> str:
@@ -308,15 +311,15 @@ def pilot_exploration_table(rows: list[PilotRow], analysis: dict | None):
     import pandas as pd
 
     readings = [] if analysis is None else list(_exploration_readings(rows, analysis))
-    table = [{"experiment": row.experiment.name, "best training episode": whole(best),
+    table = [{"setting": row.experiment.title, "best training episode": whole(best),
               "episodes (trials x each)": f"{shape[0]} x {shape[1]:,}",
               "best swing-up found": whole(v.swing_up), "hanging still": whole(v.hanging),
               "halfway to the swing-up": "no" if _short_of_halfway(best, v) else "yes"}
              for row, best, shape, v in readings]
-    return pd.DataFrame(table, columns=["experiment", "best training episode",
+    return pd.DataFrame(table, columns=["setting", "best training episode",
                                         "episodes (trials x each)", "best swing-up found",
                                         "hanging still", "halfway to the swing-up"]) \
-        .set_index("experiment")
+        .set_index("setting")
 
 
 def pilot_exploration_finding(rows: list[PilotRow], analysis: dict | None) -> str:

@@ -232,6 +232,11 @@ def _title(name):
     return pilots.title_of(load_registry().resolve(name, "pilot"))
 
 
+def _setting(name):
+    """A pilot's title as a table's row names it."""
+    return load_registry().resolve(name, "pilot").title
+
+
 def _pilot_rows(held: dict, trials: dict | None = None):
     trials = trials or {}
     rows = []
@@ -394,21 +399,21 @@ def test_the_pilot_table_and_findings_are_built_from_the_stored_results():
     first, spin, sparse = pilots.PILOTS
     rows = _pilot_rows({first: 1, spin: 3})
     table = pilots.pilot_table(rows)
-    assert table.loc[first, "setting"] == load_registry().resolve(first, "pilot").title
-    assert table.loc[first, "swing up / hold at the end"] == "1 / 1 of 4"
+    assert list(table.index)[0] == _setting(first) and "experiment" not in table.columns
+    assert table.loc[_setting(first), "swing up / hold at the end"] == "1 / 1 of 4"
     # These hand-built curves are 110k steps of a 1M budget: only the last episode is late.
-    assert table.loc[first, "held in the later half"] == "100%, 0%, 0%, 0%"
-    assert table.loc[first, "turns over the top at the end"] == "0, 0, 0, 0"
-    assert table.loc[sparse, "turns over the top at the end"] == ""
-    assert table.loc[first, "median final return"] == "-100"
-    assert table.loc[first, "hanging still scores"] == ""  # no analysis given
-    assert table.loc[sparse, "trials"] == "not run yet"
-    assert table.loc[pilots.DEVIATION_PILOTS[0], "Table 4.1 but"] == "critic_weight_decay 0.0"
-    assert table.loc[first, "Table 4.1 but"] == ""
+    assert table.loc[_setting(first), "held in the later half"] == "100%, 0%, 0%, 0%"
+    assert table.loc[_setting(first), "turns over the top at the end"] == "0, 0, 0, 0"
+    assert table.loc[_setting(sparse), "turns over the top at the end"] == ""
+    assert table.loc[_setting(first), "median final return"] == "-100"
+    assert table.loc[_setting(first), "hanging still scores"] == ""  # no analysis given
+    assert table.loc[_setting(sparse), "trials"] == "not run yet"
+    assert table.loc[_setting(pilots.DEVIATION_PILOTS[0]), "Table 4.1 but"] == "Critic weight decay 0"
+    assert table.loc[_setting(first), "Table 4.1 but"] == ""
     # What hanging still scores, from the analysis (0.05 s, the thesis's reward, gamma 1).
     result = _result(np.zeros((2, 4, 2, 2)))
     result["hanging_still"][1, 0, 1] = -100.0
-    assert pilots.pilot_table(rows, result).loc[first, "hanging still scores"] == "-100"
+    assert pilots.pilot_table(rows, result).loc[_setting(first), "hanging still scores"] == "-100"
     text = pilots.pilot_findings(rows)
     assert text == (f"With {_title(first)}, 1 of 4 trials swing the pole up at the end and 1 "
                     f"holds it. With {_title(spin)}, 3 of 4 trials swing the pole up at the end "
@@ -418,7 +423,7 @@ def test_the_pilot_table_and_findings_are_built_from_the_stored_results():
     assert pilots.pilot_findings(partial) == (
         f"On 1 of the 2 pilots run, no trial holds the pole at the end. With {_title(spin)}, 2 "
         "of 4 trials swing the pole up at the end and 2 hold it.")
-    assert pilots.pilot_table(partial).loc[first, "trials"] == "2 of 4"
+    assert pilots.pilot_table(partial).loc[_setting(first), "trials"] == "2 of 4"
     assert "the 2 trials run so far (of 4)" in pilots.pilot_findings(
         _pilot_rows({first: 1}, {first: 2}))
 
@@ -472,9 +477,9 @@ def test_the_critic_finding_compares_its_estimate_with_hanging_still():
             row.result.metrics["metric_q_mean"] = np.full((4, 11), estimates[row.experiment.name])
     table = pilots.pilot_critic_table(rows, analysis_result)
     # The spin pilot's setting is not in this analysis: left out.
-    assert list(table.index) == [first, deviation]
-    assert list(table.loc[first]) == ["-28.4", "-28.6", "yes", "yes"]
-    assert list(table.loc[deviation]) == ["-40.0", "-28.6", "no", "yes"]
+    assert list(table.index) == [_setting(first), _setting(deviation)]
+    assert list(table.loc[_setting(first)]) == ["-28.4", "-28.6", "yes", "yes"]
+    assert list(table.loc[_setting(deviation)]) == ["-40.0", "-28.6", "no", "yes"]
     assert list(table.columns)[2] == "within 10%"
     assert pilots.pilot_critic_finding(rows, analysis_result) == (
         f"The critic's estimate at the end is within 10% of hanging still's worth on "
@@ -501,8 +506,8 @@ def test_the_exploration_finding_sets_the_best_training_episode_against_the_anal
     rows[0].result.metrics["train_returns"] = train
     rows[1].result.metrics["train_returns"] = np.zeros((4, 1000))  # not in this analysis
     table = pilots.pilot_exploration_table(rows, analysis_result)
-    assert list(table.index) == [first]
-    assert list(table.loc[first]) == ["-60", "4 x 5,000", "8", "-100", "no"]
+    assert list(table.index) == [_setting(first)]
+    assert list(table.loc[_setting(first)]) == ["-60", "4 x 5,000", "8", "-100", "no"]
     assert pilots.pilot_exploration_finding(rows, analysis_result).startswith(
         f"On {_title(first)}, no training episode came halfway from hanging still to the "
         "swing-up.")
@@ -510,7 +515,7 @@ def test_the_exploration_finding_sets_the_best_training_episode_against_the_anal
     assert pilots.pilot_exploration_finding(rows, analysis_result) == (
         "On every pilot, some training episode came at least halfway from hanging still to the "
         "swing-up.")
-    assert pilots.pilot_exploration_table(rows, analysis_result).loc[first].iloc[-1] == "yes"
+    assert pilots.pilot_exploration_table(rows, analysis_result).loc[_setting(first)].iloc[-1] == "yes"
     assert pilots.pilot_exploration_finding(rows, None) == ""
 
 
