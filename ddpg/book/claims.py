@@ -316,9 +316,11 @@ def decide(claim: Claim, shown: dict[str, Shown]) -> tuple[str, str]:
     if full and partial:
         # Where the claim compares runs, the count says it is one of them (its name is an
         # experiment's, for the status page, not for a reader of the verdict).
-        counts = "; ".join(("a compared run has " if len(names) > 1 else "")
-                           + f"{len(shown[n].result.trials)} of "
-                           f"{shown[n].result.trials_declared} trials" for n in partial)
+        stored = " and ".join(f"{len(shown[n].result.trials)} of {shown[n].result.trials_declared}"
+                              for n in partial)
+        counts = (f"{stored} trials" if len(names) == 1 else
+                  f"a compared run has {stored} trials" if len(partial) == 1 else
+                  f"{len(partial)} compared runs have {stored} trials")
         verdict += f" (provisional: {counts})"
     return verdict, measured
 

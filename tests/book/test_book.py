@@ -119,6 +119,9 @@ def test_verdicts_follow_the_stated_rules_on_full_results_only():
     assert row["verdict"] == "reproduced (provisional: a compared run has 8 of 10 trials)"
     assert glance.short_verdict(row["verdict"])[0] == (
         "reproduced (a compared run has 8 of 10 trials so far)")
+    shown["baseline"].result.manifest["trials"] = list(range(4))
+    row = book.reproduction_rows(shown)[2]
+    assert row["verdict"] == "reproduced (provisional: 2 compared runs have 8 of 10 and 4 of 10 trials)"
 
 
 def test_the_reward_bias_claim_reads_which_reward_starts_at_zero_off_the_data():
