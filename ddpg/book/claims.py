@@ -152,7 +152,7 @@ CLAIMS = (
           f"each placement: at least {SWINGS:.0%} of trials swing up, at most {FAILS:.0%} "
           "balance", _batch_norm,
           figure="5.3", anchor="evaluation#fig-batch-norm",
-          measure="trials swinging up and balancing, each placement",
+          measure="each placement must swing up and not balance",
           labels=("canonical", "the DDPG paper's"),
           if_not=("Here an update normalises with the minibatch's statistics, and acting uses "
                   "the running averages; the thesis does not say which it acted with. The DDPG "
@@ -401,11 +401,11 @@ def verdict_tally(rows: list[dict]) -> str:
     if provisional == 0:
         return sentence + " None of these verdicts is provisional."
     if provisional == 1:
-        return sentence + (" One of them is provisional: its result holds only some of its "
-                           "trials.")
+        return sentence + (" One of them rests on part of its trials, and the table marks it "
+                           "provisional.")
     # Never a sentence opening on a numeral: it reads as the end of the one before.
-    return sentence + (f" Of them, {provisional} are provisional: their results hold only "
-                       "some of their trials.")
+    return sentence + (f" Of them, {provisional} rest on part of their trials, and the table "
+                       "marks them provisional.")
 
 
 def differing_verdicts(rows: list[dict]) -> str:

@@ -104,8 +104,8 @@ def _in_band(s: Shown) -> str:
 
 
 def _reference(s, objective=None):
-    chosen = (f"Chosen setting: {_balance(s['baseline'])} balance at the end; the median "
-              f"trial balances in {late_balance_text(s['baseline'].result)} later-half tests.")
+    chosen = (f"Chosen setting: {_balance(s['baseline'])} balance at the end, and in "
+              f"{late_balance_text(s['baseline'].result)} later-half tests.")
     literal = s.get("baseline_literal")
     if literal is None:
         return chosen

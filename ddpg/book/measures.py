@@ -313,20 +313,21 @@ def unchanged_over_later_half(result: ExperimentResult, since: float = 0.5) -> n
     return unchanged_since(result) <= since * result.experiment.run.total_steps
 
 
-LATE_COLUMN = "later-half tests balanced (median trial)"
+LATE_COLUMN = "later-half tests balanced"
 
 
 def late_balance_text(result: ExperimentResult) -> str:
-    """The median trial's count of balanced tests over the later half, out of the tests each
-    trial has there, as "4 of 6": a count, where a share would hide how few tests it is."""
-    tests = len(late_evaluations(result))
-    return f"{float(np.median(late_balance_share(result) * tests)):g} of {tests}"
+    """How many of all the trials' stored tests over the later half balance, as "40 of 60":
+    a whole count (a median over trials can be "4.5 of 6"), where a share would hide how few
+    tests it rests on."""
+    late = _balances_at(result, late_evaluations(result))
+    return f"{int(late.sum())} of {late.size}"
 
 
 def outcome_rows(named: list[tuple[str, ExperimentResult]]) -> list[dict[str, str]]:
     """One row per (label, result) for a section's table: at the last evaluation how many
     trials swing up, balance and end pinned at a rail, the median final return, and over
-    the later half the median trial's count of test episodes that balance."""
+    the later half how many of the trials' stored test episodes balance."""
     rows = []
     for label, result in named:
         o = final_outcomes(result)

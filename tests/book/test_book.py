@@ -199,14 +199,15 @@ def _over_budget(name, balanced_per_evaluation, final_return=400.0, trials=10):
     return book.Shown(ExperimentResult(experiment, metrics, {}, None), "full", "full")
 
 
-def test_the_later_half_column_counts_the_median_trials_balanced_tests():
+def test_the_later_half_column_counts_every_trials_balanced_tests():
     from ddpg.book.measures import LATE_COLUMN, late_balance_text
 
-    # Trials 0-4 balance at all 3 later-half tests, 5-7 at 2 of them, 8-9 at 1: median 2.5.
+    # 10, 8 and 5 of the 10 trials balance at the 3 later-half tests: 23 of 30, where a
+    # median over trials would read 2.5 of 3.
     result = _over_budget("baseline", [10, 8, 5]).result
-    assert late_balance_text(result) == "2.5 of 3"
-    assert book.measures.outcome_rows([("run", result)])[0][LATE_COLUMN] == "2.5 of 3"
-    assert late_balance_text(_over_budget("baseline", [10, 10, 9]).result) == "3 of 3"
+    assert late_balance_text(result) == "23 of 30"
+    assert book.measures.outcome_rows([("run", result)])[0][LATE_COLUMN] == "23 of 30"
+    assert late_balance_text(_over_budget("baseline", [10, 10, 9], trials=2).result) == "6 of 6"
 
 
 def test_as_of_cuts_a_result_at_a_kept_evaluation():
@@ -344,11 +345,11 @@ def test_the_verdict_tally_counts_a_provisional_verdict_with_its_side_and_apart(
                                      "not tested (smoke profile)")]
     assert book.verdict_tally(rows) == (
         "Of the 5 verdicts, 2 reproduce the thesis and 1 does not; 2 are not tested. One of them "
-        "is provisional: its result holds only some of its trials.")
+        "rests on part of its trials, and the table marks it provisional.")
     rows[2]["verdict"] = "not reproduced (provisional: 3 of 10 trials)"
     assert book.verdict_tally(rows).endswith(
-        "1 does not; 2 are not tested. Of them, 2 are provisional: "
-        "their results hold only some of their trials.")
+        "1 does not; 2 are not tested. Of them, 2 rest on part of their "
+        "trials, and the table marks them provisional.")
     assert book.verdict_tally(rows[3:]) == (
         "Of the 2 verdicts, 0 reproduce the thesis and 0 do not; 2 are not tested. None of "
         "these verdicts is provisional.")
@@ -656,8 +657,13 @@ def test_the_books_build_gives_the_notebook_client_time_for_every_output(monkeyp
         monkeypatch.setattr(module, "single_nb_execution", module.single_nb_execution)
     passed = {}
     monkeypatch.setattr(utils, "executenb", lambda nb, **kwargs: passed.update(kwargs))
-    book_build.setup(None)
-    book_build.setup(None)  # a second app in one process: still one wrapper
+    # An app that takes the extension's node and transform (tests/book/test_build_extension.py
+    # builds a page with them) and does nothing with them.
+    import types
+    app = types.SimpleNamespace(add_enumerable_node=lambda *args, **kwargs: None,
+                                add_transform=lambda transform: None)
+    book_build.setup(app)
+    book_build.setup(app)  # a second app in one process: still one wrapper
     for module in (cache, direct):
         passed.clear()
         module.single_nb_execution(nbformat.v4.new_notebook(), cwd=None, timeout=60,
