@@ -12,7 +12,7 @@ import numpy as np
 
 from ddpg.book import measures
 from ddpg.book.bridge import critic_estimates
-from ddpg.book.tables import whole
+from ddpg.book.tables import agree, whole
 from ddpg.book.pilots import (HANGING_Q_TOLERANCE, hanging_return,
                               replay_value_of_constant_reward, trials_phrase, verdict_for)
 from ddpg.experiments.loading import ExperimentNotRun, load_analysis, load_policies
@@ -128,9 +128,12 @@ def breakdown_sentence(found: dict[int, Breakdown], task) -> str:
             f"hanging still, the pole term gains them {whole(gain)} (medians over trials, summed "
             f"over the episode), and the costs are "
             + ", ".join(f"{whole(-c)} for the {t} term" for c, t in costs)
-            + f". Their poles go over the top {np.median(turns):g} times in the episode "
-            f"(median; {turns.min()} to {turns.max()}) and rise at most {np.median(highest):.0f} "
-            f"degrees from hanging (median; {highest.min():.0f} to {highest.max():.0f})."
+            + ". " + (f"None of their poles goes over the top in the episode" if turns.max() == 0
+                      else f"Their poles go over the top {np.median(turns):g} "
+                           f"{agree(np.median(turns), 'time', 'times')} in the episode (median; "
+                           f"{turns.min()} to {turns.max()})")
+            + f", and they rise at most {np.median(highest):.0f} degrees from hanging (median; "
+            f"{highest.min():.0f} to {highest.max():.0f})."
             + (" Each swings its pole about the bottom without bringing it over the top, and "
                "pays the spin term more for the pole's speed than the height gains it."
                if swinging else ""))

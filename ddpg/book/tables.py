@@ -109,8 +109,9 @@ def labelled_notes(notes: list[tuple[str, str, str]]):
 
     if not notes:
         raise ValueError("notes: expected at least one (label, head, rest), got none")
-    return Markdown(" ".join(f"{_escape(label)}: {prose_with_head(head, rest).data}"
-                             for label, head, rest in notes))
+    # Each note opens a sentence: its label takes a capital ("The thesis's networks: ...").
+    return Markdown(" ".join(f"{_escape(label[:1].upper() + label[1:])}: "
+                             f"{prose_with_head(head, rest).data}" for label, head, rest in notes))
 
 
 def _escape(text: str) -> str:

@@ -71,14 +71,17 @@ def test_the_breakdown_sentence_ranks_the_costs_and_says_what_every_trial_does()
     # Against hanging still's -500 pole term: gains 50 and 60, median 55.
     assert "the pole term gains them 55" in text
     assert "the costs are 550 for the spin term, 25 for the position term, 20 for the action term" in text
-    assert ("over the top 0 times in the episode (median; 0 to 0) and rise at most 48 degrees "
-            "from hanging (median; 45 to 50)") in text
+    assert ("None of their poles goes over the top in the episode, and they rise at most 48 "
+            "degrees from hanging (median; 45 to 50)") in text
     assert "without bringing it over the top" in text
     # One trial that turns, or comes up, or never leaves the bottom, or gains more height
     # than it pays in spin: the closing sentence is not said.
     for odd in (_breakdown(1, -440.0, -500.0, turns=2), _breakdown(1, -440.0, -500.0, up=True),
                 _breakdown(1, -440.0, -500.0, highest=10.0), _breakdown(1, -100.0, -300.0)):
         assert "without bringing it" not in book_literal.breakdown_sentence({0: swinging[0], 1: odd}, task)
+    turning = book_literal.breakdown_sentence({0: swinging[0], 1: _breakdown(1, -440.0, -500.0,
+                                                                             turns=2)}, task)
+    assert "Their poles go over the top 1 time in the episode (median; 0 to 2)" in turning
     assert book_literal.breakdown_sentence({}, task) == ""
 
 

@@ -120,10 +120,15 @@ def test_rankings_and_the_sentence_read_the_stored_arrays():
     # A pinned actor whose critic still depends on the action: what that critic ranks.
     held = dataclasses.replace(found[1], pinned=True)
     assert dead_critics.dead_sentence([found[0], held], (400, 300), 1, 0.03).endswith(
-        "The critics of pinned actors that still depend on the action value their actor's "
-        "action above rest by a median of +0.125. The true difference, for an actor at full "
-        "force that never reaches the band, is -0.03. They rank the actor's rail best of the "
-        "grid on a median of 100% of the steps.")
+        "The critic of the pinned actor that still depends on the action values its actor's "
+        "action above rest by +0.125. The true difference, for an actor at full force that "
+        "never reaches the band, is -0.03. It ranks the actor's rail best of the grid on 100% "
+        "of the steps.")
+    two = [held, dataclasses.replace(held, trial=6, preference=0.075, rail_best=0.5)]
+    assert dead_critics.dead_sentence([found[0], *two], (400, 300), 1, 0.03).endswith(
+        "by a median of +0.100. The true difference, for an actor at full force that never "
+        "reaches the band, is -0.03. They rank the actor's rail best of the grid on a median "
+        "of 75% of the steps.")
 
 
 def test_a_rerun_matches_only_the_full_trials_it_reran_on_the_same_processor():

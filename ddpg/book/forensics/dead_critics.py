@@ -123,7 +123,13 @@ def dead_sentence(found: list[Ranking], sizes, action_layer: int,
                      "." if cost is None else
                      f", and the action cost of {cost:g} cannot reach it through them."))
     held = [r for r in living if r.pinned]
-    if cost is not None and held:
+    if cost is not None and len(held) == 1:
+        (r,) = held  # one critic: its own numbers, not a median over one
+        text += (f" The critic of the pinned actor that still depends on the action values its "
+                 f"actor's action above rest by {r.preference:+.3f}. The true difference, for an "
+                 f"actor at full force that never reaches the band, is -{cost:g}. It ranks the "
+                 f"actor's rail best of the grid on {r.rail_best:.0%} of the steps.")
+    elif cost is not None and held:
         text += (f" The critics of pinned actors that still depend on the action value their "
                  f"actor's action above rest by a median of "
                  f"{np.median([r.preference for r in held]):+.3f}. The true difference, for an "
