@@ -314,7 +314,10 @@ def table_html(found: list[GlanceRow]) -> str:
                  f"{html.escape(r.measure)}</small></td>"]
         for verdict in r.verdicts:
             if not verdict:
-                cells.append("<td></td>")
+                # A setting this row's runs were never declared on: a dash, not a blank that
+                # reads as a missing result (those say "not run").
+                cells.append('<td class="verdict-none" title="not declared on this setting">'
+                             '–</td>')
                 continue
             text, css = short_verdict(verdict) if verdict != "not a claim of the thesis" else \
                 ("no claim", "verdict-none")

@@ -7,6 +7,7 @@ import numpy as np
 from ddpg.book.measures import band_steps_over_training, pinned_over_training, trial_returns
 from ddpg.book.results import Shown
 from ddpg.training.result import TRAJECTORY_FIELDS
+from tasks.render import RAIL_HALF_LENGTH
 
 # Colours of the thesis's Figure 5.1, per trajectory field: action blue, cart position
 # green, angle red.
@@ -188,7 +189,9 @@ def _plot_trajectory(ax, trajectory: np.ndarray, control_timestep: float):
         style = dict(lw=0.4, alpha=0.3, zorder=1) if field == "action" else dict(lw=1.3, zorder=2)
         ax.plot(time, values, color=colour, label=label, **style)
     ax.set_xlabel("time (s)")
-    ax.set_ylim(-1.05, 1.05)
+    # The action and the angle over pi lie in [-1, 1]; the cart runs on the whole rail, so
+    # the axis spans the rail (panels share it).
+    ax.set_ylim(-RAIL_HALF_LENGTH - 0.05, RAIL_HALF_LENGTH + 0.05)
 
 
 def final_episodes_figure(result, columns: int = 4):
