@@ -223,9 +223,9 @@ def setting_budget_sentence(registry: Registry, rows: list) -> str:
     count = registry.setting.budget_trials
     parts = []
     if count is not None:
-        parts.append(f"The budgets are read off the median of the pilot's first {count} trials, "
-                     "those stored when the full production began, as experiments.yaml's "
-                     "setting names.")
+        parts.append(f"The budgets are read off the median curve of the pilot's first {count} "
+                     "trials. Those were the trials stored when the full runs began, and "
+                     "experiments.yaml's setting fixes that count.")
     rest = [n for n in registry.setting.experiments if n not in wanted]
     if len(rest) == 1:
         parts.append("The 1 experiment on a reward of its own keeps its declared budget.")

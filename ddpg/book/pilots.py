@@ -371,8 +371,8 @@ def pilot_choice(rows: list[PilotRow]) -> tuple[PilotRow | None, str]:
         if row.learns:
             return row, (f"{none}. It learns on a deviation, {title_of(row.experiment)}: "
                          f"{held(row)}. That setting differs from Table 4.1 in "
-                         f"{_differs_in_words(row.experiment)}, the bridge's finding: a "
-                         "deviation from the thesis, named as one.")
+                         f"{_differs_in_words(row.experiment)}, the value the bridge finds "
+                         "to stop learning. The book names it as a deviation from the thesis.")
         if row.verdict is None:
             return None, (f"No choice yet: {none}, nor on any deviation before "
                           f"{title_of(row.experiment)}, which {pending(row)}.")

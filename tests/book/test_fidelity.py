@@ -294,8 +294,9 @@ def test_the_settings_budgets_come_from_its_pilots_curve_by_the_rule(monkeypatch
     assert budgets.setting_budget_takeaway(registry, rows).startswith(
         "The chosen pilot's curve is settled by 200,000 steps.")
     sentence = budgets.setting_budget_sentence(registry, rows)
-    assert sentence.startswith("The budgets are read off the median of the pilot's first 2 "
-                               "trials, those stored when the full production began")
+    assert sentence.startswith("The budgets are read off the median curve of the pilot's "
+                               "first 2 trials. Those were the trials stored when the full runs "
+                               "began")
     assert " Read off all 4 of its trials stored now, the curve is still moving at the end." \
         in sentence
     monkeypatch.setattr(budgets, "load_stored", lambda *args: None)  # no reference stored
@@ -377,8 +378,9 @@ def test_the_pilot_choice_follows_its_rule():
     assert chosen.experiment.name == deviation
     assert why == (f"Table 4.1 learns on none of the 3 candidates. It learns on a deviation, "
                    f"{_title(deviation)}: 3 of 4 trials hold the pole at the end. That setting "
-                   "differs from Table 4.1 in the critic weight decay at 0, the bridge's "
-                   "finding: a deviation from the thesis, named as one.")
+                   "differs from Table 4.1 in the critic weight decay at 0, the value the "
+                   "bridge finds to stop learning. The book names it as a deviation from the "
+                   "thesis.")
     chosen, why = pilots.pilot_choice(_pilot_rows({first: 0, spin: 1, sparse: 0, deviation: 0,
                                                 fallback: 4}, {deviation: 2}))
     assert chosen is None and why.endswith(
