@@ -146,7 +146,7 @@ def slowdown_table(end: BridgeRow, points: list[BridgeRow]):
              "the threshold": _steps_text(base), "against the stock end": ""}]
     for steps, change in _slowdown(points):
         factor = steps / base if np.isfinite(steps) and np.isfinite(base) and base > 0 else None
-        rows.append({"change": f"+ {change}",
+        rows.append({"change": f"+ {change_name(change)}",
                      "median step of the first test above the threshold": _steps_text(steps),
                      "against the stock end": "" if factor is None else f"x{factor:.1f}"})
     return pd.DataFrame(rows).set_index("change")
@@ -298,8 +298,8 @@ def bridge_table(rows: list[BridgeRow]):
     for row in rows:
         where = "stock end" if row.side == "stock" else "Table 4.1 end"
         values = "stock values" if len(row.changes) > 1 else "stock value"
-        what = (f"+ {row.change}" if row.side == "stock" else f"- {row.change} ({values})") \
-            if row.change else "(itself)"
+        what = (f"+ {_changes_text(row)}" if row.side == "stock" else
+                f"- {_changes_text(row)} ({values})") if row.change else "(itself)"
         entry = {"end": where, "change": what}
         if row.result is None:
             entry.update({"trials": f"damaged ({row.problem})" if row.problem else "not run yet",
@@ -333,8 +333,7 @@ def bridge_figure(rows: list[BridgeRow]):
         colour = "tab:green" if row.side == "stock" else "tab:purple"
         ax.barh(i, np.median(m["final"]), color=colour, alpha=0.35)
         ax.plot(m["final"], np.full(len(m["final"]), i), "o", color=colour, ms=3)
-    labels = [(("stock + " if r.side == "stock" else "Table 4.1 - ") + r.change) if r.change
-              else ("stock end" if r.side == "stock" else "Table 4.1 end") for r in done]
+    labels = [_point_label(r) for r in done]
     ax.set_yticks(range(len(done)), labels, fontsize=7)
     ax.axvline(LEARNED_RETURN, color="0.5", lw=0.8, ls=":")
     ax.set_xlabel("test return at the end of the budget (dm_control's swing-up reward)", fontsize=8)
@@ -343,9 +342,14 @@ def bridge_figure(rows: list[BridgeRow]):
     return fig
 
 
+def _changes_text(row: BridgeRow) -> str:
+    """A point's changes as prose names them (`change_name`), not by their config names."""
+    return " and ".join(change_name(c) for c in row.changes)
+
+
 def _point_label(row: BridgeRow) -> str:
     if row.change:
-        return ("stock + " if row.side == "stock" else "Table 4.1 - ") + row.change
+        return ("stock + " if row.side == "stock" else "Table 4.1 - ") + _changes_text(row)
     return "stock end" if row.side == "stock" else "Table 4.1 end"
 
 

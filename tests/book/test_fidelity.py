@@ -152,7 +152,8 @@ def test_steps_to_learn_counts_a_trial_that_never_passes_as_beyond_the_budget():
     assert bridge.slowdown_sentence(end, [slow]).endswith(
         "With each single Table 4.1 value, it gets there within the budget.")
     table = bridge.slowdown_table(end, [slow, stuck])
-    assert list(table.index) == ["(the stock end itself)", "+ batch_32", "+ tau_1e-3"]
+    assert list(table.index) == ["(the stock end itself)", "+ Table 4.1's minibatch size",
+                                 "+ Table 4.1's target update rate"]
     column = "median step of the first test above the threshold"
     assert list(table[column]) == ["100,000 steps", "beyond the budget", "200,000 steps"]
     assert list(table["against the stock end"]) == ["", "", "x2.0"]
@@ -209,7 +210,8 @@ def test_a_pair_is_reported_apart_from_the_single_changes():
     assert ("With the critic's L2 weight decay and Table 4.1's target update rate undone "
             "together, 3 of 4 trials learned (median 750).") in text
     table = bridge.bridge_table(rows).reset_index()
-    assert list(table["change"])[2] == "- critic_l2 & tau_1e-3 (stock values)"
+    assert list(table["change"])[2] == ("- the critic's L2 weight decay and Table 4.1's target "
+                                         "update rate (stock values)")
 
 
 def _pilot_result(name, held, trials=4):
