@@ -76,6 +76,22 @@ def show_tables_whole() -> None:
 
     for option in ("display.max_colwidth", "display.max_rows", "display.max_columns"):
         pd.set_option(option, None)
+    try:
+        from IPython import get_ipython
+    except ImportError:  # no IPython: nothing displays a table here
+        return
+    shell = get_ipython()
+    if shell is not None:  # a kernel: what glue and a cell's output draw a table with
+        shell.display_formatter.formatters["text/html"].for_type(pd.DataFrame, one_header_row)
+
+
+def one_header_row(frame) -> str:
+    """A DataFrame's HTML with its named index as the first column under one header row.
+    pandas puts an index's name on a second header row of empty cells, which reads as an
+    empty row at the top of the table."""
+    if not any(name is not None for name in frame.index.names):
+        return frame._repr_html_()
+    return frame.reset_index().to_html(index=False, na_rep="")  # class "dataframe", as pandas
 
 
 # What Markdown (with MyST's dollar maths) would read as markup in a sentence.

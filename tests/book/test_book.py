@@ -724,3 +724,16 @@ def test_the_comparison_sentence_sets_a_variant_beside_the_reference():
         "The comparison with the other noise waits for a result of the full profile, whose "
         "reference is shown; only the smoke profile's is stored. Profile 'smoke': 2 trials of "
         "4,000 steps")
+
+
+def test_a_table_with_a_named_index_has_one_header_row():
+    import pandas as pd
+
+    from ddpg.book.tables import one_header_row
+
+    frame = pd.DataFrame({"setting": ["a", "b"], "trials": ["1 of 2", "2 of 2"]}).set_index("setting")
+    html = one_header_row(frame)
+    assert html.count("<tr") == 3  # one header row, two body rows
+    assert "<th>setting</th>" in html and "<td>a</td>" in html
+    plain = pd.DataFrame({"trials": [1, 2]})  # no named index: pandas' own, unchanged
+    assert one_header_row(plain) == plain._repr_html_()
