@@ -35,7 +35,8 @@ class Agent(NamedTuple):
     learn: Callable[[Any], tuple]
     """learn(state) -> (state, metrics): draw a minibatch and `update` on it."""
     update: Callable[[Any, Any], tuple]
-    """update(state, batch) -> (state, metrics): one gradient step and target update."""
+    """update(state, batch) -> (state, metrics): one update of Algorithm 2 on a minibatch
+    (for DDPG: the critic's gradient step, the actor's, then the soft target updates)."""
     targets: Callable[[Any, Any], Any]
     """targets(state, batch) -> y: the TD targets `update` regresses on."""
     example_action: Any
@@ -67,5 +68,6 @@ def learn_from_replay(update: Callable, batch_size: int, use_replay: bool) -> Ca
 
 def learning_starts(warmup_steps: int, batch_size: int) -> int:
     """The count of stored transitions from which `learn` follows every `store`: after
-    the warm-up, and once a minibatch can be drawn."""
+    the warm-up, and once a minibatch can be drawn. The +1: the first `warmup_steps`
+    steps only fill the memory, so the next store is the first one an update follows."""
     return max(warmup_steps + 1, batch_size)

@@ -45,7 +45,8 @@ class DDPGConfig:
         is the reading of stable-baselines3 and OpenAI baselines (variance 0.133, about
         670 steps' memory).
       discount: reward discount gamma.
-      warmup_steps: environment steps that only fill the replay memory before training.
+      warmup_steps: environment steps that only fill the replay memory before training
+        (the next step is the first one an update follows).
       warmup_policy: how to act during the warm-up: ``initial`` (the initial policy plus
         noise, as the thesis) or ``uniform`` (uniformly random actions, as stable-baselines3).
       actor_hidden: hidden layer sizes of the policy network.

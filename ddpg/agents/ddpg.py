@@ -1,9 +1,10 @@
 """DDPG, the thesis's Algorithm 2, as pure functions over one state pytree.
 
 Line by line: line 5 is `explore` (pi(s) + M_t), lines 6-7 the loop and `store`,
-line 8 `learn` (minibatch), line 9 `losses.td_target` with the target networks,
-line 10 the critic step, line 11 the actor step (using the critic just updated, in the
-algorithm's order), lines 12-13 the soft target updates (`optax.incremental_update`).
+line 8 `learn` (minibatch), line 9 `targets` (`losses.td_target` with the target networks),
+and lines 10-13 `weighted_update`, the whole update in one function: the critic step, the
+actor step (using the critic just updated, in the algorithm's order), then the soft target
+updates (`optax.incremental_update`). `update` and `learn` are thin wrappers around it.
 
 With `replay_sampling` ``prioritized`` (the thesis's future work), line 8 draws in
 proportion to the last TD errors (`prioritized`), and lines 10 and 11 weigh each
@@ -83,6 +84,8 @@ def make_ddpg(config: DDPGConfig, observation_size: int, action_size: int = 1) -
                                          batch.next_obs, False)
         q_t, _ = critic_net.apply(state.critic_target.params, state.critic_target.state,
                                   batch.next_obs, next_action, False)
+        # With the default time_limit "terminal" (the author's code), gamma is 0 at the time
+        # limit, so y = r there; "bootstrap" keeps r + gamma Q', as most DDPG code does.
         gamma = losses.discounts(config.discount, batch.done, config.time_limit)
         return losses.td_target(batch.reward, gamma, q_t)
 

@@ -1,8 +1,8 @@
 """The losses of the thesis's algorithms, as small pure functions.
 
-Names follow rlax's time-index style: `q_tm1` is Q(s_{t}, a_t) of the transition's
-first state, `r_t` its reward, `discount_t` gamma, `q_t` the target network's value of
-the next state. We write these few lines ourselves rather than take rlax's, whose
+Names follow rlax, which indexes a transition (s_{t-1}, a_{t-1}, r_t, s_t): `q_tm1` is
+the value of the transition's first state and action (`Transition`'s s_t, a_t), `r_t` its
+reward, `discount_t` gamma, `q_t` the target network's value of its next state. We write these few lines ourselves rather than take rlax's, whose
 Q-learning loss is a Huber TD error and not the thesis's mean squared error.
 """
 from __future__ import annotations
@@ -62,7 +62,7 @@ SATURATION_MARGIN = 3.0
 def saturation_penalty(z, weight: float, margin: float = SATURATION_MARGIN):
     """c * mean over the batch of sum over action dimensions of max(|z| - m, 0)^2, for the
     policy's final pre-activations z (batch, action_size): zero inside the tanh's working
-    range, and a slope 2c(|z| - m) back towards it outside, where tanh'(z) has all but
-    vanished. Not the thesis: a remedy for actors held at a rail by their own tanh."""
+    range, and outside it a gradient of 2c(|z| - m) sign(z) / batch per sample back
+    towards it, where tanh'(z) has all but vanished. Not the thesis: a remedy for actors held at a rail by their own tanh."""
     excess = jnp.maximum(jnp.abs(z) - margin, 0.0)
     return weight * jnp.mean(jnp.sum(excess ** 2, axis=-1))

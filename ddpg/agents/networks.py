@@ -48,7 +48,9 @@ def final_init(scale):
 
 
 def _batch_norm(name):
-    # Decay 0.99 and eps 1e-3: TensorFlow's defaults, which the thesis's code used.
+    # Decay 0.99 and eps 1e-3: TensorFlow's defaults, which the thesis's code used (the
+    # moving averages are debiased here, not there: `fresh_batch_norm_state` says what
+    # that changes).
     return hk.BatchNorm(create_scale=True, create_offset=True, decay_rate=0.99, eps=1e-3,
                         name=name)
 
@@ -194,7 +196,12 @@ def fresh_batch_norm_state(state: hk.State) -> hk.State:
     inference mode every normalised layer would then scale its input by 1/sqrt(eps),
     about 32, so the initial policy that acts through the warm-up would slam the cart
     from rail to rail. Resetting them makes inference-mode batch norm the identity (up to
-    eps) until the first update, as in the thesis's TensorFlow code."""
+    eps) until the first update, as in the thesis's TensorFlow code.
+
+    One difference stays: Haiku debiases its moving averages (its counter is reset here
+    too), TensorFlow's batch norm does not. After the first update the running variance
+    is that minibatch's here and 0.99 + 0.01 v there; the two agree within 1% of the
+    start's weight after about 460 updates (0.99^460 = 0.01)."""
     def reset(module, name, value):
         if module.endswith("var_ema") and name == "average":
             return jnp.ones_like(value)

@@ -140,6 +140,9 @@ def build_shared_phi(config: DDPGConfig, observation_size: int, action_size: int
             td = losses.mean_squared_td_error(q_tm1, y, weights)
             total = td + losses.l2_penalty(both, config.critic_weight_decay)
             if with_heads:
+                # The heads' losses carry no importance weights: under prioritized replay
+                # (no declared experiment combines the two) their sampling bias, and phi's
+                # share of their gradients, stays uncorrected.
                 heads = {k: v for k, v in c_params.items() if k.startswith(("value", "model"))}
                 value, next_obs = heads_net.apply(heads, phi_net.apply(phi_params, batch.obs),
                                                   batch.action)
