@@ -343,8 +343,12 @@ def bridge_figure(rows: list[BridgeRow]):
 
 
 def _changes_text(row: BridgeRow) -> str:
-    """A point's changes as prose names them (`change_name`), not by their config names."""
-    return " and ".join(change_name(c) for c in row.changes)
+    """A point's changes as prose names them (`change_name`), not by their config names;
+    at the Table 4.1 end without "Table 4.1's", which the row's end already says."""
+    names = [change_name(c) for c in row.changes]
+    if row.side != "stock":
+        names = [n.removeprefix("Table 4.1's ") for n in names]
+    return " and ".join(names)
 
 
 def _point_label(row: BridgeRow) -> str:

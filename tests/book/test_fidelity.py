@@ -210,8 +210,8 @@ def test_a_pair_is_reported_apart_from_the_single_changes():
     assert ("With the critic's L2 weight decay and Table 4.1's target update rate undone "
             "together, 3 of 4 trials learned (median 750).") in text
     table = bridge.bridge_table(rows).reset_index()
-    assert list(table["change"])[2] == ("- the critic's L2 weight decay and Table 4.1's target "
-                                         "update rate (stock values)")
+    assert list(table["change"])[2] == ("- the critic's L2 weight decay and target update rate "
+                                         "(stock values)")
 
 
 def _pilot_result(name, held, trials=4):
