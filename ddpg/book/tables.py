@@ -35,6 +35,13 @@ def counted(n: int, noun: str, plural: str | None = None) -> str:
     return f"{n} {noun if n == 1 else plural or noun + 's'}"
 
 
+def k_of_n(k: int, n: int) -> str:
+    """"4 of its 10", "all 10 of its", "none of its 10": how many of a group, said as a
+    sentence says it (never "10 of its 10")."""
+    return f"all {n} of its" if k == n and n > 1 else "none of its " + str(n) if k == 0 \
+        else f"{k} of its {n}"
+
+
 def agree(n: int, singular: str, plural: str) -> str:
     """The word of the two that agrees with a count: agree(1, "holds", "hold") is "holds"."""
     return singular if n == 1 else plural
@@ -125,9 +132,13 @@ def labelled_notes(notes: list[tuple[str, str, str]]):
 
     if not notes:
         raise ValueError("notes: expected at least one (label, head, rest), got none")
-    # Each note opens a sentence: its label takes a capital ("The thesis's networks: ...").
-    return Markdown(" ".join(f"{_escape(label[:1].upper() + label[1:])}: "
-                             f"{prose_with_head(head, rest).data}" for label, head, rest in notes))
+    # Each note opens a sentence: its label takes a capital ("The thesis's networks: ..."),
+    # unless its first word is a name as written ("dm_control's", "DDPG").
+    def opening(label):
+        first = label.split(" ", 1)[0]
+        return label if "_" in first or first != first.lower() else label[:1].upper() + label[1:]
+    return Markdown(" ".join(f"{_escape(opening(label))}: {prose_with_head(head, rest).data}"
+                             for label, head, rest in notes))
 
 
 def _escape(text: str) -> str:

@@ -331,10 +331,12 @@ def test_a_figure_of_several_experiments_names_each_with_its_own_note():
     part.result.manifest["trials"] = list(range(8))
     md = report.labelled_notes([(s.result.experiment.name, *s.note_parts) for s in (whole, part)])
     rendered = MarkdownIt("commonmark").renderInline(md.data)
-    assert rendered == ("Batch_norm_canonical: <strong>Profile 'full': 10 trials of 1,000,000 "
-                        "steps</strong>. Batch_norm_ddpg_paper: <strong>Profile 'full': 8 of 10 "
+    assert rendered == ("batch_norm_canonical: <strong>Profile 'full': 10 trials of 1,000,000 "
+                        "steps</strong>. batch_norm_ddpg_paper: <strong>Profile 'full': 8 of 10 "
                         "trials of 1,000,000 steps</strong> (partial: the verdict is provisional; "
                         "python -m ddpg run batch_norm_ddpg_paper --profile full adds the rest).")
+    md = report.labelled_notes([("the thesis's networks", "Head", "."), ("dm_control's reward", "Head", ".")])
+    assert md.data.startswith("The thesis's networks: ") and " dm\\_control's reward: " in md.data
     with pytest.raises(ValueError, match="notes"):
         report.labelled_notes([])
 

@@ -20,14 +20,14 @@ def _future(balanced=10):
 def test_each_claims_row_is_its_decided_verdict_a_missing_run_is_not_run_and_a_smoke_one_unmeasured():
     shown = _future()
     rows = chapter.claim_rows(shown)
-    assert [r["the thesis hoped"] for r in rows] == [c.text for c in FUTURE_CLAIMS]
+    assert [r["the hope"] for r in rows] == [c.text for c in FUTURE_CLAIMS]
     for row, claim in zip(rows, FUTURE_CLAIMS):
         assert (row["verdict"], row["measured"]) == claims.decide(claim, shown)
         assert row["rule"] == claim.rule
     del shown["prioritized_replay"]
     row = chapter.claim_rows(shown)[[c.experiments[0] for c in FUTURE_CLAIMS].index(
         "prioritized_replay")]
-    assert row == {"the thesis hoped": "Prioritized replay learns sooner than the reference",
+    assert row == {"the hope": "Prioritized replay learns sooner than the reference",
                    "rule": row["rule"], "measured": "no full-length result yet",
                    "verdict": "not run"}
     # A smoke run standing in: not run, as the summary says, and no p-value of a few

@@ -54,8 +54,10 @@ def reach_rows(found: dict) -> list[dict]:
 def reach_table(found: dict):
     import pandas as pd
 
-    frame = pd.DataFrame(reach_rows(found)).set_index("exploration")
-    return frame.style.format({"entered the band": "{:.0%}", "steps in the band (median)": "{:.0f}",
+    # The exploration as the first column, not a named index: that would add a header row
+    # of empty cells (as `tables.one_header_row` avoids for plain tables).
+    frame = pd.DataFrame(reach_rows(found))
+    return frame.style.hide(axis="index").format({"entered the band": "{:.0%}", "steps in the band (median)": "{:.0f}",
                                "steps in the band (mean)": "{:.2f}",
                                "least |s1| (median, rad)": "{:.3f}",
                                "best cos s1 (median)": "{:.4f}"})

@@ -66,7 +66,7 @@ def claim_rows(shown: dict[str, Shown]) -> list[dict[str, str]]:
     rows = []
     for claim in FUTURE_CLAIMS:
         verdict, measured = outcome(claim, shown)
-        rows.append({"the thesis hoped": claim.text, "rule": claim.rule, "measured": measured,
+        rows.append({"the hope": claim.text, "rule": claim.rule, "measured": measured,
                      "verdict": verdict})
     return rows
 
