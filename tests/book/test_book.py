@@ -739,3 +739,15 @@ def test_a_table_with_a_named_index_has_one_header_row():
     assert "<th>setting</th>" in html and "<td>a</td>" in html
     plain = pd.DataFrame({"trials": [1, 2]})  # no named index: pandas' own, unchanged
     assert one_header_row(plain) == plain._repr_html_()
+
+
+def test_counts_read_as_a_sentence_says_them():
+    from ddpg.book.tables import agree, counted, k_of_n, of_trials, shown_difference
+
+    assert [k_of_n(10, 10), k_of_n(0, 10), k_of_n(4, 10), k_of_n(1, 1)] == [
+        "all 10 of its", "none of its 10", "4 of its 10", "1 of its 1"]
+    assert [counted(1, "trial"), counted(3, "trial"), counted(2, "child", "children")] == [
+        "1 trial", "3 trials", "2 children"]
+    assert agree(1, "holds", "hold") == "holds" and agree(0, "holds", "hold") == "hold"
+    assert of_trials([True, False, True]) == "2 of 3"
+    assert shown_difference(569.6, 153.4) == 417  # 570 - 153, as printed; not 416.2
