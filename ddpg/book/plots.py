@@ -23,6 +23,13 @@ def steps_label(x, _position=None) -> str:
     return f"{x / 1e3:g}k" if abs(x) >= 1e3 else f"{x:g}"
 
 
+def shade_warmup(ax, result, end: float, colour: str = "0.9", label: str | None = None) -> None:
+    """The warm-up, in which the agent only fills its replay memory, as a grey strip."""
+    warmup = getattr(result.experiment.agent, "warmup_steps", 0)
+    if warmup:
+        ax.axvspan(0, min(warmup, end), color=colour, zorder=0, label=label)
+
+
 def steps_axis(ax) -> None:
     """Label the x axis in environment steps, as "200k"."""
     from matplotlib.ticker import FuncFormatter
@@ -43,10 +50,7 @@ def plot_returns(ax, shown: Shown, colour: str = "tab:blue", label: str | None =
     ax.fill_between(steps, q25, q75, color=colour, alpha=0.3, lw=0,
                     label=None if label else "interquartile range")
     ax.plot(steps, q50, color="black" if label is None else colour, label=label or "median")
-    warmup = getattr(result.experiment.agent, "warmup_steps", 0)
-    if warmup:
-        ax.axvspan(0, min(warmup, steps[-1]), color="0.9", zorder=0,
-                   label=None if label else "warm-up")
+    shade_warmup(ax, result, steps[-1], label=None if label else "warm-up")
     if line is not None:
         ax.axhline(line[0], color="0.3", ls=":", lw=1, label=line[1])
     steps_axis(ax)
@@ -97,9 +101,7 @@ def plot_band_steps(ax, shown: Shown, colour: str) -> None:
     q25, q50, q75 = np.percentile(band_steps_over_training(result), [25, 50, 75], axis=0)
     ax.fill_between(steps, q25, q75, color=colour, alpha=0.3, lw=0)
     ax.plot(steps, q50, color=colour, marker=".", ms=3)
-    warmup = getattr(result.experiment.agent, "warmup_steps", 0)
-    if warmup:
-        ax.axvspan(0, min(warmup, steps[-1]), color="0.9", zorder=0)
+    shade_warmup(ax, result, steps[-1])
     steps_axis(ax)
     ax.set_ylabel("steps in the upright band")
     ax.set_title("steps in the band, per test episode", fontsize=9)
@@ -264,9 +266,7 @@ def paired_trials_figure(named: list[tuple[str, Shown]], trials, rest: float | N
                 continue
             ax.plot(result.eval_steps, returns[result.trials.index(trial)],
                     color=colours(i % 10), lw=1, label=f"trial {trial}")
-        warmup = getattr(result.experiment.agent, "warmup_steps", 0)
-        if warmup:
-            ax.axvspan(0, min(warmup, result.eval_steps[-1]), color="0.85", zorder=0)
+        shade_warmup(ax, result, result.eval_steps[-1], colour="0.85")
         if rest is not None:
             ax.axhline(rest, color="black", ls=":", lw=1)
         ax.set_title(title, fontsize=9)

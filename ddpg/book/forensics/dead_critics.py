@@ -123,19 +123,17 @@ def dead_sentence(found: list[Ranking], sizes, action_layer: int,
                      "." if cost is None else
                      f", and the action cost of {cost:g} cannot reach it through them."))
     held = [r for r in living if r.pinned]
-    if cost is not None and len(held) == 1:
-        (r,) = held  # one critic: its own numbers, not a median over one
-        text += (f" The critic of the pinned actor that still depends on the action values its "
-                 f"actor's action above rest by {r.preference:+.3f}. The true difference, for an "
-                 f"actor at full force that never reaches the band, is -{cost:g}. It ranks the "
-                 f"actor's rail best of the grid on {r.rail_best:.0%} of the steps.")
-    elif cost is not None and held:
-        text += (f" The critics of pinned actors that still depend on the action value their "
-                 f"actor's action above rest by a median of "
-                 f"{np.median([r.preference for r in held]):+.3f}. The true difference, for an "
-                 f"actor at full force that never reaches the band, is -{cost:g}. They rank the "
-                 f"actor's rail best of the grid on a median of "
-                 f"{np.median([r.rail_best for r in held]):.0%} of the steps.")
+    if cost is not None and held:
+        # One critic gets its own numbers, several their median: never "a median" of one.
+        one = len(held) == 1
+        median = "" if one else "a median of "
+        text += (f" The {'critic of the pinned actor' if one else 'critics of pinned actors'} "
+                 f"that still {agree(len(held), 'depends', 'depend')} on the action "
+                 f"{agree(len(held), 'values its', 'value their')} actor's action above rest "
+                 f"by {median}{np.median([r.preference for r in held]):+.3f}. The true "
+                 f"difference, for an actor at full force that never reaches the band, is "
+                 f"-{cost:g}. {'It ranks' if one else 'They rank'} the actor's rail best of the "
+                 f"grid on {median}{np.median([r.rail_best for r in held]):.0%} of the steps.")
     return text
 
 
