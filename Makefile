@@ -26,15 +26,16 @@ test: $(BIN)/.installed
 test-slow: $(BIN)/.installed
 	$(BIN)/python -m pytest -q --run-slow
 
-# jupyter-cache keys a chapter on its code alone: when anything in the results folder the
-# chapters read (DDPG_RESULTS, else results/; -L follows a folder of links) is newer than a
-# build's execution cache, drop that cache so the chapters show the new results, and
-# Sphinx's environment beside it (.doctrees), which otherwise re-reads, and so re-runs, only
-# the chapters whose source changed.
+# jupyter-cache keys a chapter on its own cells alone: when anything in the results folder
+# the chapters read (DDPG_RESULTS, else results/; -L follows a folder of links) or in the
+# code they import (ddpg/, tasks/) is newer than a build's execution cache, drop that cache
+# so the chapters show the new results and code, and Sphinx's environment beside it
+# (.doctrees), which otherwise re-reads, and so re-runs, only the chapters whose source
+# changed.
 define fresh_cache
-	@if [ -d $(1) ] && [ -n "$$(find -L "$${DDPG_RESULTS:-results}" -newer $(1) -print -quit \
-	  2>/dev/null)" ]; then \
-	  echo "results changed since the last build: re-running the chapters"; \
+	@if [ -d $(1) ] && [ -n "$$(find -L "$${DDPG_RESULTS:-results}" ddpg tasks -newer $(1) \
+	  -not -path '*/__pycache__*' -print -quit 2>/dev/null)" ]; then \
+	  echo "results or code changed since the last build: re-running the chapters"; \
 	  rm -rf $(1) $(dir $(1)).doctrees; fi
 endef
 

@@ -378,9 +378,18 @@ def reversed_in_later_half(claim: Claim, shown: dict[str, Shown]) -> tuple[int, 
     return (held, late) if late and 2 * agree < late else None
 
 
-def reversed_later(shown: dict[str, Shown]) -> list[tuple[Claim, int, int]]:
-    """Each claim that `reversed_in_later_half` finds, with its two counts."""
-    found = [(claim, reversed_in_later_half(claim, shown)) for claim in CLAIMS]
+def reversed_later(shown: dict[str, Shown],
+                   twins: dict[str, str] | None = None) -> list[tuple[Claim, int, int]]:
+    """Each claim that `reversed_in_later_half` finds, with its two counts. With `twins`
+    (as for `reproduction_rows`), each claim decided on its twins instead: the remedied
+    agent's verdicts can rest on where training stopped as well."""
+    found = []
+    for claim in CLAIMS:
+        if twins is None:
+            found.append((claim, reversed_in_later_half(claim, shown)))
+        elif all(twins.get(n) in shown for n in claim.experiments):
+            setting = with_twins(shown, {n: twins[n] for n in claim.experiments})
+            found.append((claim, reversed_in_later_half(claim, setting)))
     return [(claim, *counts) for claim, counts in found if counts]
 
 

@@ -15,7 +15,7 @@ import numpy as np
 
 from ddpg.book.claims import CLAIMS, FAILS, SWINGS, Claim, decide, with_twins
 from ddpg.book.future_work.claims import FUTURE_CLAIMS, future_claim_experiments
-from ddpg.book.tables import agree, whole
+from ddpg.book.tables import agree, of_trials, whole
 from ddpg.book.measures import (constant_push_returns, final_outcomes,
                                 late_balance_text, pinned, trial_returns, upright_band_steps)
 from ddpg.book.results import EVALUATION_EXPERIMENTS, Shown, book_profile, results
@@ -87,8 +87,7 @@ def column_verdict(claim: Claim, shown: dict[str, Shown], mapping: dict[str, str
 # Reasons: each a template over the stored results, at most REASON_WORDS words.
 
 def _count(mask) -> str:
-    mask = np.asarray(mask, bool)
-    return f"{int(mask.sum())}/{len(mask)}"
+    return of_trials(np.asarray(mask, bool), between="/")
 
 
 def _balance(s: Shown) -> str:

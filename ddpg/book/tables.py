@@ -47,11 +47,12 @@ def agree(n: int, singular: str, plural: str) -> str:
     return singular if n == 1 else plural
 
 
-def of_trials(flags) -> str:
-    """How many of a run's trials a per-trial flag holds for, as "4 of 10": a count, not a
-    share, so that a run with 2 of its 10 trials stored does not read "100%"."""
+def of_trials(flags, between: str = " of ") -> str:
+    """How many of a run's trials a per-trial flag holds for, as "4 of 10" (a sentence) or,
+    with ``between="/"``, "4/10" (a table's cell): a count, not a share, so that a run with 2
+    of its 10 trials stored does not read "100%"."""
     flags = [bool(f) for f in flags]
-    return f"{sum(flags)} of {len(flags)}"
+    return f"{sum(flags)}{between}{len(flags)}"
 
 
 # (row label of the thesis's Table 4.1, config field, note)

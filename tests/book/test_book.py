@@ -256,6 +256,13 @@ def test_a_verdict_is_named_as_reversed_only_where_most_late_evaluations_disagre
     assert "5.2" not in [f for f, _, _ in reversed_figures([9, 5, 8])]
     # Not reproduced at the end (5 of 10), and the rule holds at 2 of 3: reversed again.
     assert ("5.2", 2, 3) in reversed_figures([9, 9, 5])
+    # On the twins (the remedied agent's runs), each claim is decided on its twins alone,
+    # and a claim with an experiment that has no twin is not checked.
+    shown = {**_all("full"), "baseline": _over_budget("baseline", [9, 5, 8]),
+             "baseline_twin": _over_budget("baseline", [5, 5, 8])}
+    on_twins = claims.reversed_later(shown, {"baseline": "baseline_twin"})
+    assert [(c.figure, held, late) for c, held, late in on_twins] == [("5.2", 1, 3)]
+    assert "5.2" not in [c.figure for c, _, _ in claims.reversed_later(shown)]
 
 
 def test_a_sparse_run_finds_the_band_when_the_stated_share_of_its_trials_enters_it():
@@ -750,4 +757,5 @@ def test_counts_read_as_a_sentence_says_them():
         "1 trial", "3 trials", "2 children"]
     assert agree(1, "holds", "hold") == "holds" and agree(0, "holds", "hold") == "hold"
     assert of_trials([True, False, True]) == "2 of 3"
+    assert of_trials([True, False, True], between="/") == "2/3"  # a table cell
     assert shown_difference(569.6, 153.4) == 417  # 570 - 153, as printed; not 416.2

@@ -39,7 +39,8 @@ def test_shares_and_steps_in_the_band_are_counted_over_the_declared_episodes():
     rows = exploration.reach_rows(_found(BAND, RETURNS, LEAST))
     own = rows[0]
     # The first two episodes of each trial: 1 of 4 entered the band, with 3 steps.
-    assert own["episodes"] == 4 and own["entered the band"] == 0.25
+    assert own["episodes"] == 4 and own["entered the band (episodes)"] == 1
+    assert own["entered the band"] == 0.25
     assert own["steps in the band (mean)"] == 0.75 and own["steps in the band (median)"] == 0
     assert exploration.reach_sentence(_found(BAND, RETURNS, LEAST)).startswith("Of the 4 episodes of ")
     assert ", 1 (25%) entered the band at least once." in exploration.reach_sentence(

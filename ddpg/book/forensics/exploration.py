@@ -35,7 +35,7 @@ def _judged(found: dict, name: str, measure: str) -> np.ndarray:
 
 
 def reach_rows(found: dict) -> list[dict]:
-    """One row per exploration: its episodes, the share that entered the band, the steps
+    """One row per exploration: its episodes, how many entered the band and their share, the steps
     in the band per episode (median and mean) and the pole's closest approach to upright
     (the median over episodes of each episode's least |s1| and best cos s1)."""
     rows = []
@@ -43,6 +43,7 @@ def reach_rows(found: dict) -> list[dict]:
         band, least, best = (_judged(found, name, m)
                              for m in ("band_steps", "least_angle", "best_cos"))
         rows.append({"exploration": _label(str(name)), "episodes": int(band.size),
+                     "entered the band (episodes)": int((band > 0).sum()),
                      "entered the band": float((band > 0).mean()),
                      "steps in the band (median)": float(np.median(band)),
                      "steps in the band (mean)": float(band.mean()),
@@ -169,8 +170,8 @@ def reach_sentence(found: dict) -> str:
     others = [r for name, r in rows.items() if name != own["exploration"]]
     best = max(others, key=lambda r: r["entered the band"]) if others else None
     # Opening on "Of": a sentence that opens on a numeral reads as the end of the last.
-    entered = round(share * own["episodes"])
-    text = (f"Of the {own['episodes']} episodes of {own['exploration']}, {entered} "
+    text = (f"Of the {own['episodes']} episodes of {own['exploration']}, "
+            f"{own['entered the band (episodes)']} "
             f"({share:.0%}) entered the band at least once.")
     if best is not None:
         text += f" With {best['exploration']}, {best['entered the band']:.0%} did."
