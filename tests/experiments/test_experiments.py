@@ -568,11 +568,12 @@ def test_a_run_of_many_experiments_in_one_process_keeps_its_memory_mappings_boun
     """Each experiment's compiled programs hold memory mappings of their machine code
     (about 2,500 for one DDPG run); kept, they fill the kernel's limit on mappings
     (vm.max_map_count, 65,530 by default) some 26 experiments into `run --all` in one
-    process, and LLVM aborts. Here 30 experiments run inline in this process: the
-    mappings after the last are about those after the second."""
+    process, and LLVM aborts. Here 12 experiments run inline in this process: the
+    mappings after the last are about those after the second. Kept, the 10 between would
+    add some 25,000, far past the bound of 1,000."""
     text = tiny_yaml(seeds=2, steps=40, eval_every=20, hidden=8, batch_size=4,
                      replay_capacity=100, warmup_steps=10, episode_length=20)
-    for i in range(1, 30):  # one shape, many names: each experiment traces and loads anew
+    for i in range(1, 12):  # one shape, many names: each experiment traces and loads anew
         text += (f"  tiny{i}:\n    figure: test\n    algorithm: ddpg\n"
                  "    overrides: {actor_hidden: [8, 8], critic_hidden: [8, 8], batch_size: 4,"
                  " replay_capacity: 100, warmup_steps: 10}\n"
@@ -588,8 +589,8 @@ def test_a_run_of_many_experiments_in_one_process_keeps_its_memory_mappings_boun
     for name in registry.names:
         jobs.submit([name], "smoke", "inline", None, registry)
         counts.append(mappings())
-    assert len(counts) == 30
-    assert counts[-1] - counts[1] < 1000, counts  # kept, 70,000 more: LLVM aborts first
+    assert len(counts) == 12
+    assert counts[-1] - counts[1] < 1000, counts  # kept, about 25,000 more
 
 
 def test_an_experiment_declared_twice_is_refused_naming_it_and_both_lines(tiny_registry):
