@@ -388,8 +388,10 @@ def bridge_curves(rows: list[BridgeRow], change: str = "critic_l2"):
         ax.xaxis.set_major_formatter(plt.FuncFormatter(lambda x, _: f"{x / 1000:.0f}k"))
         ax.set_xlabel("environment steps", fontsize=8)
         ax.tick_params(labelsize=7)
-    left.legend(fontsize=7)
     fig.tight_layout()
+    # Below both panels: inside the left one it covered the stock end's curve.
+    fig.legend(*left.get_legend_handles_labels(), loc="upper center", ncol=2, fontsize=7,
+               frameon=False, bbox_to_anchor=(0.5, 0.0))
     return fig
 
 

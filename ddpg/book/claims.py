@@ -215,7 +215,8 @@ CLAIMS = (
           measure="trials balancing at the last test",
           if_not=("The pilot of this very experiment, with Table 4.1's L2, learned nothing by "
                   "its end. Without the L2, the actors may still pin at a rail and the critics "
-                  "go flat, as appendix B finds with the 10k warm-up. Its twin with both "
+                  "go flat (their value stops changing with the action), as appendix B finds "
+                  "with the 10k warm-up. Its twin with both "
                   "remedies asks it again.")),
     # Said of two rewards a constant apart, not of "the reward" and "its shift": the thesis
     # shifts its negative reward up to zero, the chosen setting shifts its zero one down.
@@ -314,15 +315,36 @@ def decide(claim: Claim, shown: dict[str, Shown]) -> tuple[str, str]:
     # What the rule gives on a smoke run is left out: beside "not tested" it read as a verdict.
     verdict = ("reproduced" if holds else "not reproduced") if full else f"not tested ({where})"
     if full and partial:
-        # Where the claim compares runs, the count says it is one of them (its name is an
-        # experiment's, for the status page, not for a reader of the verdict).
-        stored = " and ".join(f"{len(shown[n].result.trials)} of {shown[n].result.trials_declared}"
-                              for n in partial)
-        counts = (f"{stored} trials" if len(names) == 1 else
-                  f"a compared run has {stored} trials" if len(partial) == 1 else
-                  f"{len(partial)} compared runs have {stored} trials")
+        # Where the claim compares runs, each partial one is named by the claim's label for
+        # it (an experiment's name is for the status page, not for a reader of the verdict).
+        stored = [f"{len(shown[n].result.trials)} of {shown[n].result.trials_declared}"
+                  for n in partial]
+        if len(names) == 1:
+            counts = f"{stored[0]} trials"
+        elif len(claim.labels) == len(names):
+            label = dict(zip(names, claim.labels))
+            counts = " and ".join([f"{label[partial[0]]} has {stored[0]}"]
+                                  + [f"{label[n]} {k}" for n, k in zip(partial[1:], stored[1:])]
+                                  ) + " trials"
+        else:
+            counts = (f"a compared run has {stored[0]} trials" if len(partial) == 1 else
+                      f"{len(partial)} compared runs have {' and '.join(stored)} trials")
         verdict += f" (provisional: {counts})"
     return verdict, measured
+
+
+# A hope of the thesis's future work was never tested there, so there is nothing to
+# reproduce: its verdict says whether its rule holds, in these words.
+HOPE_SIDES = {"not reproduced": "does not hold", "reproduced": "holds"}
+
+
+def as_hope(verdict: str) -> str:
+    """A verdict of `decide` in a hope's words: "holds (provisional: ...)" for "reproduced
+    (provisional: ...)"; "not tested" stays as it is."""
+    for side, words in HOPE_SIDES.items():  # "not reproduced" first: it contains the other
+        if verdict.startswith(side):
+            return words + verdict[len(side):]
+    return verdict
 
 
 def with_twins(shown: dict[str, Shown], twins: dict[str, str]) -> dict[str, Shown]:

@@ -13,7 +13,8 @@ from typing import Callable
 
 import numpy as np
 
-from ddpg.book.claims import CLAIMS, FAILS, SWINGS, Claim, decide, with_twins
+from ddpg.book.claims import (CLAIMS, FAILS, SWINGS, Claim, as_hope, decide,
+                              reversed_in_later_half, with_twins)
 from ddpg.book.future_work.claims import FUTURE_CLAIMS, future_claim_experiments
 from ddpg.book.tables import agree, of_trials, whole
 from ddpg.book.measures import (constant_push_returns, final_outcomes,
@@ -76,12 +77,24 @@ def needed(registry=None) -> list[str]:
     return list(dict.fromkeys(names + future_claim_experiments()))
 
 
+# Said beside a verdict that most of the later half's evaluations would reverse
+# (`claims.reversed_in_later_half`): it rests on where training stopped.
+FRAGILE = "most later-half evaluations disagree"
+
+
+def flagged_verdict(claim: Claim, shown: dict[str, Shown]) -> str:
+    """The claim's verdict (`decide`), with FRAGILE in brackets where the later half would
+    mostly reverse it, so that a glance cell does not state it plainly."""
+    verdict = decide(claim, shown)[0]
+    return verdict + f" ({FRAGILE})" if reversed_in_later_half(claim, shown) else verdict
+
+
 def column_verdict(claim: Claim, shown: dict[str, Shown], mapping: dict[str, str] | None) -> str:
     """The claim's verdict with its experiments swapped for a column's; ``not run`` where
     the column has no counterpart of each (None) or they are not all stored."""
     if mapping is None or not all(m in shown for m in mapping.values()):
         return NOT_RUN
-    return decide(claim, with_twins(shown, mapping))[0]
+    return flagged_verdict(claim, with_twins(shown, mapping))
 
 
 # Reasons: each a template over the stored results, at most REASON_WORDS words.
@@ -118,16 +131,17 @@ def _reference(s, objective=None):
 def _batch_norm(s):
     # The rule asks it of each placement: say which placement meets it.
     parts = []
-    for name, label in (("batch_norm_canonical", "Canonical"),
+    for name, label in (("batch_norm_canonical", "canonical"),
                         ("batch_norm_ddpg_paper", "DDPG paper's")):
         o = final_outcomes(s[name].result)
         # Which half of the rule fails, so that a reader need not work it out from the counts.
         why = ("meets the rule" if o["swings_up"].mean() >= SWINGS and o["balances"].mean() <= FAILS
                else "swings up too rarely" if o["swings_up"].mean() < SWINGS
                else "balances too often")
-        parts.append(f"{label}: {_count(o['swings_up'])} swing up, {_count(o['balances'])} "
-                     f"balance, {_pins(s[name])} pin ({why}).")
-    return " ".join(parts)
+        parts.append(f"{label} {'passes' if why == 'meets the rule' else why} "
+                     f"({_count(o['swings_up'])} swing up, {_count(o['balances'])} balance)")
+    # The claim is on batch normalization, so one placement that fails the rule fails it.
+    return "Both must pass: " + "; ".join(parts) + "."
 
 
 def _worse(name):
@@ -240,7 +254,7 @@ def rows(shown: dict[str, Shown], objective=None, registry=None) -> list[GlanceR
     out = []
     for claim in CLAIMS:
         verdicts = (column_verdict(claim, shown, counterparts(claim, LITERAL)),
-                    decide(claim, shown)[0],
+                    flagged_verdict(claim, shown),
                     column_verdict(claim, shown, counterparts(claim, freed)))
         reason = REASONS[claim.figure]
         out.append(GlanceRow(claim.figure, claim.anchor, claim.text, verdicts, claim.measure,
@@ -253,7 +267,7 @@ def rows(shown: dict[str, Shown], objective=None, registry=None) -> list[GlanceR
     for claim in FUTURE_CLAIMS:
         if all(n in shown for n in claim.experiments):
             verdict, measured = decide(claim, shown)
-            out.append(GlanceRow(claim.figure, claim.anchor, claim.text, ("", verdict, ""),
+            out.append(GlanceRow(claim.figure, claim.anchor, claim.text, ("", as_hope(verdict), ""),
                                  claim.measure, _without_test(measured), future=True))
     return out
 
@@ -285,16 +299,19 @@ def short_verdict(verdict: str) -> tuple[str, str]:
     brackets, what limits it (another profile, or the trials stored so far)."""
     if verdict == NOT_RUN:
         return "not run", "verdict-none"
-    side = next((s for s in ("not reproduced", "reproduced", "not tested") if
-                 verdict.startswith(s)), verdict)
+    side = next((s for s in ("not reproduced", "reproduced", "not tested", "does not hold",
+                             "holds") if verdict.startswith(s)), verdict)
     notes = []
     if side == "not tested":
         notes.append(verdict[len("not tested ("):].split(")")[0])
     if "(provisional: " in verdict:
-        count = verdict.split("(provisional: ", 1)[1].rstrip(")")
+        count = verdict.split("(provisional: ", 1)[1].split(")")[0]
         notes.append(count + " so far")
+    if f"({FRAGILE})" in verdict:
+        notes.append(FRAGILE)
     text = side + (f" ({'; '.join(notes)})" if notes else "")
-    css = {"reproduced": "verdict-yes", "not reproduced": "verdict-no"}.get(side, "verdict-none")
+    css = {"reproduced": "verdict-yes", "not reproduced": "verdict-no", "holds": "verdict-yes",
+           "does not hold": "verdict-no"}.get(side, "verdict-none")
     return text, css
 
 

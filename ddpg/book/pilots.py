@@ -107,11 +107,14 @@ def _value(v) -> str:
 
 
 def _differs_in_words(experiment: Experiment) -> str:
-    """The same, as prose names it: each field by its row of Table 4.1 ("the critic weight
-    decay at 0"), a field that the table lacks by its name."""
+    """The same, as prose names it: each field by its row of Table 4.1, with both values
+    ("the critic weight decay, 0 in place of Table 4.1's 0.01"), a field that the table
+    lacks by its name."""
     labels = {field: label for label, field, _ in TABLE_4_1_ROWS}
-    return ", ".join(f"the {labels.get(name, name)[0].lower() + labels.get(name, name)[1:]} "
-                     f"at {_value(v)}" for name, v in _changed_fields(experiment)) or "nothing"
+    table = DDPGConfig()
+    return "; ".join(f"the {labels.get(name, name)[0].lower() + labels.get(name, name)[1:]}, "
+                     f"{_value(v)} in place of Table 4.1's {_value(getattr(table, name))}"
+                     for name, v in _changed_fields(experiment)) or "nothing"
 
 
 def title_of(experiment: Experiment) -> str:
@@ -371,8 +374,8 @@ def pilot_choice(rows: list[PilotRow]) -> tuple[PilotRow | None, str]:
         if row.learns:
             return row, (f"{none}. It learns on a deviation, {title_of(row.experiment)}: "
                          f"{held(row)}. That setting differs from Table 4.1 in "
-                         f"{_differs_in_words(row.experiment)}, the value the bridge finds "
-                         "to stop learning. The book names it as a deviation from the thesis.")
+                         f"{_differs_in_words(row.experiment)}. The book names the setting as "
+                         "a deviation from the thesis.")
         if row.verdict is None:
             return None, (f"No choice yet: {none}, nor on any deviation before "
                           f"{title_of(row.experiment)}, which {pending(row)}.")

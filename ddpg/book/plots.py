@@ -61,7 +61,12 @@ def plot_returns(ax, shown: Shown, colour: str = "tab:blue", label: str | None =
 def legend_below(fig, ax, columns: int = 4) -> None:
     """One legend for the figure, under its panels, so that it covers no data."""
     handles, labels = ax.get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=columns, fontsize=8, frameon=False)
+    legend = fig.legend(handles, labels, loc="lower center", ncol=columns, fontsize=8,
+                        frameon=False)
+    # A trace drawn faint (the action, under the states) gets a full-strength legend line.
+    for line in legend.get_lines():
+        line.set_alpha(1.0)
+        line.set_linewidth(max(line.get_linewidth(), 1.3))
 
 
 def families_figure(title: str, pairs: list[tuple[str, Shown]], line=None, band: bool = False):

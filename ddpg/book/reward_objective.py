@@ -164,7 +164,8 @@ def objective_figure(result: dict):
                        label=f"the thesis's weight, {thesis_weight:g}")
             ax.set_title(f"{step:g} s per step, gamma {gamma:g}", fontsize=9)
             ax.set_xlabel("spin weight", fontsize=8)
-            ax.set_ylabel("discounted return", fontsize=8)
+            ax.set_ylabel("discounted return" if gamma < 1 else "return (undiscounted)",
+                          fontsize=8)
             ax.tick_params(labelsize=7)
     fig.tight_layout(rect=(0, 0.08, 1, 1))
     handles, labels = axes[0, 0].get_legend_handles_labels()

@@ -1,9 +1,11 @@
 """The book's measures and verdict rules, on hand-built results."""
+import dataclasses
+
 import numpy as np
 import pytest
 
 from ddpg import book
-from ddpg.book import glance
+from ddpg.book import claims, glance
 from ddpg.experiments.registry import load_registry
 from ddpg.experiments.store import ExperimentResult
 
@@ -112,16 +114,26 @@ def test_verdicts_follow_the_stated_rules_on_full_results_only():
     row = book.reproduction_rows(shown)[2]
     assert row["verdict"] == "not tested (smoke profile for 1 of the 2 runs it compares)"
     assert glance.short_verdict(row["verdict"])[0] == "not tested (smoke profile for 1 of the 2 runs it compares)"
-    # A partial run among those compared is counted without its experiment's name.
+    # A partial run among those compared is counted by the claim's label for it, not by
+    # its experiment's name.
     shown["no_target_network"] = _shown("no_target_network", "full", 0, -300.0)
     shown["no_target_network"].result.manifest["trials"] = list(range(8))
     row = book.reproduction_rows(shown)[2]
-    assert row["verdict"] == "reproduced (provisional: a compared run has 8 of 10 trials)"
+    assert row["verdict"] == "reproduced (provisional: no target networks has 8 of 10 trials)"
     assert glance.short_verdict(row["verdict"])[0] == (
-        "reproduced (a compared run has 8 of 10 trials so far)")
+        "reproduced (no target networks has 8 of 10 trials so far)")
     shown["baseline"].result.manifest["trials"] = list(range(4))
     row = book.reproduction_rows(shown)[2]
-    assert row["verdict"] == "reproduced (provisional: 2 compared runs have 8 of 10 and 4 of 10 trials)"
+    assert row["verdict"] == ("reproduced (provisional: no target networks has 8 of 10 and the "
+                              "reference 4 of 10 trials)")
+    assert claims.as_hope(row["verdict"]) == ("holds (provisional: no target networks has 8 "
+                                              "of 10 and the reference 4 of 10 trials)")
+    assert claims.as_hope("not reproduced") == "does not hold"
+    assert claims.as_hope("not tested (smoke profile)") == "not tested (smoke profile)"
+    # A claim without labels counts its partial runs.
+    unlabelled = dataclasses.replace(claims.CLAIMS[2], labels=())
+    assert claims.decide(unlabelled, shown)[0] == (
+        "reproduced (provisional: 2 compared runs have 8 of 10 and 4 of 10 trials)")
 
 
 def test_the_reward_bias_claim_reads_which_reward_starts_at_zero_off_the_data():
@@ -256,6 +268,13 @@ def test_a_verdict_is_named_as_reversed_only_where_most_late_evaluations_disagre
     assert "5.2" not in [f for f, _, _ in reversed_figures([9, 5, 8])]
     # Not reproduced at the end (5 of 10), and the rule holds at 2 of 3: reversed again.
     assert ("5.2", 2, 3) in reversed_figures([9, 9, 5])
+    # The glance table flags such a verdict in its cell rather than stating it plainly.
+    fragile = {**_all("full"), "baseline": _over_budget("baseline", [5, 5, 8])}
+    verdict = glance.flagged_verdict(claims.CLAIMS[0], fragile)
+    assert verdict == f"reproduced ({glance.FRAGILE})"
+    assert glance.short_verdict(verdict) == (f"reproduced ({glance.FRAGILE})", "verdict-yes")
+    steady = {**_all("full"), "baseline": _over_budget("baseline", [9, 5, 8])}
+    assert glance.flagged_verdict(claims.CLAIMS[0], steady) == "reproduced"
     # On the twins (the remedied agent's runs), each claim is decided on its twins alone,
     # and a claim with an experiment that has no twin is not checked.
     shown = {**_all("full"), "baseline": _over_budget("baseline", [9, 5, 8]),

@@ -380,9 +380,8 @@ def test_the_pilot_choice_follows_its_rule():
     assert chosen.experiment.name == deviation
     assert why == (f"Table 4.1 learns on none of the 3 candidates. It learns on a deviation, "
                    f"{_title(deviation)}: 3 of 4 trials hold the pole at the end. That setting "
-                   "differs from Table 4.1 in the critic weight decay at 0, the value the "
-                   "bridge finds to stop learning. The book names it as a deviation from the "
-                   "thesis.")
+                   "differs from Table 4.1 in the critic weight decay, 0 in place of Table "
+                   "4.1's 0.01. The book names the setting as a deviation from the thesis.")
     chosen, why = pilots.pilot_choice(_pilot_rows({first: 0, spin: 1, sparse: 0, deviation: 0,
                                                 fallback: 4}, {deviation: 2}))
     assert chosen is None and why.endswith(

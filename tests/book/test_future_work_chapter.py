@@ -22,7 +22,10 @@ def test_each_claims_row_is_its_decided_verdict_a_missing_run_is_not_run_and_a_s
     rows = chapter.claim_rows(shown)
     assert [r["the hope"] for r in rows] == [c.text for c in FUTURE_CLAIMS]
     for row, claim in zip(rows, FUTURE_CLAIMS):
-        assert (row["verdict"], row["measured"]) == claims.decide(claim, shown)
+        verdict, measured = claims.decide(claim, shown)
+        # A hope says whether its rule holds: the thesis never tested it to be reproduced.
+        assert (row["verdict"], row["measured"]) == (claims.as_hope(verdict), measured)
+        assert row["verdict"].startswith(("holds", "does not hold"))
         assert row["rule"] == claim.rule
     del shown["prioritized_replay"]
     row = chapter.claim_rows(shown)[[c.experiments[0] for c in FUTURE_CLAIMS].index(
@@ -53,7 +56,7 @@ def test_a_verdict_that_fails_gives_its_hypothesis_and_one_that_holds_does_not()
     failed = _future()
     failed["shared_phi"] = _shown("shared_phi", "full", 0, -300.0)  # far below the reference
     text = chapter.verdict_sentence(shared, failed)
-    assert text.startswith(shared.text + ": not reproduced. Measured: median -300 vs ")
+    assert text.startswith(shared.text + ": does not hold. Measured: median -300 vs ")
     assert text.endswith(f" Why it may not hold, a hypothesis: {shared.if_not}")
 
 

@@ -11,9 +11,10 @@ import jax
 import numpy as np
 
 from ddpg.agents.networks import count_parameters
-from ddpg.book.claims import Claim, decide
+from ddpg.book.claims import HOPE_SIDES, Claim, as_hope, decide
 from ddpg.book.future_work.claims import FUTURE_CLAIMS, REFERENCE
 from ddpg.book.glance import NOT_RUN
+from ddpg.book.measures import trial_returns
 from ddpg.book.results import DEFAULT_PROFILE, Shown
 from ddpg.book.tables import whole
 from ddpg.experiments import loading, throughput
@@ -47,15 +48,16 @@ def outcome(claim: Claim, shown: dict[str, Shown]) -> tuple[str, str]:
         return NOT_RUN, "no full-length result yet"
     if any(shown[n].profile != DEFAULT_PROFILE for n in claim.experiments):
         return NOT_RUN, SMOKE_ONLY
-    return decide(claim, shown)
+    verdict, measured = decide(claim, shown)
+    return as_hope(verdict), measured
 
 
 def verdict_sentence(claim: Claim, shown: dict[str, Shown]) -> str:
     """A section's first line for one claim: the hope, its verdict, what was measured; and
-    where the verdict is "not reproduced", what may explain it (`Claim.if_not`)."""
+    where the rule does not hold, what may explain it (`Claim.if_not`)."""
     verdict, measured = outcome(claim, shown)
     text = f"{claim.text}: {verdict}. Measured: {measured}."
-    if verdict.startswith("not reproduced") and claim.if_not:
+    if verdict.startswith(HOPE_SIDES["not reproduced"]) and claim.if_not:
         text += f" Why it may not hold, a hypothesis: {claim.if_not}"
     return text
 
@@ -108,6 +110,24 @@ def native_scores(shown: Shown) -> np.ndarray:
     e = shown.result.experiment
     scores = loading.swingup_scores(e.name, shown.profile)
     return np.array([float(np.median(scores[t])) for t in sorted(scores)])
+
+
+def native_minus_final(shown: Shown) -> np.ndarray:
+    """Per trial scored, its median score on cartpole.swingup (`native_scores`) minus its
+    final test return, where the chosen setting is the suite's own task: what new starts
+    and 10 episodes change, measured."""
+    e = shown.result.experiment
+    scores = loading.swingup_scores(e.name, shown.profile)
+    final = trial_returns(shown.result)[:, -1]
+    index = {t: i for i, t in enumerate(shown.result.trials)}
+    return np.array([float(np.median(scores[t])) - float(final[index[t]])
+                     for t in sorted(scores) if t in index])
+
+
+def published_range() -> tuple[float, float]:
+    """The lowest and highest published mean score (PUBLISHED's "801 ± 57")."""
+    means = [float(score.split("±")[0]) for _, score, _, _ in PUBLISHED]
+    return min(means), max(means)
 
 
 def native_rows(named: list[tuple[str, Shown]]) -> list[dict[str, str]]:

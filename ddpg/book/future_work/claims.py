@@ -98,7 +98,9 @@ FUTURE_CLAIMS = (
                   "starts equal to the plain network. So it keeps the reference's weaknesses: "
                   "its actors can pin at a rail as the reference's do (appendix A)."),
           figure="section 5.2", anchor="future_work#fig-normalization",
-          measure="final return; trials balancing against batch norm's"),
+          measure="final return; trials balancing against batch norm's",
+          labels=("weight normalization", "the reference", "canonical batch norm",
+                  "the DDPG paper's batch norm")),
     Claim("Layer normalization learns as well as the reference and balances where batch "
           "normalization does not",
           ("layer_norm", REFERENCE) + BATCH_NORM,
@@ -109,7 +111,9 @@ FUTURE_CLAIMS = (
                   "of the critic's gradient in the action, which sets the actor's steps. "
                   "Table 4.1's learning rates were chosen without it."),
           figure="section 5.2", anchor="future_work#fig-normalization",
-          measure="final return; trials balancing against batch norm's"),
+          measure="final return; trials balancing against batch norm's",
+          labels=("layer normalization", "the reference", "canonical batch norm",
+                  "the DDPG paper's batch norm")),
     Claim("Prioritized replay learns sooner than the reference",
           ("prioritized_replay", REFERENCE),
           "a higher median, over trials, of the mean test return over the first half of the "
@@ -119,7 +123,8 @@ FUTURE_CLAIMS = (
                   "mark useful transitions. The importance weights correct least then, while "
                   "their exponent is small."),
           figure="section 6", anchor="future_work#fig-prioritized",
-          measure="mean test return over the first half"),
+          measure="mean test return over the first half",
+          labels=("prioritized replay", "the reference")),
     Claim("A first layer shared by actor and critic learns as well as the reference, with "
           "fewer parameters",
           ("shared_phi", REFERENCE),
@@ -131,7 +136,8 @@ FUTURE_CLAIMS = (
                   "critic's values rest on, once per update. A run with the actor's gradient "
                   "stopped at the shared layer would test this."),
           figure="section 6", anchor="future_work#fig-shared",
-          measure="median final return against the reference's lower quartile"),
+          measure="median final return against the reference's lower quartile",
+          labels=("the shared layer", "the reference")),
     Claim("A value head and a model head on the shared layer help it learn",
           ("shared_phi_model_value", "shared_phi"),
           "a higher median final return than the shared layer without heads",
@@ -140,7 +146,8 @@ FUTURE_CLAIMS = (
                   "tuned. A model head weighted too heavily pulls the features toward "
                   "predicting the next state rather than the value."),
           figure="section 6, Figure 6.1", anchor="future_work#fig-shared",
-          measure="median final return against the shared layer's"),
+          measure="median final return against the shared layer's",
+          labels=("the shared layer with heads", "the one without")),
     Claim("With both remedies the reference's final actions switch less and score higher",
           ("baseline_freed", REFERENCE),
           "a lower median change of action per step in the last test episode, and a higher "
@@ -150,7 +157,8 @@ FUTURE_CLAIMS = (
                   "a policy that switches from rail to rail can score well, so nothing asks "
                   "its actions to change less."),
           figure="remedies", anchor="future_work#fig-reference-freed",
-          measure="action change per step; final return"),
+          measure="action change per step; final return",
+          labels=("the remedied reference", "the reference")),
 )
 
 
