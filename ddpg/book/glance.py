@@ -82,10 +82,10 @@ def needed(registry=None) -> list[str]:
 FRAGILE = "most later-half evaluations disagree"
 
 
-def flagged_verdict(claim: Claim, shown: dict[str, Shown]) -> str:
-    """The claim's verdict (`decide`), with FRAGILE in brackets where the later half would
-    mostly reverse it, so that a glance cell does not state it plainly."""
-    verdict = decide(claim, shown)[0]
+def flagged_verdict(claim: Claim, shown: dict[str, Shown], verdict: str | None = None) -> str:
+    """The claim's verdict (`decide`'s, unless given), with FRAGILE in brackets where the
+    later half would mostly reverse it, so that a glance cell does not state it plainly."""
+    verdict = decide(claim, shown)[0] if verdict is None else verdict
     return verdict + f" ({FRAGILE})" if reversed_in_later_half(claim, shown) else verdict
 
 
@@ -267,7 +267,8 @@ def rows(shown: dict[str, Shown], objective=None, registry=None) -> list[GlanceR
     for claim in FUTURE_CLAIMS:
         if all(n in shown for n in claim.experiments):
             verdict, measured = decide(claim, shown)
-            out.append(GlanceRow(claim.figure, claim.anchor, claim.text, ("", as_hope(verdict), ""),
+            verdict = as_hope(flagged_verdict(claim, shown, verdict))
+            out.append(GlanceRow(claim.figure, claim.anchor, claim.text, ("", verdict, ""),
                                  claim.measure, _without_test(measured), future=True))
     return out
 

@@ -32,7 +32,7 @@ def test_each_claims_row_is_its_decided_verdict_a_missing_run_is_not_run_and_a_s
         "prioritized_replay")]
     assert row == {"the hope": "Prioritized replay learns sooner than the reference",
                    "rule": row["rule"], "measured": "no full-length result yet",
-                   "verdict": "not run"}
+                   "verdict": "not run", "rule holds in the later half": ""}
     # A smoke run standing in: not run, as the summary says, and no p-value of a few
     # thousand steps shown.
     shown["prioritized_replay"] = _shown("prioritized_replay", "smoke", 0, 0.0)
@@ -101,3 +101,27 @@ def test_the_speed_rows_read_the_newest_variants_record():
                                        ("none", "not_a_run")])
     assert [r["run"] for r in rows] == ["ref", "wn"] and rows[0]["beside the reference"] == "1.00x"
     assert device and np.isfinite(float(rows[1]["beside the reference"].rstrip("x")))
+
+
+def test_a_hope_that_most_of_the_later_half_reverses_is_counted_and_flagged():
+    from test_book import _over_budget
+
+    # The shared layer's median final return reaches the reference's lower quartile (400)
+    # at the last evaluation only: at half and three quarters of the budget it is -300.
+    shown = _future()
+    shown["baseline"] = _over_budget("baseline", [10, 10, 10])
+    shown["shared_phi"] = _over_budget("shared_phi", [10, 10, 10])
+    shown["shared_phi"].result.metrics["test_returns"][:, 2:4] = -300.0
+    (shared,) = chapter.section_claims("fig-shared")[:1]
+    assert chapter.outcome(shared, shown)[0] == "holds"
+    assert [(c.text, held, late) for c, held, late in chapter.fragile_hopes(shown)] == [
+        (shared.text, 1, 3)]
+    row = chapter.claim_rows(shown)[list(FUTURE_CLAIMS).index(shared)]
+    assert row["rule holds in the later half"] == "at 1 of 3 evaluations"
+    (cell,) = [r.verdicts[1] for r in glance.rows(shown) if r.future and r.finding == shared.text]
+    assert cell == f"holds ({glance.FRAGILE})"
+    assert ("Its rule holds at 1 of the 3 kept evaluations from half the budget on, so the "
+            "verdict rests on where training stopped.") in chapter.verdict_sentence(shared, shown)
+    # Held at every late evaluation: nothing to flag.
+    shown["shared_phi"] = _over_budget("shared_phi", [10, 10, 10])
+    assert shared.text not in [c.text for c, _, _ in chapter.fragile_hopes(shown)]

@@ -11,7 +11,8 @@ import jax
 import numpy as np
 
 from ddpg.agents.networks import count_parameters
-from ddpg.book.claims import HOPE_SIDES, Claim, as_hope, decide
+from ddpg.book.claims import (HOPE_SIDES, Claim, as_hope, decide, later_half_holds,
+                              reversed_in_later_half)
 from ddpg.book.future_work.claims import FUTURE_CLAIMS, REFERENCE
 from ddpg.book.glance import NOT_RUN
 from ddpg.book.measures import trial_returns
@@ -53,10 +54,15 @@ def outcome(claim: Claim, shown: dict[str, Shown]) -> tuple[str, str]:
 
 
 def verdict_sentence(claim: Claim, shown: dict[str, Shown]) -> str:
-    """A section's first line for one claim: the hope, its verdict, what was measured; and
-    where the rule does not hold, what may explain it (`Claim.if_not`)."""
+    """A section's first line for one claim: the hope, its verdict, what was measured;
+    where most of the later half would reverse the verdict, that count; and where the rule
+    does not hold, what may explain it (`Claim.if_not`)."""
     verdict, measured = outcome(claim, shown)
     text = f"{claim.text}: {verdict}. Measured: {measured}."
+    counts = None if verdict == NOT_RUN else reversed_in_later_half(claim, shown)
+    if counts:
+        text += (f" Its rule holds at {counts[0]} of the {counts[1]} kept evaluations from half "
+                 "the budget on, so the verdict rests on where training stopped.")
     if verdict.startswith(HOPE_SIDES["not reproduced"]) and claim.if_not:
         text += f" Why it may not hold, a hypothesis: {claim.if_not}"
     return text
@@ -64,13 +70,30 @@ def verdict_sentence(claim: Claim, shown: dict[str, Shown]) -> str:
 
 def claim_rows(shown: dict[str, Shown]) -> list[dict[str, str]]:
     """One row per future-work claim: the hope, its rule, what was measured, the verdict
-    (`outcome`)."""
+    (`outcome`), and at how many of the later half's kept evaluations the rule holds
+    (`later_half_holds`, as for the thesis's claims; empty where the hope is not run)."""
     rows = []
     for claim in FUTURE_CLAIMS:
         verdict, measured = outcome(claim, shown)
+        late = ""
+        if verdict != NOT_RUN:
+            held, evaluations = later_half_holds(claim, shown)
+            late = f"at {held} of {evaluations} evaluations"
         rows.append({"the hope": claim.text, "rule": claim.rule, "measured": measured,
-                     "verdict": verdict})
+                     "verdict": verdict, "rule holds in the later half": late})
     return rows
+
+
+def fragile_hopes(shown: dict[str, Shown]) -> list[tuple[Claim, int, int]]:
+    """Each hope with full-length results whose verdict most of the later half's
+    evaluations would reverse (`reversed_in_later_half`), with its two counts."""
+    found = []
+    for claim in FUTURE_CLAIMS:
+        if outcome(claim, shown)[0] != NOT_RUN:
+            counts = reversed_in_later_half(claim, shown)
+            if counts:
+                found.append((claim, *counts))
+    return found
 
 
 @dataclasses.dataclass(frozen=True)
