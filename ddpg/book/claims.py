@@ -323,9 +323,9 @@ def decide(claim: Claim, shown: dict[str, Shown]) -> tuple[str, str]:
             counts = f"{stored[0]} trials"
         elif len(claim.labels) == len(names):
             label = dict(zip(names, claim.labels))
-            counts = " and ".join([f"{label[partial[0]]} has {stored[0]}"]
-                                  + [f"{label[n]} {k}" for n, k in zip(partial[1:], stored[1:])]
-                                  ) + " trials"
+            parts = [f"{label[n]} has {k}" for n, k in zip(partial, stored)]
+            counts = (", ".join(parts[:-1]) + " and " if len(parts) > 1 else "") + parts[-1] \
+                + " trials"
         else:
             counts = (f"a compared run has {stored[0]} trials" if len(partial) == 1 else
                       f"{len(partial)} compared runs have {' and '.join(stored)} trials")
@@ -357,8 +357,7 @@ def pinned_counts(claim: Claim, shown: dict[str, Shown]) -> str:
     """The actors pinned at a rail at the last test, per experiment of the claim: the first
     obstacle a verdict may be measuring instead of the claim (the evaluation's appendix A).
     Where the claim compares runs, each count is named by the claim's label for its run."""
-    counts = [f"{int(pinned(shown[n].result).sum())}/{len(shown[n].result.trials)}"
-              for n in claim.experiments]
+    counts = [of_trials(pinned(shown[n].result), between="/") for n in claim.experiments]
     if len(counts) > 1 and len(claim.labels) == len(counts):
         counts = [f"{label}: {count}" for label, count in zip(claim.labels, counts)]
     return "; ".join(counts)
@@ -398,6 +397,13 @@ def reversed_in_later_half(claim: Claim, shown: dict[str, Shown]) -> tuple[int, 
     held, late = later_half_holds(claim, shown)
     agree = held if verdict.startswith("reproduced") else late - held
     return (held, late) if late and 2 * agree < late else None
+
+
+def reversal_note(figure: str, held: int, late: int) -> str:
+    """A claim whose verdict the later half would mostly reverse, as a sentence lists it:
+    "Figure 5.2 (its rule holds at 2 of 6)"."""
+    named = f"Figure {figure}" if figure[:1].isdigit() else figure
+    return f"{named} (its rule holds at {held} of {late})"
 
 
 def reversed_later(shown: dict[str, Shown],

@@ -82,19 +82,21 @@ def needed(registry=None) -> list[str]:
 FRAGILE = "most later-half evaluations disagree"
 
 
-def flagged_verdict(claim: Claim, shown: dict[str, Shown], verdict: str | None = None) -> str:
-    """The claim's verdict (`decide`'s, unless given), with FRAGILE in brackets where the
-    later half would mostly reverse it, so that a glance cell does not state it plainly."""
-    verdict = decide(claim, shown)[0] if verdict is None else verdict
-    return verdict + f" ({FRAGILE})" if reversed_in_later_half(claim, shown) else verdict
-
-
 def column_verdict(claim: Claim, shown: dict[str, Shown], mapping: dict[str, str] | None) -> str:
     """The claim's verdict with its experiments swapped for a column's; ``not run`` where
     the column has no counterpart of each (None) or they are not all stored."""
     if mapping is None or not all(m in shown for m in mapping.values()):
         return NOT_RUN
-    return flagged_verdict(claim, with_twins(shown, mapping))
+    return decide(claim, with_twins(shown, mapping))[0]
+
+
+def column_fragile(claim: Claim, shown: dict[str, Shown], mapping: dict[str, str] | None) -> bool:
+    """Whether most of the later half would reverse the column's verdict: the glance cell
+    then says FRAGILE beside it. (No mapping: the claim's own experiments.)"""
+    if mapping is not None and not all(m in shown for m in mapping.values()):
+        return False
+    setting = shown if mapping is None else with_twins(shown, mapping)
+    return reversed_in_later_half(claim, setting) is not None
 
 
 # Reasons: each a template over the stored results, at most REASON_WORDS words.
@@ -141,7 +143,8 @@ def _batch_norm(s):
         parts.append(f"{label} {'passes' if why == 'meets the rule' else why} "
                      f"({_count(o['swings_up'])} swing up, {_count(o['balances'])} balance)")
     # The claim is on batch normalization, so one placement that fails the rule fails it.
-    return "Both must pass: " + "; ".join(parts) + "."
+    return "Both placements must pass. " + parts[0][0].upper() + parts[0][1:] + "; " \
+        + "; ".join(parts[1:]) + "."
 
 
 def _worse(name):
@@ -244,6 +247,8 @@ class GlanceRow:
     measure: str
     reason: str
     future: bool = False  # a hope of the thesis's future work, run here, not a finding of it
+    # Per COLUMNS: whether most of the later half's evaluations would reverse the verdict.
+    fragile: tuple[bool, bool, bool] = (False, False, False)
 
 
 def rows(shown: dict[str, Shown], objective=None, registry=None) -> list[GlanceRow]:
@@ -253,12 +258,14 @@ def rows(shown: dict[str, Shown], objective=None, registry=None) -> list[GlanceR
     freed = remedied_names(registry)
     out = []
     for claim in CLAIMS:
-        verdicts = (column_verdict(claim, shown, counterparts(claim, LITERAL)),
-                    flagged_verdict(claim, shown),
-                    column_verdict(claim, shown, counterparts(claim, freed)))
+        mappings = (counterparts(claim, LITERAL), None, counterparts(claim, freed))
+        verdicts = (column_verdict(claim, shown, mappings[0]), decide(claim, shown)[0],
+                    column_verdict(claim, shown, mappings[2]))
+        fragile = tuple(column_fragile(claim, shown, m) for m in mappings)
         reason = REASONS[claim.figure]
         out.append(GlanceRow(claim.figure, claim.anchor, claim.text, verdicts, claim.measure,
-                             reason(shown, objective) if claim.figure == "5.2" else reason(shown)))
+                             reason(shown, objective) if claim.figure == "5.2" else reason(shown),
+                             fragile=fragile))
     for finding, names, anchor, reason in OTHERS:
         if all(n in shown for n in names):
             out.append(GlanceRow("", anchor, finding,
@@ -267,9 +274,9 @@ def rows(shown: dict[str, Shown], objective=None, registry=None) -> list[GlanceR
     for claim in FUTURE_CLAIMS:
         if all(n in shown for n in claim.experiments):
             verdict, measured = decide(claim, shown)
-            verdict = as_hope(flagged_verdict(claim, shown, verdict))
-            out.append(GlanceRow(claim.figure, claim.anchor, claim.text, ("", verdict, ""),
-                                 claim.measure, _without_test(measured), future=True))
+            out.append(GlanceRow(claim.figure, claim.anchor, claim.text, ("", as_hope(verdict), ""),
+                                 claim.measure, _without_test(measured), future=True,
+                                 fragile=(False, column_fragile(claim, shown, None), False)))
     return out
 
 
@@ -295,9 +302,10 @@ def findings(profile: str | None = None) -> list[GlanceRow]:
     return rows(shown, objective)
 
 
-def short_verdict(verdict: str) -> tuple[str, str]:
+def short_verdict(verdict: str, fragile: bool = False) -> tuple[str, str]:
     """A verdict as a glance cell shows it, and the cell's class: the side first, then, in
-    brackets, what limits it (another profile, or the trials stored so far)."""
+    brackets, what limits it (another profile, the trials stored so far, or, where
+    `fragile`, that most of the later half's evaluations would reverse it)."""
     if verdict == NOT_RUN:
         return "not run", "verdict-none"
     side = next((s for s in ("not reproduced", "reproduced", "not tested", "does not hold",
@@ -306,9 +314,9 @@ def short_verdict(verdict: str) -> tuple[str, str]:
     if side == "not tested":
         notes.append(verdict[len("not tested ("):].split(")")[0])
     if "(provisional: " in verdict:
-        count = verdict.split("(provisional: ", 1)[1].split(")")[0]
-        notes.append(count + " so far")
-    if f"({FRAGILE})" in verdict:
+        count = verdict.split("(provisional: ", 1)[1]  # the note closes the verdict
+        notes.append(count.removesuffix(")") + " so far")
+    if fragile:
         notes.append(FRAGILE)
     text = side + (f" ({'; '.join(notes)})" if notes else "")
     css = {"reproduced": "verdict-yes", "not reproduced": "verdict-no", "holds": "verdict-yes",
@@ -329,14 +337,14 @@ def table_html(found: list[GlanceRow]) -> str:
         cells = [f'<td><a href="{page}.html#{label}">{html.escape(shown_figure)}</a></td>',
                  f"<td>{html.escape(r.finding)}<br><small>measure: "
                  f"{html.escape(r.measure)}</small></td>"]
-        for verdict in r.verdicts:
+        for verdict, fragile in zip(r.verdicts, r.fragile):
             if not verdict:
                 # A setting this row's runs were never declared on: a dash, not a blank that
                 # reads as a missing result (those say "not run").
                 cells.append('<td class="verdict-none" title="not declared on this setting">'
                              '–</td>')
                 continue
-            text, css = short_verdict(verdict) if verdict != "not a claim of the thesis" else \
+            text, css = short_verdict(verdict, fragile) if verdict != "not a claim of the thesis" else \
                 ("no claim", "verdict-none")
             cells.append(f'<td class="{css}">{html.escape(text)}</td>')
         cells.append(f"<td>{html.escape(r.reason)}</td>")

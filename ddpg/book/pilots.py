@@ -112,9 +112,17 @@ def _differs_in_words(experiment: Experiment) -> str:
     lacks by its name."""
     labels = {field: label for label, field, _ in TABLE_4_1_ROWS}
     table = DDPGConfig()
-    return "; ".join(f"the {labels.get(name, name)[0].lower() + labels.get(name, name)[1:]}, "
-                     f"{_value(v)} in place of Table 4.1's {_value(getattr(table, name))}"
-                     for name, v in _changed_fields(experiment)) or "nothing"
+
+    def one(name, v):
+        default = _value(getattr(table, name))
+        if name not in labels:  # a value of the author's code, not of the table
+            return f"{name}, {_value(v)} in place of the default {default}"
+        return (f"the {labels[name][0].lower() + labels[name][1:]}, {_value(v)} in place of "
+                f"Table 4.1's {default}")
+
+    parts = [one(name, v) for name, v in _changed_fields(experiment)]
+    return ("; ".join(parts[:-1]) + "; and " if len(parts) > 1 else "") + parts[-1] \
+        if parts else "nothing"
 
 
 def title_of(experiment: Experiment) -> str:

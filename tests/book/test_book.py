@@ -125,9 +125,9 @@ def test_verdicts_follow_the_stated_rules_on_full_results_only():
     shown["baseline"].result.manifest["trials"] = list(range(4))
     row = book.reproduction_rows(shown)[2]
     assert row["verdict"] == ("reproduced (provisional: no target networks has 8 of 10 and the "
-                              "reference 4 of 10 trials)")
+                              "reference has 4 of 10 trials)")
     assert claims.as_hope(row["verdict"]) == ("holds (provisional: no target networks has 8 "
-                                              "of 10 and the reference 4 of 10 trials)")
+                                              "of 10 and the reference has 4 of 10 trials)")
     assert claims.as_hope("not reproduced") == "does not hold"
     assert claims.as_hope("not tested (smoke profile)") == "not tested (smoke profile)"
     # A claim without labels counts its partial runs.
@@ -270,11 +270,16 @@ def test_a_verdict_is_named_as_reversed_only_where_most_late_evaluations_disagre
     assert ("5.2", 2, 3) in reversed_figures([9, 9, 5])
     # The glance table flags such a verdict in its cell rather than stating it plainly.
     fragile = {**_all("full"), "baseline": _over_budget("baseline", [5, 5, 8])}
-    verdict = glance.flagged_verdict(claims.CLAIMS[0], fragile)
-    assert verdict == f"reproduced ({glance.FRAGILE})"
-    assert glance.short_verdict(verdict) == (f"reproduced ({glance.FRAGILE})", "verdict-yes")
+    (row,) = [r for r in glance.rows(fragile) if r.figure == "5.2"]
+    assert row.verdicts[1] == "reproduced" and row.fragile[1]  # the verdict itself is plain
+    assert glance.short_verdict(row.verdicts[1], row.fragile[1]) == (
+        f"reproduced ({glance.FRAGILE})", "verdict-yes")
+    assert glance.short_verdict("reproduced (provisional: k = 4 (50k) has 2 of 10 trials)",
+                                True)[0] == (f"reproduced (k = 4 (50k) has 2 of 10 trials so "
+                                             f"far; {glance.FRAGILE})")
     steady = {**_all("full"), "baseline": _over_budget("baseline", [9, 5, 8])}
-    assert glance.flagged_verdict(claims.CLAIMS[0], steady) == "reproduced"
+    (row,) = [r for r in glance.rows(steady) if r.figure == "5.2"]
+    assert not row.fragile[1]
     # On the twins (the remedied agent's runs), each claim is decided on its twins alone,
     # and a claim with an experiment that has no twin is not checked.
     shown = {**_all("full"), "baseline": _over_budget("baseline", [9, 5, 8]),

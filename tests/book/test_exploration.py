@@ -75,3 +75,11 @@ def test_a_runs_rewarded_transitions_are_counted_where_its_returns_are_the_repla
     assert rows[1]["trials whose returns agree"] == "1 of 2; 1 step on the band's edge differs"
     assert rows[2]["rewarded transitions (median)"] == "-"
     assert rows[2]["trials whose returns agree"] == "none: another run"
+
+
+def test_the_setup_says_what_is_replayed_and_beside_which_explorations():
+    setup = exploration.reach_setup(_found(BAND, RETURNS, LEAST))
+    assert setup.startswith("The first 2 episodes of each of the 2 trials' warm-ups (sparse "
+                            "reward, k = 4, warm-up 100,000) are replayed from their seeds")
+    assert " Beside them run 1 other exploration: uniform random actions." in setup
+    assert setup.endswith(" Uniform random actions are the warm-up of TD3's and Spinning Up's code.")

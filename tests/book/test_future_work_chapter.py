@@ -118,10 +118,19 @@ def test_a_hope_that_most_of_the_later_half_reverses_is_counted_and_flagged():
         (shared.text, 1, 3)]
     row = chapter.claim_rows(shown)[list(FUTURE_CLAIMS).index(shared)]
     assert row["rule holds in the later half"] == "at 1 of 3 evaluations"
-    (cell,) = [r.verdicts[1] for r in glance.rows(shown) if r.future and r.finding == shared.text]
-    assert cell == f"holds ({glance.FRAGILE})"
+    (cell,) = [r for r in glance.rows(shown) if r.future and r.finding == shared.text]
+    assert glance.short_verdict(cell.verdicts[1], cell.fragile[1])[0] == f"holds ({glance.FRAGILE})"
     assert ("Its rule holds at 1 of the 3 kept evaluations from half the budget on, so the "
             "verdict rests on where training stopped.") in chapter.verdict_sentence(shared, shown)
     # Held at every late evaluation: nothing to flag.
     shown["shared_phi"] = _over_budget("shared_phi", [10, 10, 10])
     assert shared.text not in [c.text for c, _, _ in chapter.fragile_hopes(shown)]
+
+
+def test_a_provisional_verdict_lists_each_partial_run_by_its_label():
+    shown = _future()
+    for name, stored in (("weight_norm", 4), ("baseline", 8), ("batch_norm_canonical", 6)):
+        shown[name].result.manifest["trials"] = list(range(stored))
+    verdict = claims.decide(FUTURE_CLAIMS[0], shown)[0]
+    assert verdict.endswith("(provisional: weight normalization has 4 of 10, the reference has "
+                            "8 of 10 and canonical batch norm has 6 of 10 trials)"), verdict

@@ -153,7 +153,7 @@ def test_the_batch_norm_reason_says_which_half_of_the_rule_each_placement_fails(
     # Hand-built trials either hang all episode (no swing-up) or stay upright (both).
     found = glance.rows(_everything(batch_norm_canonical=10, batch_norm_ddpg_paper=0))
     reason = _row(found, "5.3").reason
-    assert reason.startswith("Both must pass: canonical balances too often (10/10 swing up, "
-                             "10/10 balance")
+    assert reason.startswith("Both placements must pass. Canonical balances too often (10/10 "
+                             "swing up, 10/10 balance")
     assert "; DDPG paper's swings up too rarely (0/10 swing up" in reason
-    assert "passes" not in reason.removeprefix("Both must pass")
+    assert "passes" not in reason  # neither placement passes here

@@ -34,6 +34,22 @@ def _judged(found: dict, name: str, measure: str) -> np.ndarray:
     return found[f"{name}_{measure}"][:, :found["analysis"].episodes]
 
 
+def reach_setup(found: dict) -> str:
+    """What the analysis replays and beside which explorations, from its declaration."""
+    declared = found["analysis"]
+    run = declared.experiment.title
+    text = (f"The first {counted(declared.episodes, 'episode')} of each of the "
+            f"{len(declared.trials)} trials' warm-ups ({run[0].lower() + run[1:]}) are replayed "
+            "from their seeds, without learning.")
+    others = [_label(str(n)) for n in found["explorations"] if str(n) != OWN_EXPLORATION]
+    if others:
+        listed = ", ".join(others[:-1]) + " and " + others[-1] if len(others) > 1 else others[0]
+        text += (f" Beside them run {counted(len(others), 'other exploration')}: {listed}.")
+    if "uniform" in [str(n) for n in found["explorations"]]:
+        text += " Uniform random actions are the warm-up of TD3's and Spinning Up's code."
+    return text
+
+
 def reach_rows(found: dict) -> list[dict]:
     """One row per exploration: its episodes, how many entered the band and their share, the steps
     in the band per episode (median and mean) and the pole's closest approach to upright
