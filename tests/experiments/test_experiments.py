@@ -569,8 +569,8 @@ def test_a_run_of_many_experiments_in_one_process_keeps_its_memory_mappings_boun
     (about 2,500 for one DDPG run); kept, they fill the kernel's limit on mappings
     (vm.max_map_count, 65,530 by default) some 26 experiments into `run --all` in one
     process, and LLVM aborts. Here 12 experiments run inline in this process: the
-    mappings after the last are about those after the second. Kept, the 10 between would
-    add some 25,000, far past the bound of 1,000."""
+    mappings after the last are about those after the second. Kept, the programs of the 10
+    between take the count past the bound of 1,000 (checked by keeping them)."""
     text = tiny_yaml(seeds=2, steps=40, eval_every=20, hidden=8, batch_size=4,
                      replay_capacity=100, warmup_steps=10, episode_length=20)
     for i in range(1, 12):  # one shape, many names: each experiment traces and loads anew
@@ -590,7 +590,7 @@ def test_a_run_of_many_experiments_in_one_process_keeps_its_memory_mappings_boun
         jobs.submit([name], "smoke", "inline", None, registry)
         counts.append(mappings())
     assert len(counts) == 12
-    assert counts[-1] - counts[1] < 1000, counts  # kept, about 25,000 more
+    assert counts[-1] - counts[1] < 1000, counts
 
 
 def test_an_experiment_declared_twice_is_refused_naming_it_and_both_lines(tiny_registry):
