@@ -438,11 +438,11 @@ def verdict_tally(rows: list[dict]) -> str:
     if provisional == 0:
         return sentence + " None of these verdicts is provisional."
     if provisional == 1:
-        return sentence + (" One of them rests on part of its trials, and the table marks it "
+        return sentence + (" One verdict rests on part of its trials, and the table marks it "
                            "provisional.")
     # Never a sentence opening on a numeral: it reads as the end of the one before.
-    return sentence + (f" Of them, {provisional} rest on part of their trials, and the table "
-                       "marks them provisional.")
+    return sentence + (f" Of these verdicts, {provisional} rest on part of their trials, and "
+                       "the table marks them provisional.")
 
 
 def differing_verdicts(rows: list[dict]) -> str:

@@ -78,8 +78,8 @@ def needed(registry=None) -> list[str]:
 
 
 # Said beside a verdict that most of the later half's evaluations would reverse
-# (`claims.reversed_in_later_half`): it rests on where training stopped.
-FRAGILE = "most later-half evaluations disagree"
+# (`claims.reversed_in_later_half`), with its counts: it rests on where training stopped.
+FRAGILE = "its rule holds at {held} of {late} later-half evaluations"
 
 
 def column_verdict(claim: Claim, shown: dict[str, Shown], mapping: dict[str, str] | None) -> str:
@@ -90,13 +90,14 @@ def column_verdict(claim: Claim, shown: dict[str, Shown], mapping: dict[str, str
     return decide(claim, with_twins(shown, mapping))[0]
 
 
-def column_fragile(claim: Claim, shown: dict[str, Shown], mapping: dict[str, str] | None) -> bool:
-    """Whether most of the later half would reverse the column's verdict: the glance cell
-    then says FRAGILE beside it. (No mapping: the claim's own experiments.)"""
+def column_fragile(claim: Claim, shown: dict[str, Shown],
+                   mapping: dict[str, str] | None) -> tuple[int, int] | None:
+    """Where most of the later half would reverse the column's verdict, at how many of its
+    evaluations the rule holds: the glance cell then says so (FRAGILE). Else None. (No
+    mapping: the claim's own experiments.)"""
     if mapping is not None and not all(m in shown for m in mapping.values()):
-        return False
-    setting = shown if mapping is None else with_twins(shown, mapping)
-    return reversed_in_later_half(claim, setting) is not None
+        return None
+    return reversed_in_later_half(claim, shown if mapping is None else with_twins(shown, mapping))
 
 
 # Reasons: each a template over the stored results, at most REASON_WORDS words.
@@ -134,7 +135,7 @@ def _batch_norm(s):
     # The rule asks it of each placement: say which placement meets it.
     parts = []
     for name, label in (("batch_norm_canonical", "canonical"),
-                        ("batch_norm_ddpg_paper", "DDPG paper's")):
+                        ("batch_norm_ddpg_paper", "the DDPG paper's")):
         o = final_outcomes(s[name].result)
         # Which half of the rule fails, so that a reader need not work it out from the counts.
         why = ("meets the rule" if o["swings_up"].mean() >= SWINGS and o["balances"].mean() <= FAILS
@@ -161,12 +162,12 @@ def _worse(name):
 def _sparse(name):
     """A sparse claim on one experiment: where its actors end, with and without the remedies."""
     def reason(s):
-        text = (f"Thesis's networks: {_pins(s[name])} actors end pinned at a rail, "
+        text = (f"Chosen setting: {_pins(s[name])} actors end pinned at a rail, "
                 f"{_in_band(s[name])} reach the band.")
         freed = s.get(name + REMEDIED)
         if freed is not None:
             # Figure 5.9's rule counts the trials that balance: reaching the band is not it.
-            text += f" With both remedies: {_in_band(freed)} reach it, {_balance(freed)} balance."
+            text += f" Both remedies: {_in_band(freed)} reach it, {_balance(freed)} balance."
         return text
     return reason
 
@@ -178,11 +179,11 @@ def _band_median(s: Shown) -> str:
 def _sparse_pair(before, after, label_before, label_after):
     """A sparse claim that `after` beats `before`: the band's steps, with the remedies too."""
     def reason(s):
-        text = (f"Thesis's networks ({label_after}): {_pins(s[after])} pinned at a rail, "
+        text = (f"Chosen setting ({label_after}): {_pins(s[after])} pinned at a rail, "
                 f"{_in_band(s[after])} in the band.")
         freed = [s.get(n + REMEDIED) for n in (before, after)]
         if None not in freed:
-            text += (f" Remedies: median band steps {_band_median(freed[1])} ({label_after}), "
+            text += (f" Both remedies: median band steps {_band_median(freed[1])} ({label_after}), "
                      f"{_band_median(freed[0])} ({label_before}).")
         return text
     return reason
@@ -247,8 +248,9 @@ class GlanceRow:
     measure: str
     reason: str
     future: bool = False  # a hope of the thesis's future work, run here, not a finding of it
-    # Per COLUMNS: whether most of the later half's evaluations would reverse the verdict.
-    fragile: tuple[bool, bool, bool] = (False, False, False)
+    # Per COLUMNS: where most of the later half's evaluations would reverse the verdict, at
+    # how many of them the rule holds (held, evaluations); else None.
+    fragile: tuple = (None, None, None)
 
 
 def rows(shown: dict[str, Shown], objective=None, registry=None) -> list[GlanceRow]:
@@ -276,7 +278,7 @@ def rows(shown: dict[str, Shown], objective=None, registry=None) -> list[GlanceR
             verdict, measured = decide(claim, shown)
             out.append(GlanceRow(claim.figure, claim.anchor, claim.text, ("", as_hope(verdict), ""),
                                  claim.measure, _without_test(measured), future=True,
-                                 fragile=(False, column_fragile(claim, shown, None), False)))
+                                 fragile=(None, column_fragile(claim, shown, None), None)))
     return out
 
 
@@ -302,10 +304,10 @@ def findings(profile: str | None = None) -> list[GlanceRow]:
     return rows(shown, objective)
 
 
-def short_verdict(verdict: str, fragile: bool = False) -> tuple[str, str]:
+def short_verdict(verdict: str, fragile: tuple[int, int] | None = None) -> tuple[str, str]:
     """A verdict as a glance cell shows it, and the cell's class: the side first, then, in
     brackets, what limits it (another profile, the trials stored so far, or, where
-    `fragile`, that most of the later half's evaluations would reverse it)."""
+    `fragile` gives (held, evaluations), at how few later-half evaluations its rule holds)."""
     if verdict == NOT_RUN:
         return "not run", "verdict-none"
     side = next((s for s in ("not reproduced", "reproduced", "not tested", "does not hold",
@@ -317,7 +319,7 @@ def short_verdict(verdict: str, fragile: bool = False) -> tuple[str, str]:
         count = verdict.split("(provisional: ", 1)[1]  # the note closes the verdict
         notes.append(count.removesuffix(")") + " so far")
     if fragile:
-        notes.append(FRAGILE)
+        notes.append(FRAGILE.format(held=fragile[0], late=fragile[1]))
     text = side + (f" ({'; '.join(notes)})" if notes else "")
     css = {"reproduced": "verdict-yes", "not reproduced": "verdict-no", "holds": "verdict-yes",
            "does not hold": "verdict-no"}.get(side, "verdict-none")

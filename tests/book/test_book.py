@@ -271,15 +271,16 @@ def test_a_verdict_is_named_as_reversed_only_where_most_late_evaluations_disagre
     # The glance table flags such a verdict in its cell rather than stating it plainly.
     fragile = {**_all("full"), "baseline": _over_budget("baseline", [5, 5, 8])}
     (row,) = [r for r in glance.rows(fragile) if r.figure == "5.2"]
-    assert row.verdicts[1] == "reproduced" and row.fragile[1]  # the verdict itself is plain
+    assert row.verdicts[1] == "reproduced" and row.fragile[1] == (1, 3)  # the verdict is plain
     assert glance.short_verdict(row.verdicts[1], row.fragile[1]) == (
-        f"reproduced ({glance.FRAGILE})", "verdict-yes")
+        "reproduced (its rule holds at 1 of 3 later-half evaluations)", "verdict-yes")
     assert glance.short_verdict("reproduced (provisional: k = 4 (50k) has 2 of 10 trials)",
-                                True)[0] == (f"reproduced (k = 4 (50k) has 2 of 10 trials so "
-                                             f"far; {glance.FRAGILE})")
+                                (2, 6))[0] == ("reproduced (k = 4 (50k) has 2 of 10 trials so "
+                                               "far; its rule holds at 2 of 6 later-half "
+                                               "evaluations)")
     steady = {**_all("full"), "baseline": _over_budget("baseline", [9, 5, 8])}
     (row,) = [r for r in glance.rows(steady) if r.figure == "5.2"]
-    assert not row.fragile[1]
+    assert row.fragile[1] is None
     # On the twins (the remedied agent's runs), each claim is decided on its twins alone,
     # and a claim with an experiment that has no twin is not checked.
     shown = {**_all("full"), "baseline": _over_budget("baseline", [9, 5, 8]),
@@ -377,11 +378,11 @@ def test_the_verdict_tally_counts_a_provisional_verdict_with_its_side_and_apart(
                                      "not reproduced", "not tested (smoke profile)",
                                      "not tested (smoke profile)")]
     assert book.verdict_tally(rows) == (
-        "Of the 5 verdicts, 2 reproduce the thesis and 1 does not; 2 are not tested. One of them "
+        "Of the 5 verdicts, 2 reproduce the thesis and 1 does not; 2 are not tested. One verdict "
         "rests on part of its trials, and the table marks it provisional.")
     rows[2]["verdict"] = "not reproduced (provisional: 3 of 10 trials)"
     assert book.verdict_tally(rows).endswith(
-        "1 does not; 2 are not tested. Of them, 2 rest on part of their "
+        "1 does not; 2 are not tested. Of these verdicts, 2 rest on part of their "
         "trials, and the table marks them provisional.")
     assert book.verdict_tally(rows[3:]) == (
         "Of the 2 verdicts, 0 reproduce the thesis and 0 do not; 2 are not tested. None of "

@@ -56,7 +56,7 @@ def test_a_verdict_that_fails_gives_its_hypothesis_and_one_that_holds_does_not()
     failed = _future()
     failed["shared_phi"] = _shown("shared_phi", "full", 0, -300.0)  # far below the reference
     text = chapter.verdict_sentence(shared, failed)
-    assert text.startswith(shared.text + ": does not hold. Measured: median -300 vs ")
+    assert text.startswith(shared.text + ": does not hold. The rule gives median -300 vs ")
     assert text.endswith(f" Why it may not hold, a hypothesis: {shared.if_not}")
 
 
@@ -119,7 +119,8 @@ def test_a_hope_that_most_of_the_later_half_reverses_is_counted_and_flagged():
     row = chapter.claim_rows(shown)[list(FUTURE_CLAIMS).index(shared)]
     assert row["rule holds in the later half"] == "at 1 of 3 evaluations"
     (cell,) = [r for r in glance.rows(shown) if r.future and r.finding == shared.text]
-    assert glance.short_verdict(cell.verdicts[1], cell.fragile[1])[0] == f"holds ({glance.FRAGILE})"
+    assert glance.short_verdict(cell.verdicts[1], cell.fragile[1])[0] == (
+        "holds (its rule holds at 1 of 3 later-half evaluations)")
     assert ("Its rule holds at 1 of the 3 kept evaluations from half the budget on, so the "
             "verdict rests on where training stopped.") in chapter.verdict_sentence(shared, shown)
     # Held at every late evaluation: nothing to flag.

@@ -155,5 +155,5 @@ def test_the_batch_norm_reason_says_which_half_of_the_rule_each_placement_fails(
     reason = _row(found, "5.3").reason
     assert reason.startswith("Both placements must pass. Canonical balances too often (10/10 "
                              "swing up, 10/10 balance")
-    assert "; DDPG paper's swings up too rarely (0/10 swing up" in reason
+    assert "; the DDPG paper's swings up too rarely (0/10 swing up" in reason
     assert "passes" not in reason  # neither placement passes here

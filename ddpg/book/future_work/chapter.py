@@ -58,7 +58,7 @@ def verdict_sentence(claim: Claim, shown: dict[str, Shown]) -> str:
     where most of the later half would reverse the verdict, that count; and where the rule
     does not hold, what may explain it (`Claim.if_not`)."""
     verdict, measured = outcome(claim, shown)
-    text = f"{claim.text}: {verdict}. Measured: {measured}."
+    text = f"{claim.text}: {verdict}. The rule gives {measured}."
     counts = None if verdict == NOT_RUN else reversed_in_later_half(claim, shown)
     if counts:
         text += (f" Its rule holds at {counts[0]} of the {counts[1]} kept evaluations from half "
