@@ -135,3 +135,19 @@ def test_a_provisional_verdict_lists_each_partial_run_by_its_label():
     verdict = claims.decide(FUTURE_CLAIMS[0], shown)[0]
     assert verdict.endswith("(provisional: weight normalization has 4 of 10, the reference has "
                             "8 of 10 and canonical batch norm has 6 of 10 trials)"), verdict
+
+
+def test_native_scores_are_set_against_each_trials_own_final_return(monkeypatch):
+    from ddpg.book.measures import trial_returns
+
+    shown = _future()
+    reference = shown["baseline"]
+    final = trial_returns(reference.result)[:, -1]
+    trials = list(reference.result.trials)
+    # Stored scores for two trials only, listed out of order: each is matched by its trial.
+    episodes = {trials[3]: np.array([final[3] + 1.0, final[3] + 3.0, final[3] + 5.0]),
+                trials[0]: np.array([final[0] - 2.0] * 3)}
+    monkeypatch.setattr(chapter.loading, "swingup_scores", lambda name, profile: episodes)
+    assert list(chapter.native_scores(reference)) == [final[0] - 2.0, final[3] + 3.0]
+    assert np.allclose(chapter.native_minus_final(reference), [-2.0, 3.0])
+    assert chapter.published_range() == (801.0, 854.0)

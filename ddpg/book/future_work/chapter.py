@@ -127,24 +127,26 @@ def parameter_rows(named: list[tuple[str, Shown]]) -> list[dict[str, str]]:
              "beside the reference": f"{p.total / first - 1:+.1%}"} for label, p in counts]
 
 
-def native_scores(shown: Shown) -> np.ndarray:
-    """Per trial (in order), the median return of its final policy over its episodes on
+def _native_by_trial(shown: Shown) -> dict[int, float]:
+    """Per trial scored, the median return of its final policy over its episodes on
     dm_control's cartpole.swingup (`ddpg.experiments.scoring`)."""
-    e = shown.result.experiment
-    scores = loading.swingup_scores(e.name, shown.profile)
-    return np.array([float(np.median(scores[t])) for t in sorted(scores)])
+    scores = loading.swingup_scores(shown.result.experiment.name, shown.profile)
+    return {t: float(np.median(scores[t])) for t in sorted(scores)}
+
+
+def native_scores(shown: Shown) -> np.ndarray:
+    """Per trial (in order), its median score on cartpole.swingup (`_native_by_trial`)."""
+    return np.array(list(_native_by_trial(shown).values()))
 
 
 def native_minus_final(shown: Shown) -> np.ndarray:
     """Per trial scored, its median score on cartpole.swingup (`native_scores`) minus its
     final test return, where the chosen setting is the suite's own task: what new starts
     and 10 episodes change, measured."""
-    e = shown.result.experiment
-    scores = loading.swingup_scores(e.name, shown.profile)
     final = trial_returns(shown.result)[:, -1]
     index = {t: i for i, t in enumerate(shown.result.trials)}
-    return np.array([float(np.median(scores[t])) - float(final[index[t]])
-                     for t in sorted(scores) if t in index])
+    return np.array([score - float(final[index[t]])
+                     for t, score in _native_by_trial(shown).items() if t in index])
 
 
 def published_range() -> tuple[float, float]:
