@@ -333,20 +333,6 @@ def decide(claim: Claim, shown: dict[str, Shown]) -> tuple[str, str]:
     return verdict, measured
 
 
-# A hope of the thesis's future work was never tested there, so there is nothing to
-# reproduce: its verdict says whether its rule holds, in these words.
-HOPE_SIDES = {"not reproduced": "does not hold", "reproduced": "holds"}
-
-
-def as_hope(verdict: str) -> str:
-    """A verdict of `decide` in a hope's words: "holds (provisional: ...)" for "reproduced
-    (provisional: ...)"; "not tested" stays as it is."""
-    for side, words in HOPE_SIDES.items():  # "not reproduced" first: it contains the other
-        if verdict.startswith(side):
-            return words + verdict[len(side):]
-    return verdict
-
-
 def with_twins(shown: dict[str, Shown], twins: dict[str, str]) -> dict[str, Shown]:
     """The results with each named experiment's result swapped for its twin's: a claim
     decided on them reads the twins (the literal run, or the remedied agent) in its place."""

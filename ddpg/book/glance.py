@@ -13,9 +13,9 @@ from typing import Callable
 
 import numpy as np
 
-from ddpg.book.claims import (CLAIMS, FAILS, SWINGS, Claim, as_hope, decide,
+from ddpg.book.claims import (CLAIMS, FAILS, SWINGS, Claim, decide,
                               reversed_in_later_half, with_twins)
-from ddpg.book.future_work.claims import FUTURE_CLAIMS, future_claim_experiments
+from ddpg.book.future_work.claims import FUTURE_CLAIMS, as_hope, future_claim_experiments
 from ddpg.book.tables import agree, of_trials, whole
 from ddpg.book.measures import (constant_push_returns, final_outcomes,
                                 late_balance_text, pinned, trial_returns, upright_band_steps)

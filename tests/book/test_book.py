@@ -6,6 +6,7 @@ import pytest
 
 from ddpg import book
 from ddpg.book import claims, glance
+from ddpg.book.future_work.claims import as_hope
 from ddpg.experiments.registry import load_registry
 from ddpg.experiments.store import ExperimentResult
 
@@ -126,10 +127,10 @@ def test_verdicts_follow_the_stated_rules_on_full_results_only():
     row = book.reproduction_rows(shown)[2]
     assert row["verdict"] == ("reproduced (provisional: no target networks has 8 of 10 and the "
                               "reference has 4 of 10 trials)")
-    assert claims.as_hope(row["verdict"]) == ("holds (provisional: no target networks has 8 "
+    assert as_hope(row["verdict"]) == ("holds (provisional: no target networks has 8 "
                                               "of 10 and the reference has 4 of 10 trials)")
-    assert claims.as_hope("not reproduced") == "does not hold"
-    assert claims.as_hope("not tested (smoke profile)") == "not tested (smoke profile)"
+    assert as_hope("not reproduced") == "does not hold"
+    assert as_hope("not tested (smoke profile)") == "not tested (smoke profile)"
     # A claim without labels counts its partial runs.
     unlabelled = dataclasses.replace(claims.CLAIMS[2], labels=())
     assert claims.decide(unlabelled, shown)[0] == (

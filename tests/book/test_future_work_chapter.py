@@ -7,7 +7,7 @@ from test_glance import _everything
 
 from ddpg.book import claims, glance
 from ddpg.book.future_work import chapter
-from ddpg.book.future_work.claims import FUTURE_CLAIMS, future_claim_experiments
+from ddpg.book.future_work.claims import FUTURE_CLAIMS, as_hope, future_claim_experiments
 
 
 def _future(balanced=10):
@@ -24,7 +24,7 @@ def test_each_claims_row_is_its_decided_verdict_a_missing_run_is_not_run_and_a_s
     for row, claim in zip(rows, FUTURE_CLAIMS):
         verdict, measured = claims.decide(claim, shown)
         # A hope says whether its rule holds: the thesis never tested it to be reproduced.
-        assert (row["verdict"], row["measured"]) == (claims.as_hope(verdict), measured)
+        assert (row["verdict"], row["measured"]) == (as_hope(verdict), measured)
         assert row["verdict"].startswith(("holds", "does not hold"))
         assert row["rule"] == claim.rule
     del shown["prioritized_replay"]

@@ -11,9 +11,8 @@ import jax
 import numpy as np
 
 from ddpg.agents.networks import count_parameters
-from ddpg.book.claims import (HOPE_SIDES, Claim, as_hope, decide, later_half_holds,
-                              reversed_in_later_half)
-from ddpg.book.future_work.claims import FUTURE_CLAIMS, REFERENCE
+from ddpg.book.claims import Claim, decide, later_half_holds, reversed_in_later_half
+from ddpg.book.future_work.claims import FUTURE_CLAIMS, HOPE_SIDES, REFERENCE, as_hope
 from ddpg.book.glance import NOT_RUN
 from ddpg.book.measures import trial_returns
 from ddpg.book.results import DEFAULT_PROFILE, Shown

@@ -87,6 +87,20 @@ def _smoother_and_higher(name: str, reference: str = REFERENCE):
     return check
 
 
+# A hope of the thesis's future work was never tested there, so there is nothing to
+# reproduce: its verdict says whether its rule holds, in these words.
+HOPE_SIDES = {"not reproduced": "does not hold", "reproduced": "holds"}
+
+
+def as_hope(verdict: str) -> str:
+    """A verdict of `decide` in a hope's words: "holds (provisional: ...)" for "reproduced
+    (provisional: ...)"; "not tested" stays as it is."""
+    for side, words in HOPE_SIDES.items():  # "not reproduced" first: it contains the other
+        if verdict.startswith(side):
+            return words + verdict[len(side):]
+    return verdict
+
+
 FUTURE_CLAIMS = (
     Claim("Weight normalization learns as well as the reference and balances where batch "
           "normalization does not",
