@@ -92,12 +92,12 @@ def column_verdict(claim: Claim, shown: dict[str, Shown], mapping: dict[str, str
 
 def column_fragile(claim: Claim, shown: dict[str, Shown],
                    mapping: dict[str, str] | None) -> tuple[int, int] | None:
-    """Where most of the later half would reverse the column's verdict, at how many of its
-    evaluations the rule holds: the glance cell then says so (FRAGILE). Else None. (No
-    mapping: the claim's own experiments.)"""
-    if mapping is not None and not all(m in shown for m in mapping.values()):
+    """Where most of the later half would reverse the column's verdict (as `column_verdict`
+    swaps its experiments), at how many of its evaluations the rule holds: the glance cell
+    then says so (FRAGILE). Else None, and None where the column has no verdict."""
+    if mapping is None or not all(m in shown for m in mapping.values()):
         return None
-    return reversed_in_later_half(claim, shown if mapping is None else with_twins(shown, mapping))
+    return reversed_in_later_half(claim, with_twins(shown, mapping))
 
 
 # Reasons: each a template over the stored results, at most REASON_WORDS words.
@@ -260,10 +260,11 @@ def rows(shown: dict[str, Shown], objective=None, registry=None) -> list[GlanceR
     freed = remedied_names(registry)
     out = []
     for claim in CLAIMS:
-        mappings = (counterparts(claim, LITERAL), None, counterparts(claim, freed))
-        verdicts = (column_verdict(claim, shown, mappings[0]), decide(claim, shown)[0],
-                    column_verdict(claim, shown, mappings[2]))
-        fragile = tuple(column_fragile(claim, shown, m) for m in mappings)
+        literal, remedied = counterparts(claim, LITERAL), counterparts(claim, freed)
+        verdicts = (column_verdict(claim, shown, literal), decide(claim, shown)[0],
+                    column_verdict(claim, shown, remedied))
+        fragile = (column_fragile(claim, shown, literal), reversed_in_later_half(claim, shown),
+                   column_fragile(claim, shown, remedied))
         reason = REASONS[claim.figure]
         out.append(GlanceRow(claim.figure, claim.anchor, claim.text, verdicts, claim.measure,
                              reason(shown, objective) if claim.figure == "5.2" else reason(shown),
@@ -278,7 +279,7 @@ def rows(shown: dict[str, Shown], objective=None, registry=None) -> list[GlanceR
             verdict, measured = decide(claim, shown)
             out.append(GlanceRow(claim.figure, claim.anchor, claim.text, ("", as_hope(verdict), ""),
                                  claim.measure, _without_test(measured), future=True,
-                                 fragile=(None, column_fragile(claim, shown, None), None)))
+                                 fragile=(None, reversed_in_later_half(claim, shown), None)))
     return out
 
 
