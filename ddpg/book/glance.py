@@ -327,16 +327,22 @@ def short_verdict(verdict: str, fragile: tuple[int, int] | None = None) -> tuple
     return text, css
 
 
+def cited(figure: str) -> str:
+    """Where the thesis says it: "Fig. 5.2" or "§5.1". A bare "5.1" under a "Fig." header
+    was read as a missing figure."""
+    return f"Fig. {figure}" if figure[:1].isdigit() else figure.replace("section ", "§")
+
+
 def table_html(found: list[GlanceRow]) -> str:
     """The rows as an HTML table: the first cell links to the book's figure, the claim
     carries its measure beneath it, and each verdict cell is classed by its side."""
-    head = ["Fig.", "the thesis found", *HEADERS, "why"]
+    head = ["thesis", "the thesis found", *HEADERS, "why"]
     lines = ['<table class="glance-table">', "<thead><tr>"
              + "".join(f"<th>{html.escape(h)}</th>" for h in head) + "</tr></thead>", "<tbody>"]
     for r in found:
         page, label = r.anchor.split("#")
-        shown_figure = ((f"future {r.figure}" if r.future else r.figure) or "book").replace(
-            "section ", "§")
+        shown_figure = (f"future {cited(r.figure)}" if r.future else cited(r.figure)) \
+            if r.figure else "book"
         cells = [f'<td><a href="{page}.html#{label}">{html.escape(shown_figure)}</a></td>',
                  f"<td>{html.escape(r.finding)}<br><small>measure: "
                  f"{html.escape(r.measure)}</small></td>"]
@@ -382,7 +388,7 @@ def which(found: list[GlanceRow]) -> str:
                 "reproduced" if r.verdicts[1].startswith("reproduced") else None
             if side:
                 sides[side].append(r.figure)
-    def named(figure):
+    def named(figure):  # prose spells a section out; only the table's cell is short
         return f"Fig. {figure}" if figure[:1].isdigit() else figure
 
     parts = [f"{side.capitalize()} on the chosen setting: {', '.join(map(named, figures))}."

@@ -88,9 +88,11 @@ def hanging_return(analysis: dict, task) -> float | None:
 
 
 def _changed_fields(experiment: Experiment) -> list[tuple[str, object]]:
-    """The agent's fields that differ from Table 4.1's (the DDPG defaults), with their values."""
+    """The agent's fields that differ from Table 4.1's (the DDPG defaults): each name with
+    its value here and its default."""
     table = DDPGConfig()
-    return [(f.name, getattr(experiment.agent, f.name)) for f in dataclasses.fields(table)
+    return [(f.name, getattr(experiment.agent, f.name), getattr(table, f.name))
+            for f in dataclasses.fields(table)
             if getattr(experiment.agent, f.name) != getattr(table, f.name)]
 
 
@@ -99,7 +101,7 @@ def _differs_from_table_4_1(experiment: Experiment) -> str:
     Table 4.1 ("Critic weight decay 0"), a field that the table lacks by its name."""
     labels = {field: label for label, field, _ in TABLE_4_1_ROWS}
     return ", ".join(f"{labels.get(name, name)} {_value(v)}"
-                     for name, v in _changed_fields(experiment)) or "nothing"
+                     for name, v, _ in _changed_fields(experiment)) or "nothing"
 
 
 def _value(v) -> str:
@@ -111,16 +113,15 @@ def _differs_in_words(experiment: Experiment) -> str:
     ("the critic weight decay, 0 in place of Table 4.1's 0.01"), a field that the table
     lacks by its name."""
     labels = {field: label for label, field, _ in TABLE_4_1_ROWS}
-    table = DDPGConfig()
 
-    def one(name, v):
-        default = _value(getattr(table, name))
+    def one(name, v, default):
+        default = _value(default)
         if name not in labels:  # a value of the author's code, not of the table
             return f"{name}, {_value(v)} in place of the default {default}"
         return (f"the {labels[name][0].lower() + labels[name][1:]}, {_value(v)} in place of "
                 f"Table 4.1's {default}")
 
-    parts = [one(name, v) for name, v in _changed_fields(experiment)]
+    parts = [one(*change) for change in _changed_fields(experiment)]
     return ("; ".join(parts[:-1]) + "; and " if len(parts) > 1 else "") + parts[-1] \
         if parts else "nothing"
 

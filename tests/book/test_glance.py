@@ -77,6 +77,10 @@ def test_every_reason_is_short_and_every_row_links_its_figure():
     for row in found:
         page, label = row.anchor.split("#")
         assert f'href="{page}.html#{label}"' in html
+    # A figure is named as one, a section by its sign: a bare "5.1" read as a missing figure.
+    assert 'href="evaluation.html#fig-baseline">Fig. 5.2</a>' in html
+    assert 'href="evaluation.html#fig-shift-noise">§5.1</a>' in html
+    assert glance.cited("5.3") == "Fig. 5.3" and glance.cited("section 6") == "§6"
     held = sum(r.verdicts[1] == "reproduced" for r in found if r.figure)
     assert glance.tally(found) == (f"On the chosen setting, {held} of the thesis's 9 claims "
                                    f"reproduce{'s' if held == 1 else ''}, {9 - held} "
