@@ -200,6 +200,11 @@ def _breakers(rows: list[BridgeRow]) -> list[BridgeRow]:
     return [r for r in points if _median(r) <= LEARNED_RETURN]
 
 
+def breaking_changes(rows: list[BridgeRow]) -> list[str]:
+    """The changes that, added alone at the stock end, bring its median below the threshold."""
+    return [r.change for r in _breakers(rows)]
+
+
 def bridge_takeaway(rows: list[BridgeRow]) -> str:
     """The bridge's point in two sentences, from its stored points: which single stock value
     makes Table 4.1 learn, and which single Table 4.1 value breaks the stock end."""

@@ -407,20 +407,22 @@ def reversed_later(shown: dict[str, Shown],
     return [(claim, *counts) for claim, counts in found if counts]
 
 
-def verdict_tally(rows: list[dict]) -> str:
-    """The verdicts of `reproduction_rows` counted, as a sentence. A provisional verdict (a
-    result that holds only some of its trials) counts with its side, and apart too."""
-    verdicts = [row["verdict"] for row in rows]
-    counts = {side: sum(v.startswith(side) for v in verdicts)
-              for side in ("not reproduced", "not tested", "reproduced")}
-    provisional = sum("(provisional" in v for v in verdicts)
-    untested = counts["not tested"]
-    failed = counts["not reproduced"]
-    sentence = (f"Of the {len(rows)} verdicts, {counts['reproduced']} "
-                f"{agree(counts['reproduced'], 'reproduces', 'reproduce')} the thesis and "
+def verdict_tally(rows: list[dict], remedied: list[dict] = ()) -> str:
+    """The verdicts of `reproduction_rows` counted, as a sentence; `remedied`, the rows decided
+    with both remedies, gets a sentence of its own. A provisional verdict (a result that holds
+    only some of its trials) counts with its side, and apart too."""
+    def counted(some, where):
+        verdicts = [row["verdict"] for row in some]
+        held, failed, untested = (sum(v.startswith(side) for v in verdicts) for side in
+                                  ("reproduced", "not reproduced", "not tested"))
+        return (f"{where}f the {len(some)} verdicts, {held} "
+                f"{agree(held, 'reproduces', 'reproduce')} the thesis and "
                 f"{failed} {agree(failed, 'does', 'do')} not"
                 + (f"; {untested} {agree(untested, 'is', 'are')} not tested." if untested
                    else "."))
+    sentence = counted(rows, "On the chosen setting, o" if remedied else "O") + (
+        " " + counted(remedied, "With both remedies, o") if remedied else "")
+    provisional = sum("(provisional" in row["verdict"] for row in [*rows, *remedied])
     if provisional == 0:
         return sentence + " None of these verdicts is provisional."
     if provisional == 1:

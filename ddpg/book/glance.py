@@ -79,7 +79,9 @@ def needed(registry=None) -> list[str]:
 
 # Said beside a verdict that most of the later half's evaluations would reverse
 # (`claims.reversed_in_later_half`), with its counts: it rests on where training stopped.
-FRAGILE = "its rule holds at {held} of {late} later-half evaluations"
+# It counts the reversals, not the evaluations at which the rule holds: "reproduced (its
+# rule holds at 2 of 6 ...)" read as support.
+FRAGILE = "reversed at {reversed} of {late} later-half evaluations"
 
 
 def column_verdict(claim: Claim, shown: dict[str, Shown], mapping: dict[str, str] | None) -> str:
@@ -232,7 +234,8 @@ def _cross_check(s):
 OTHERS = (
     ("DQN with discretised forces, beside DDPG", ("dqn", "baseline"), "evaluation#fig-dqn",
      _beside_ddpg("dqn", "DQN")),
-    ("The noise read with a 0.01 s step (stable-baselines3)", ("noise_sb3_reading", "baseline"),
+    ("The exploration noise stepped as stable-baselines3 steps it, not as the author's code did",
+     ("noise_sb3_reading", "baseline"),
      "evaluation#fig-shift-noise", _beside_ddpg("noise_sb3_reading", "That noise")),
     ("Stable-baselines3's defaults, as a cross-check", ("sb3_defaults",),
      "evaluation#fig-sb3-defaults", _cross_check),
@@ -308,7 +311,8 @@ def findings(profile: str | None = None) -> list[GlanceRow]:
 def short_verdict(verdict: str, fragile: tuple[int, int] | None = None) -> tuple[str, str]:
     """A verdict as a glance cell shows it, and the cell's class: the side first, then, in
     brackets, what limits it (another profile, the trials stored so far, or, where
-    `fragile` gives (held, evaluations), at how few later-half evaluations its rule holds)."""
+    `fragile` gives (held, evaluations), at how many later-half evaluations the verdict is
+    reversed)."""
     if verdict == NOT_RUN:
         return "not run", "verdict-none"
     side = next((s for s in ("not reproduced", "reproduced", "not tested", "does not hold",
@@ -320,7 +324,9 @@ def short_verdict(verdict: str, fragile: tuple[int, int] | None = None) -> tuple
         count = verdict.split("(provisional: ", 1)[1]  # the note closes the verdict
         notes.append(count.removesuffix(")") + " so far")
     if fragile:
-        notes.append(FRAGILE.format(held=fragile[0], late=fragile[1]))
+        held, late = fragile
+        notes.append(FRAGILE.format(late=late, reversed=late - held if side in (
+            "reproduced", "holds") else held))
     text = side + (f" ({'; '.join(notes)})" if notes else "")
     css = {"reproduced": "verdict-yes", "not reproduced": "verdict-no", "holds": "verdict-yes",
            "does not hold": "verdict-no"}.get(side, "verdict-none")

@@ -274,10 +274,10 @@ def test_a_verdict_is_named_as_reversed_only_where_most_late_evaluations_disagre
     (row,) = [r for r in glance.rows(fragile) if r.figure == "5.2"]
     assert row.verdicts[1] == "reproduced" and row.fragile[1] == (1, 3)  # the verdict is plain
     assert glance.short_verdict(row.verdicts[1], row.fragile[1]) == (
-        "reproduced (its rule holds at 1 of 3 later-half evaluations)", "verdict-yes")
+        "reproduced (reversed at 2 of 3 later-half evaluations)", "verdict-yes")
     assert glance.short_verdict("reproduced (provisional: k = 4 (50k) has 2 of 10 trials)",
                                 (2, 6))[0] == ("reproduced (k = 4 (50k) has 2 of 10 trials so "
-                                               "far; its rule holds at 2 of 6 later-half "
+                                               "far; reversed at 4 of 6 later-half "
                                                "evaluations)")
     steady = {**_all("full"), "baseline": _over_budget("baseline", [9, 5, 8])}
     (row,) = [r for r in glance.rows(steady) if r.figure == "5.2"]
@@ -388,6 +388,12 @@ def test_the_verdict_tally_counts_a_provisional_verdict_with_its_side_and_apart(
     assert book.verdict_tally(rows[3:]) == (
         "Of the 2 verdicts, 0 reproduce the thesis and 0 do not; 2 are not tested. None of "
         "these verdicts is provisional.")
+    # With the remedied rows apart, each setting gets its count; the provisional ones of both.
+    assert book.verdict_tally(rows[:3], rows[3:]) == (
+        "On the chosen setting, of the 3 verdicts, 2 reproduce the thesis and 1 does not. With "
+        "both remedies, of the 2 verdicts, 0 reproduce the thesis and 0 do not; 2 are not "
+        "tested. Of these verdicts, 2 rest on part of their trials, and the table marks them "
+        "provisional.")
 
 
 def test_every_claim_that_differs_is_discussed_and_the_untested_are_named():

@@ -123,6 +123,12 @@ def test_a_glance_cell_shows_the_verdicts_side_first_and_is_classed_by_it():
     assert glance.short_verdict("not tested (smoke profile)") == (
         "not tested (smoke profile)", "verdict-none")
     assert glance.short_verdict(glance.NOT_RUN) == ("not run", "verdict-none")
+    # A fragile cell counts the evaluations that reverse it: those where a positive verdict's
+    # rule fails, or where a negative verdict's rule holds.
+    assert glance.short_verdict("reproduced", (1, 6))[0] == (
+        "reproduced (reversed at 5 of 6 later-half evaluations)")
+    assert glance.short_verdict("does not hold", (5, 6))[0] == (
+        "does not hold (reversed at 5 of 6 later-half evaluations)")
     html = glance.table_html(glance.rows(_everything(baseline=9, baseline_literal=0)))
     assert '<td class="verdict-no">not reproduced</td><td class="verdict-yes">reproduced</td>' \
         in html

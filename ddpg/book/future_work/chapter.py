@@ -52,19 +52,25 @@ def outcome(claim: Claim, shown: dict[str, Shown]) -> tuple[str, str]:
     return as_hope(verdict), measured
 
 
-def verdict_sentence(claim: Claim, shown: dict[str, Shown]) -> str:
-    """A section's first line for one claim: the hope, its verdict, what was measured;
-    where most of the later half would reverse the verdict, that count; and where the rule
-    does not hold, what may explain it (`Claim.if_not`)."""
+def verdict_parts(claim: Claim, shown: dict[str, Shown]) -> tuple[str, str]:
+    """A section's lines for one claim, as (head, rest): the hope and its verdict; then what
+    was measured, where most of the later half would reverse the verdict that count, and
+    where the rule does not hold, what may explain it (`Claim.if_not`). The book sets the
+    head in bold, so that each verdict is found at a glance."""
     verdict, measured = outcome(claim, shown)
-    text = f"{claim.text}: {verdict}. The rule gives {measured}."
+    rest = f" The rule gives {measured}."
     counts = None if verdict == NOT_RUN else reversed_in_later_half(claim, shown)
     if counts:
-        text += (f" Its rule holds at {counts[0]} of the {counts[1]} kept evaluations from half "
-                 "the budget on, so the verdict rests on where training stopped.")
+        rest += (f" Its rule holds at {counts[0]} of the {counts[1]} later-half evaluations, so "
+                 "the verdict rests on where training stopped.")
     if verdict.startswith(HOPE_SIDES["not reproduced"]) and claim.if_not:
-        text += f" Why it may not hold, a hypothesis: {claim.if_not}"
-    return text
+        rest += f" Why it may not hold, a hypothesis: {claim.if_not}"
+    return f"{claim.text}: {verdict}.", rest
+
+
+def verdict_sentence(claim: Claim, shown: dict[str, Shown]) -> str:
+    """`verdict_parts` as one line of text."""
+    return "".join(verdict_parts(claim, shown))
 
 
 def claim_rows(shown: dict[str, Shown]) -> list[dict[str, str]]:
@@ -154,9 +160,12 @@ def published_range() -> tuple[float, float]:
     return min(means), max(means)
 
 
-def native_rows(named: list[tuple[str, Shown]]) -> list[dict[str, str]]:
+def native_rows(named: list[tuple[str, Shown]], same_task: bool = False) -> list[dict[str, str]]:
     """Per run: the trials scored, their median, worst and best median score on
-    cartpole.swingup."""
+    cartpole.swingup. Where the runs train on the suite's own task (`same_task`), also how
+    far a trial's score lies from its final test return (the median over trials of
+    `native_minus_final`'s size): a policy that depends on where an episode starts scores
+    far from its one test episode."""
     rows = []
     for label, s in named:
         per_trial = native_scores(s)
@@ -164,6 +173,8 @@ def native_rows(named: list[tuple[str, Shown]]) -> list[dict[str, str]]:
                      "median over trials": whole(float(np.median(per_trial))),
                      "worst trial": whole(float(per_trial.min())),
                      "best trial": whole(float(per_trial.max()))})
+        if same_task:
+            rows[-1]["gap to the final return"] = f"{np.median(np.abs(native_minus_final(s))):.1f}"
     return rows
 
 
