@@ -291,7 +291,9 @@ def p_against_end(rows: list[BridgeRow], row: BridgeRow) -> float | None:
                       learning_measures(end.result)["final"])
 
 
-FIRST_ABOVE = "steps to a test return above the threshold"  # the bridge table's column
+# The bridge table's column: over the trials that pass only, so it is not the slowdown
+# table's median, in which a trial that never passes counts as beyond the budget.
+FIRST_ABOVE = "step of the first test above the threshold, median of the trials that pass"
 
 
 def bridge_table(rows: list[BridgeRow]):
@@ -319,8 +321,8 @@ def bridge_table(rows: list[BridgeRow]):
                           "median final return": whole(np.median(m["final"])),
                           # Over the trials that passed, which a trial that fell back
                           # again counts in but "learned" does not: say how many they are.
-                          FIRST_ABOVE: f"{np.median(m['first_above'][passed]):,.0f} (median of "
-                          f"{int(passed.sum())} of {len(passed)})" if passed.any() else "never"})
+                          FIRST_ABOVE: f"{np.median(m['first_above'][passed]):,.0f} ("
+                          f"{int(passed.sum())} of {len(passed)} pass)" if passed.any() else "never"})
         p = p_against_end(rows, row)
         entry["p against its end"] = "" if p is None else f"{p:.2f}"
         table.append(entry)

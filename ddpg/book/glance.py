@@ -79,9 +79,10 @@ def needed(registry=None) -> list[str]:
 
 # Said beside a verdict that most of the later half's evaluations would reverse
 # (`claims.reversed_in_later_half`), with its counts: it rests on where training stopped.
-# It counts the reversals, not the evaluations at which the rule holds: "reproduced (its
-# rule holds at 2 of 6 ...)" read as support.
-FRAGILE = "reversed at {reversed} of {late} later-half evaluations"
+# Its count is the summary's ("rule holds in the later half"), with a word of contrast:
+# "reproduced (its rule holds at 2 of 6 ...)" read as support.
+FRAGILE = {True: "but its rule holds at only {held} of {late} later-half evaluations",
+           False: "yet its rule holds at {held} of {late} later-half evaluations"}
 
 
 def column_verdict(claim: Claim, shown: dict[str, Shown], mapping: dict[str, str] | None) -> str:
@@ -311,8 +312,8 @@ def findings(profile: str | None = None) -> list[GlanceRow]:
 def short_verdict(verdict: str, fragile: tuple[int, int] | None = None) -> tuple[str, str]:
     """A verdict as a glance cell shows it, and the cell's class: the side first, then, in
     brackets, what limits it (another profile, the trials stored so far, or, where
-    `fragile` gives (held, evaluations), at how many later-half evaluations the verdict is
-    reversed)."""
+    `fragile` gives (held, evaluations), at how few later-half evaluations a positive
+    verdict's rule holds, or at how many a negative one's does)."""
     if verdict == NOT_RUN:
         return "not run", "verdict-none"
     side = next((s for s in ("not reproduced", "reproduced", "not tested", "does not hold",
@@ -325,8 +326,7 @@ def short_verdict(verdict: str, fragile: tuple[int, int] | None = None) -> tuple
         notes.append(count.removesuffix(")") + " so far")
     if fragile:
         held, late = fragile
-        notes.append(FRAGILE.format(late=late, reversed=late - held if side in (
-            "reproduced", "holds") else held))
+        notes.append(FRAGILE[side in ("reproduced", "holds")].format(held=held, late=late))
     text = side + (f" ({'; '.join(notes)})" if notes else "")
     css = {"reproduced": "verdict-yes", "not reproduced": "verdict-no", "holds": "verdict-yes",
            "does not hold": "verdict-no"}.get(side, "verdict-none")

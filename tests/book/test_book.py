@@ -274,10 +274,10 @@ def test_a_verdict_is_named_as_reversed_only_where_most_late_evaluations_disagre
     (row,) = [r for r in glance.rows(fragile) if r.figure == "5.2"]
     assert row.verdicts[1] == "reproduced" and row.fragile[1] == (1, 3)  # the verdict is plain
     assert glance.short_verdict(row.verdicts[1], row.fragile[1]) == (
-        "reproduced (reversed at 2 of 3 later-half evaluations)", "verdict-yes")
+        "reproduced (but its rule holds at only 1 of 3 later-half evaluations)", "verdict-yes")
     assert glance.short_verdict("reproduced (provisional: k = 4 (50k) has 2 of 10 trials)",
                                 (2, 6))[0] == ("reproduced (k = 4 (50k) has 2 of 10 trials so "
-                                               "far; reversed at 4 of 6 later-half "
+                                               "far; but its rule holds at only 2 of 6 later-half "
                                                "evaluations)")
     steady = {**_all("full"), "baseline": _over_budget("baseline", [9, 5, 8])}
     (row,) = [r for r in glance.rows(steady) if r.figure == "5.2"]

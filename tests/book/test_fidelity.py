@@ -62,7 +62,7 @@ def test_learning_measures_and_the_bridge_table():
     assert list(table["learned"]) == ["2 of 4", "", "0 of 2"]
     assert table["median final return"][0] == f"{np.median([900, 74, 700, 74]):.0f}"
     # The median over the two trials that passed (100k and 200k), and how many they are.
-    assert table[bridge.FIRST_ABOVE][0] == "150,000 (median of 2 of 4)"
+    assert table[bridge.FIRST_ABOVE][0] == "150,000 (2 of 4 pass)"
     assert table[bridge.FIRST_ABOVE][2] == "never"
     assert table["trials"][1] == "not run yet"
     assert list(table["p against its end"]) == ["", "", ""]  # an end; a point not run; an end

@@ -120,7 +120,7 @@ def test_a_hope_that_most_of_the_later_half_reverses_is_counted_and_flagged():
     assert row["rule holds in the later half"] == "at 1 of 3 evaluations"
     (cell,) = [r for r in glance.rows(shown) if r.future and r.finding == shared.text]
     assert glance.short_verdict(cell.verdicts[1], cell.fragile[1])[0] == (
-        "holds (reversed at 2 of 3 later-half evaluations)")
+        "holds (but its rule holds at only 1 of 3 later-half evaluations)")
     assert ("Its rule holds at 1 of the 3 later-half evaluations, so the verdict rests on "
             "where training stopped.") in chapter.verdict_sentence(shared, shown)
     # Held at every late evaluation: nothing to flag.

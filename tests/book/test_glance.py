@@ -123,12 +123,11 @@ def test_a_glance_cell_shows_the_verdicts_side_first_and_is_classed_by_it():
     assert glance.short_verdict("not tested (smoke profile)") == (
         "not tested (smoke profile)", "verdict-none")
     assert glance.short_verdict(glance.NOT_RUN) == ("not run", "verdict-none")
-    # A fragile cell counts the evaluations that reverse it: those where a positive verdict's
-    # rule fails, or where a negative verdict's rule holds.
+    # A fragile cell gives the summary's count, with a word of contrast for its side.
     assert glance.short_verdict("reproduced", (1, 6))[0] == (
-        "reproduced (reversed at 5 of 6 later-half evaluations)")
+        "reproduced (but its rule holds at only 1 of 6 later-half evaluations)")
     assert glance.short_verdict("does not hold", (5, 6))[0] == (
-        "does not hold (reversed at 5 of 6 later-half evaluations)")
+        "does not hold (yet its rule holds at 5 of 6 later-half evaluations)")
     html = glance.table_html(glance.rows(_everything(baseline=9, baseline_literal=0)))
     assert '<td class="verdict-no">not reproduced</td><td class="verdict-yes">reproduced</td>' \
         in html
