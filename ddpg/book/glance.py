@@ -196,8 +196,11 @@ def _shift(s):
     # Which start is the zero one is read off the data, as the claim's rule does.
     zero, negative = sorted((s["baseline"], s["reward_shift"]),
                             key=lambda x: abs(float(np.median(trial_returns(x.result)[:, 0]))))
+    lead = int(final_outcomes(negative.result)["balances"].sum()) - int(
+        final_outcomes(zero.result)["balances"].sum())
     return (f"{_balance(negative)} balance with the reward negative while the pole hangs, "
-            f"{_balance(zero)} with the one near zero.")
+            f"{_balance(zero)} with the one near zero."
+            + (" One trial makes the difference." if abs(lead) == 1 else ""))
 
 
 REASONS: dict[str, Callable] = {
