@@ -87,7 +87,7 @@ def hanging_return(analysis: dict, task) -> float | None:
     return None if verdict is None else verdict.hanging
 
 
-def _changed_fields(experiment: Experiment) -> list[tuple[str, object]]:
+def _changed_fields(experiment: Experiment) -> list[tuple[str, object, object]]:
     """The agent's fields that differ from Table 4.1's (the DDPG defaults): each name with
     its value here and its default."""
     table = DDPGConfig()
