@@ -8,13 +8,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from ddpg.book.plots import legend_below
 from ddpg.book.tables import agree, counted, whole
 from ddpg.experiments.analyses import OWN_EXPLORATION
 from ddpg.experiments.store import ExperimentResult
 
 # How the book names each exploration of the analysis.
 LABELS = {OWN_EXPLORATION: "the author's noise (dt = 1, the warm-up's)",
-          "sb3_noise": "the noise read with dt = 0.01 (stable-baselines3)",
+          "sb3_noise": "the noise stepped as stable-baselines3 does (dt = 0.01)",
           "uniform": "uniform random actions"}
 
 
@@ -169,8 +170,9 @@ def reach_figure(found: dict):
     ax.set_ylim(0, 1)
     ax.set_xlabel("closest approach to upright in the episode, least |s1| (rad)")
     ax.set_ylabel("share of episodes")
-    ax.legend(loc="center left", bbox_to_anchor=(0.0, 0.6), fontsize=8, frameon=False)
-    fig.tight_layout()
+    # Under the panel: inside it, the band's dotted edge ran through the legend's text.
+    fig.tight_layout(rect=(0, 0.16, 1, 1))
+    legend_below(fig, ax, columns=2)
     return fig
 
 
