@@ -9,7 +9,7 @@ from __future__ import annotations
 from ddpg.book.results import (DEFAULT_PROFILE, EVALUATION_EXPERIMENTS, FALLBACK_PROFILE,
                                PROFILE_ENV, REMEDIES, Shown, book_profile, profile_notice, results)
 from ddpg.book.claims import (CLAIMS, Claim, claim_experiments, comparable,
-                              comparison_sentence, differing_verdicts, later_half_holds, outcome_sentence,
+                              differing_verdicts, later_half_holds, outcome_sentence,
                               reproduction_rows, verdict_tally)
 from ddpg.book.tables import whole
 from ddpg.book.listings import algorithm_html, source_of
@@ -26,7 +26,7 @@ __all__ = [
     "CLAIMS", "Claim", "DEFAULT_PROFILE", "EVALUATION_EXPERIMENTS", "FALLBACK_PROFILE",
     "FULL_FORCE", "PINNED", "PROFILE_ENV", "REMEDIES", "Shown", "UPRIGHT", "action_change",
     "FinalComparison", "algorithm_html", "balances", "book_profile", "claim_experiments",
-    "comparable", "compare_final_returns", "comparison_sentence", "differing_verdicts",
+    "comparable", "compare_final_returns", "differing_verdicts",
     "final_episodes_figure", "final_outcomes", "full_force_share", "late_balance_share",
     "late_balanced_counts", "later_half_holds", "outcome_sentence", "paired_trials_figure",
     "pinned", "pinned_figure", "pinned_over_training", "pinned_sentence",

@@ -68,15 +68,21 @@ def _consistent(name):
     return check
 
 
+BATCH_NORM_PLACEMENTS = (("batch_norm_canonical", "canonical"),
+                         ("batch_norm_ddpg_paper", "the DDPG paper's"))
+
+
+def placement_miss(shown: Shown) -> str:
+    """Which half of Fig. 5.3's rule a batch-norm placement misses; "" where it meets both."""
+    swings, balances = _fraction(shown, "swings_up"), _fraction(shown, "balances")
+    return ("swings up too rarely" if swings < SWINGS else
+            "balances too often" if balances > FAILS else "")
+
+
 def _batch_norm(s):
-    parts, ok = [], True
-    for name, label in (("batch_norm_canonical", "canonical"),
-                        ("batch_norm_ddpg_paper", "the DDPG paper's")):
-        u, b = _fraction(s[name], "swings_up"), _fraction(s[name], "balances")
-        ok &= u >= SWINGS and b <= FAILS
-        parts.append(f"{label}: {_of(s[name], 'swings_up')} swing up, "
-                     f"{_of(s[name], 'balances')} balance")
-    return ok, "; ".join(parts)
+    return (not any(placement_miss(s[n]) for n, _ in BATCH_NORM_PLACEMENTS),
+            "; ".join(f"{label}: {_of(s[n], 'swings_up')} swing up, {_of(s[n], 'balances')} "
+                      "balance" for n, label in BATCH_NORM_PLACEMENTS))
 
 
 def _worse(name):
@@ -474,27 +480,3 @@ def comparable(variant: Shown, reference: Shown) -> FinalComparison | None:
     if variant.profile != reference.profile:
         return None
     return compare_final_returns(variant.result, reference.result)
-
-
-def comparison_sentence(variant: Shown, reference: Shown, change: str) -> str:
-    """What `change` (`variant` against `reference`, run from the same seeds of one profile)
-    does at the end and over the later half, as a sentence: trials balancing, the final
-    returns on one scale with the exact rank-sum test (`measures.compare_final_returns`),
-    and the later-half share of balancing episodes, ending with the variant's caption
-    note (its profile, how many trials, whether the comparison is provisional)."""
-    c = comparable(variant, reference)
-    if c is None:
-        return (f"The comparison with {change} waits for a result of the {reference.profile} "
-                f"profile, whose reference is shown; only the {variant.profile} profile's is "
-                f"stored. {variant.note}")
-    counts = []
-    for shown in (variant, reference):
-        balanced = final_outcomes(shown.result)["balances"]
-        counts.append(f"{int(balanced.sum())} of {len(balanced)}")
-    late_v, late_r = (float(np.median(late_balance_share(s.result))) for s in (variant, reference))
-    return (f"With {change}, {counts[0]} trials held the pole through the last quarter of "
-            f"their last test episode, against {counts[1]} without it; the median final "
-            f"return, with any shift of the reward taken out, is "
-            f"{whole(np.median(c.variant))} against {whole(np.median(c.reference))} "
-            f"({c.test_text()}); over the later half of training they held it in a median "
-            f"{late_v:.0%} of their stored test episodes, against {late_r:.0%}. {variant.note}")

@@ -13,7 +13,7 @@ from typing import Callable
 
 import numpy as np
 
-from ddpg.book.claims import (CLAIMS, FAILS, SWINGS, Claim, decide,
+from ddpg.book.claims import (BATCH_NORM_PLACEMENTS, CLAIMS, Claim, decide, placement_miss,
                               reversed_in_later_half, with_twins)
 from ddpg.book.future_work.claims import FUTURE_CLAIMS, as_hope, future_claim_experiments
 from ddpg.book.tables import agree, of_trials, whole
@@ -137,14 +137,10 @@ def _reference(s, objective=None):
 def _batch_norm(s):
     # The rule asks it of each placement: say which placement meets it.
     parts = []
-    for name, label in (("batch_norm_canonical", "canonical"),
-                        ("batch_norm_ddpg_paper", "the DDPG paper's")):
+    for name, label in BATCH_NORM_PLACEMENTS:
         o = final_outcomes(s[name].result)
         # Which half of the rule fails, so that a reader need not work it out from the counts.
-        why = ("meets the rule" if o["swings_up"].mean() >= SWINGS and o["balances"].mean() <= FAILS
-               else "swings up too rarely" if o["swings_up"].mean() < SWINGS
-               else "balances too often")
-        parts.append(f"{label} {'passes' if why == 'meets the rule' else why} "
+        parts.append(f"{label} {placement_miss(s[name]) or 'passes'} "
                      f"({_count(o['swings_up'])} swing up, {_count(o['balances'])} balance)")
     # The claim is on batch normalization, so one placement that fails the rule fails it.
     return "Both placements must pass. " + parts[0][0].upper() + parts[0][1:] + "; " \

@@ -743,28 +743,14 @@ def test_final_returns_are_compared_without_the_shift():
     assert same.p == 1.0 and same.test_text() == "rank-sum p = 1, 10 vs 10 trials"
 
 
-def test_the_comparison_sentence_sets_a_variant_beside_the_reference():
+def test_results_of_different_profiles_are_never_compared():
     variant = _shown("noise_sb3_reading", "full", 2, 100.0, trials=6)
     reference = _shown("baseline", "full", 9, 400.0)
-    text = book.comparison_sentence(variant, reference, "the other noise")
-    assert text.startswith(
-        "With the other noise, 2 of 6 trials held the pole through the last quarter of their "
-        "last test episode, against 9 of 10 without it; the median final return, with any "
-        "shift of the reward taken out, is 100 against 400 (rank-sum p = ")
-    # 3 evaluations of a 1M budget: only the last is in the later half, where 2 of 6 and 9
-    # of 10 balance: medians 0% and 100%.
-    assert ("over the later half of training they held it in a median 0% of their stored "
-            "test episodes, against 100%. Profile 'full': 6 of 10 trials" in text)
-    assert "the verdict is provisional" in text
     # A result of another profile (a smoke run standing in) is not compared at all.
     smoke = _shown("noise_sb3_reading", "smoke", 0, 0.0, trials=2)
     assert book.comparable(smoke, reference) is None
     assert book.comparable(variant, reference).p == book.compare_final_returns(
         variant.result, reference.result).p
-    assert book.comparison_sentence(smoke, reference, "the other noise").startswith(
-        "The comparison with the other noise waits for a result of the full profile, whose "
-        "reference is shown; only the smoke profile's is stored. Profile 'smoke': 2 trials of "
-        "4,000 steps")
 
 
 def test_a_table_with_a_named_index_has_one_header_row():

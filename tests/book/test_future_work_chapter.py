@@ -150,4 +150,7 @@ def test_native_scores_are_set_against_each_trials_own_final_return(monkeypatch)
     monkeypatch.setattr(chapter.loading, "swingup_scores", lambda name, profile: episodes)
     assert list(chapter.native_scores(reference)) == [final[0] - 2.0, final[3] + 3.0]
     assert np.allclose(chapter.native_minus_final(reference), [-2.0, 3.0])
+    assert chapter.median_gap(reference) == 2.5
+    monkeypatch.setattr(chapter.loading, "swingup_scores", lambda name, profile: {})
+    assert chapter.median_gap(reference) is None
     assert chapter.published_range() == (801.0, 854.0)

@@ -154,6 +154,13 @@ def native_minus_final(shown: Shown) -> np.ndarray:
                      for t, score in _native_by_trial(shown).items() if t in index])
 
 
+def median_gap(shown: Shown) -> float | None:
+    """The median over scored trials of `native_minus_final`'s size; None where no trial of
+    the run is scored."""
+    gaps = np.abs(native_minus_final(shown))
+    return float(np.median(gaps)) if len(gaps) else None
+
+
 def published_range() -> tuple[float, float]:
     """The lowest and highest published mean score (PUBLISHED's "801 ± 57")."""
     means = [float(score.split("±")[0]) for _, score, _, _ in PUBLISHED]
@@ -174,7 +181,8 @@ def native_rows(named: list[tuple[str, Shown]], same_task: bool = False) -> list
                      "worst trial": whole(float(per_trial.min())),
                      "best trial": whole(float(per_trial.max()))})
         if same_task:
-            rows[-1]["gap to the final return"] = f"{np.median(np.abs(native_minus_final(s))):.1f}"
+            gap = median_gap(s)
+            rows[-1]["gap to the final return"] = "" if gap is None else f"{gap:.1f}"
     return rows
 
 
