@@ -200,9 +200,19 @@ def _breakers(rows: list[BridgeRow]) -> list[BridgeRow]:
     return [r for r in points if _median(r) <= LEARNED_RETURN]
 
 
-def breaking_changes(rows: list[BridgeRow]) -> list[str]:
-    """The changes that, added alone at the stock end, bring its median below the threshold."""
-    return [r.change for r in _breakers(rows)]
+def breaking_counts(rows: list[BridgeRow]) -> list[tuple[str, int, int]]:
+    """The changes that, added alone at the stock end, bring its median below the threshold,
+    each with its trials that still learned and its trials: a median below the threshold may
+    still leave some trials learning."""
+    return [(r.change, *_learned(r)) for r in _breakers(rows)]
+
+
+def bridge_reward(rows: list[BridgeRow]) -> str | None:
+    """The reward every stored point of the bridge trains on (its stock end's)."""
+    rewards = {r.result.experiment.task.reward for r in rows if r.result is not None}
+    if len(rewards) > 1:
+        raise ValueError(f"bridge: its points train on several rewards ({sorted(rewards)})")
+    return next(iter(rewards), None)
 
 
 def bridge_takeaway(rows: list[BridgeRow]) -> str:

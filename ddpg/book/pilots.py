@@ -108,7 +108,7 @@ def _value(v) -> str:
     return f"{v:g}" if isinstance(v, float) else str(v)
 
 
-def _differs_in_words(experiment: Experiment) -> str:
+def differs_in_words(experiment: Experiment) -> str:
     """The same, as prose names it: each field by its row of Table 4.1, with both values
     ("the critic weight decay, 0 in place of Table 4.1's 0.01"), a field that the table
     lacks by its name."""
@@ -383,7 +383,7 @@ def pilot_choice(rows: list[PilotRow]) -> tuple[PilotRow | None, str]:
         if row.learns:
             return row, (f"{none}. It learns on a deviation, {title_of(row.experiment)}: "
                          f"{held(row)}. That setting differs from Table 4.1 in "
-                         f"{_differs_in_words(row.experiment)}. The book names the setting as "
+                         f"{differs_in_words(row.experiment)}. The book names the setting as "
                          "a deviation from the thesis.")
         if row.verdict is None:
             return None, (f"No choice yet: {none}, nor on any deviation before "

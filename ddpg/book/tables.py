@@ -154,7 +154,9 @@ def table_4_1(config: DDPGConfig | None = None) -> list[tuple[str, object, str]]
         if field == "noise_theta":
             var = noise.ou_stationary_variance(config.noise_sigma, config.noise_theta,
                                                config.noise_dt)
-            note = f"stationary noise variance {var:.3f}"
+            # The thesis's note says 0.13, the continuous-time formula; this is the variance
+            # of the process as it is stepped (the implementation chapter says why).
+            note = f"stationary noise variance {var:.3f} as stepped here (the thesis: 0.13)"
         rows.append((label, getattr(config, field), note))
     return rows
 

@@ -103,6 +103,10 @@ def test_the_bridge_findings_are_read_from_its_points():
         "size makes trials learn (1 of 4). Added alone at the stock end, only Table 4.1's "
         "target update rate brings the median final return below the threshold.")
     assert bridge.learning_changes(rows) == ["batch_32"]
+    # 100/90/80/95: below the threshold, and no trial of the four learns.
+    assert bridge.breaking_counts(rows) == [("tau_1e-3", 0, 4)]
+    assert bridge.bridge_reward(rows) == "swingup"  # every point is dm_control's reward
+    assert bridge.bridge_reward([row("thesis", "x", "bridge_thesis-x", None)]) is None
     assert bridge.bridge_findings([row("thesis", "x", "bridge_thesis-x", None)]) == \
         "No point of the bridge has run yet."
     assert bridge.bridge_takeaway([row("thesis", "x", "bridge_thesis-x", None)]) == \
