@@ -122,8 +122,11 @@ def _in_band(s: Shown) -> str:
 
 
 def _reference(s, objective=None):
-    chosen = (f"Chosen setting: {_balance(s['baseline'])} balance at the end, and in "
+    chosen = (f"Chosen setting: {_balance(s['baseline'])} balance, and in "
               f"{late_balance_text(s['baseline'].result)} later-half tests.")
+    freed = s.get("baseline" + REMEDIED)
+    if freed is not None:  # the third column's verdict needs its count too
+        chosen += f" Both remedies: {_balance(freed)} balance."
     literal = s.get("baseline_literal")
     if literal is None:
         return chosen
@@ -178,8 +181,13 @@ def _band_median(s: Shown) -> str:
 def _sparse_pair(before, after, label_before, label_after):
     """A sparse claim that `after` beats `before`: the band's steps, with the remedies too."""
     def reason(s):
-        text = (f"Chosen setting ({label_after}): {_pins(s[after])} pinned at a rail, "
-                f"{_in_band(s[after])} in the band.")
+        if max(np.median(upright_band_steps(s[n].result)) for n in (before, after)) == 0:
+            # Both at zero: the rule has no help to find, and says so rather than "worse".
+            text = (f"Chosen setting: a tie at zero band steps ({label_before} and "
+                    f"{label_after} both); {_pins(s[after])} pinned.")
+        else:
+            text = (f"Chosen setting ({label_after}): {_pins(s[after])} pinned at a rail, "
+                    f"{_in_band(s[after])} in the band.")
         freed = [s.get(n + REMEDIED) for n in (before, after)]
         if None not in freed:
             text += (f" Both remedies: median band steps {_band_median(freed[1])} ({label_after}), "

@@ -39,13 +39,15 @@ def steps_axis(ax) -> None:
 
 
 def plot_returns(ax, shown: Shown, colour: str = "tab:blue", label: str | None = None,
-                 line: tuple[float, str] | None = None):
+                 line: tuple[float, str] | None = None, offset: float = 0.0):
     """Median test return over trials (line) and interquartile range (band) against steps,
     the warm-up shaded: the layout of the thesis's Figures 5.2 to 5.9, with the median the
-    text quotes. `line` (value, label) draws a dotted reference, such as hanging still."""
+    text quotes. `line` (value, label) draws a dotted reference, such as hanging still.
+    `offset` is taken off every return: a shifted reward's shift over an episode, so that
+    two rewards a constant apart are drawn on one scale."""
     result = shown.result
     steps = result.eval_steps
-    returns = trial_returns(result)
+    returns = trial_returns(result) - offset
     q25, q50, q75 = np.percentile(returns, [25, 50, 75], axis=0)
     ax.fill_between(steps, q25, q75, color=colour, alpha=0.3, lw=0,
                     label=None if label else "interquartile range")

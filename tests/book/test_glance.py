@@ -166,3 +166,23 @@ def test_the_batch_norm_reason_says_which_half_of_the_rule_each_placement_fails(
                              "swing up, 10/10 balance")
     assert "; the DDPG paper's swings up too rarely (0/10 swing up" in reason
     assert "passes" not in reason  # neither placement passes here
+
+
+def test_a_sparse_pair_at_zero_band_steps_on_both_sides_reads_as_a_tie():
+    # Hand-built trials that balance stay in the band; the others hang, outside it.
+    tie = _row(glance.rows(_everything(sparse_k1_warmup10k=0, sparse_k4_warmup10k=0)), "5.7")
+    assert tie.reason.startswith("Chosen setting: a tie at zero band steps (k=1 and k=4 "
+                                 "both); "), tie.reason
+    assert tie.verdicts[1] == "not reproduced"  # the rule still decides: no help is found
+    apart = _row(glance.rows(_everything(sparse_k1_warmup10k=0, sparse_k4_warmup10k=9)), "5.7")
+    assert apart.reason.startswith("Chosen setting (k=4): "), apart.reason
+    assert apart.verdicts[1] == "reproduced"
+
+
+def test_the_reference_reason_counts_the_remedied_twin_where_it_is_stored():
+    shown = _everything(baseline=9)
+    assert "Both remedies" not in _row(glance.rows(shown), "5.2").reason
+    shown["baseline_freed"] = _shown("baseline_freed", "full", 4, 0.0)
+    reason = _row(glance.rows(shown), "5.2").reason
+    assert reason.endswith("Both remedies: 4/10 balance."), reason
+    assert len(reason.split()) <= glance.REASON_WORDS
