@@ -174,14 +174,18 @@ def _sparse(name):
     return reason
 
 
+def _band_steps_median(s: Shown) -> float:
+    return float(np.median(upright_band_steps(s.result)))
+
+
 def _band_median(s: Shown) -> str:
-    return whole(float(np.median(upright_band_steps(s.result))))
+    return whole(_band_steps_median(s))
 
 
 def _sparse_pair(before, after, label_before, label_after):
     """A sparse claim that `after` beats `before`: the band's steps, with the remedies too."""
     def reason(s):
-        if max(np.median(upright_band_steps(s[n].result)) for n in (before, after)) == 0:
+        if max(_band_steps_median(s[n]) for n in (before, after)) == 0:
             # Both at zero: the rule has no help to find, and says so rather than "worse".
             text = (f"Chosen setting: a tie at zero band steps ({label_before} and "
                     f"{label_after} both); {_pins(s[after])} pinned.")

@@ -146,6 +146,11 @@ def _escape(text: str) -> str:
     return _MARKUP.sub(r"\\\1", text)
 
 
+# The thesis's own words for the noise's variance, quoted (its continuous-time formula), never
+# computed here: the table sets the variance of the process as stepped beside it.
+THESIS_NOISE_VARIANCE = "0.13"
+
+
 def table_4_1(config: DDPGConfig | None = None) -> list[tuple[str, object, str]]:
     """Rows (hyperparameter, value, note) of Table 4.1, read from the config."""
     config = config or DDPGConfig()
@@ -154,9 +159,9 @@ def table_4_1(config: DDPGConfig | None = None) -> list[tuple[str, object, str]]
         if field == "noise_theta":
             var = noise.ou_stationary_variance(config.noise_sigma, config.noise_theta,
                                                config.noise_dt)
-            # The thesis's note says 0.13, the continuous-time formula; this is the variance
-            # of the process as it is stepped (the implementation chapter says why).
-            note = f"stationary noise variance {var:.3f} as stepped here (the thesis: 0.13)"
+            # The implementation chapter says why the two differ.
+            note = (f"stationary noise variance {var:.3f} as stepped here "
+                    f"(the thesis: {THESIS_NOISE_VARIANCE})")
         rows.append((label, getattr(config, field), note))
     return rows
 
@@ -180,7 +185,8 @@ AUTHORS_COMMIT = "8071dcf"
 # (topic, what the thesis says, the author's code: file:line and what it does, config fields)
 AUTHORS_CODE_ROWS = [
     ("Exploration noise",
-     "M <- theta M + N(0, sigma); sigma 0.2, theta 0.15; 'overall noise variance 0.13'",
+     "M <- theta M + N(0, sigma); sigma 0.2, theta 0.15; "
+     f"'overall noise variance {THESIS_NOISE_VARIANCE}'",
      "ddpg.py:54-55: noise_var.assign_sub(ou_theta * noise_var - N(0, ou_sigma)), once per "
      "action; reset every episode (ddpg.py:53, 137)",
      ("noise_dt",)),
