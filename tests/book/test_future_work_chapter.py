@@ -153,4 +153,11 @@ def test_native_scores_are_set_against_each_trials_own_final_return(monkeypatch)
     assert chapter.median_gap(reference) == 2.5
     monkeypatch.setattr(chapter.loading, "swingup_scores", lambda name, profile: {})
     assert chapter.median_gap(reference) is None
-    assert chapter.published_range() == (801.0, 854.0)
+
+
+def test_the_published_range_spans_the_lowest_and_highest_mean_of_the_published_rows(monkeypatch):
+    # Hand-built rows, out of order, one mean with decimals: the range is read, never typed.
+    monkeypatch.setattr(chapter, "PUBLISHED", (("a", "812.5 ± 9", "1M", "x"),
+                                               ("b", "790 ± 40", "500k", "y"),
+                                               ("c", "850 ± 3", "100k", "z")))
+    assert chapter.published_range() == (790.0, 850.0)
