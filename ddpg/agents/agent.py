@@ -35,8 +35,9 @@ class Agent(NamedTuple):
     learn: Callable[[Any], tuple]
     """learn(state) -> (state, metrics): draw a minibatch and `update` on it."""
     update: Callable[[Any, Any], tuple]
-    """update(state, batch) -> (state, metrics): one update of Algorithm 2 on a minibatch
-    (for DDPG: the critic's gradient step, the actor's, then the soft target updates)."""
+    """update(state, batch) -> (state, metrics): one update on a minibatch, Algorithm 2's
+    for DDPG (the critic's gradient step, the actor's, then the soft target updates) and
+    Algorithm 1's for DQN."""
     targets: Callable[[Any, Any], Any]
     """targets(state, batch) -> y: the TD targets `update` regresses on."""
     example_action: Any

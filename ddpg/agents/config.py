@@ -384,6 +384,14 @@ def _shared_phi_fits(config):
                          f"critic_action_layer 1 or more, got {config.critic_action_layer!r}")
     if config.batch_norm != "off":
         raise ValueError(f"shared_phi: allowed only with batch_norm 'off', got {config.batch_norm!r}")
+    # phi is ReLU, for the actor as for the critic, and the shared agent's actor loss has no
+    # saturation term: refused rather than silently ignored.
+    if config.critic_activation != "relu":
+        raise ValueError("shared_phi: phi, shared with the actor, is ReLU; allowed only with "
+                         f"critic_activation 'relu', got {config.critic_activation!r}")
+    if config.actor_saturation_penalty:
+        raise ValueError("shared_phi: the shared agent has no saturation cost; allowed only "
+                         f"with actor_saturation_penalty 0, got {config.actor_saturation_penalty!r}")
 
 
 def _batch_fits(config):

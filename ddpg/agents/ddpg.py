@@ -42,8 +42,9 @@ class DDPGState(NamedTuple):
 def make_ddpg(config: DDPGConfig, observation_size: int, action_size: int = 1) -> Agent:
     actor_net = networks.make_actor(config.actor_hidden, action_size, config.batch_norm,
                                     config.actor_final_init)
-    # The same parameters, the final pre-activation z instead of tanh(z): only built where
-    # the saturation penalty needs z, so that the thesis's update is traced as before.
+    # The same parameters, the final pre-activation z instead of tanh(z). Built only where
+    # the saturation penalty needs z: with weight 0 the jitted update is the thesis's, op
+    # for op.
     penalised = config.actor_saturation_penalty > 0
     actor_pre = networks.make_actor(config.actor_hidden, action_size, config.batch_norm,
                                     config.actor_final_init, squash=False) if penalised else None
@@ -57,6 +58,8 @@ def make_ddpg(config: DDPGConfig, observation_size: int, action_size: int = 1) -
 
     def init(key) -> DDPGState:
         k_actor, k_critic, k_rest = jax.random.split(key, 3)
+        # is_training=True so that Haiku creates the batch-norm state, which
+        # fresh_batch_norm_state then sets to TensorFlow's start (mean 0, variance 1).
         a_params, a_state = actor_net.init(k_actor, example_obs[None], True)
         c_params, c_state = critic_net.init(k_critic, example_obs[None], example_action[None], True)
         actor = Network(a_params, networks.fresh_batch_norm_state(a_state))
@@ -99,6 +102,8 @@ def make_ddpg(config: DDPGConfig, observation_size: int, action_size: int = 1) -
             q_tm1, bn_state = critic_net.apply(params, state.critic.state, batch.obs,
                                                batch.action, True)
             loss = losses.mean_squared_td_error(q_tm1, y, weights)
+            # L2 on every critic parameter, biases (and batch norm's scale and offset) too:
+            # 0.5 c sum p^2, as the author's tf.nn.l2_loss.
             return loss + losses.l2_penalty(params, config.critic_weight_decay), (loss, q_tm1, bn_state)
 
         grads, (td_loss, q_tm1, c_bn) = jax.grad(critic_loss, has_aux=True)(state.critic.params)
@@ -112,6 +117,9 @@ def make_ddpg(config: DDPGConfig, observation_size: int, action_size: int = 1) -
                 a = jnp.tanh(z)
             else:
                 a, bn_state = actor_net.apply(params, state.actor.state, batch.obs, True)
+            # The critic in training mode, as in its own step; the batch-norm
+            # statistics of this pass (of pi's actions, not replayed ones) are dropped. With
+            # canonical batch norm, each Q_j then depends on the whole batch's actions.
             q, _ = critic_net.apply(critic.params, critic.state, batch.obs, a, True)
             loss = losses.deterministic_policy_loss(q, weights)
             total = loss + losses.l2_penalty(params, config.actor_weight_decay)
@@ -129,6 +137,7 @@ def make_ddpg(config: DDPGConfig, observation_size: int, action_size: int = 1) -
             actor=actor, critic=critic, actor_opt=a_opt, critic_opt=c_opt,
             actor_target=soft_update(state.actor_target, actor, tau),
             critic_target=soft_update(state.critic_target, critic, tau))
+        # The TD loss and the policy loss alone: the L2 and saturation terms are left out.
         metrics = {"critic_loss": td_loss, "actor_loss": pi_loss, "q_mean": jnp.mean(q_tm1)}
         return new_state, metrics, y - q_tm1
 
@@ -146,7 +155,11 @@ def make_ddpg(config: DDPGConfig, observation_size: int, action_size: int = 1) -
 
 def make_explore(config: DDPGConfig, greedy):
     """Line 5: a_t = pi(s_t) + M_t, clipped to the actions' range (uniform actions through a
-    warm-up of ``uniform`` policy), for the policy `greedy(state, obs)`."""
+    warm-up of ``uniform`` policy), for the policy `greedy(state, obs)`.
+
+    The clipped action is what the task applies and what D stores. The author's code clips
+    only what the environment gets and stores pi(s) + M unclipped (the implementation
+    chapter lists it): here the critic is never asked about a force the cart never felt."""
     def explore(state, obs):
         rng, k_noise, k_uniform = jax.random.split(state.rng, 3)
         if config.noise == "ou":

@@ -2,8 +2,10 @@
 
 Names follow rlax, which indexes a transition (s_{t-1}, a_{t-1}, r_t, s_t): `q_tm1` is
 the value of the transition's first state and action (`Transition`'s s_t, a_t), `r_t` its
-reward, `discount_t` gamma, `q_t` the target network's value of its next state. We write these few lines ourselves rather than take rlax's, whose
-Q-learning loss is a Huber TD error and not the thesis's mean squared error.
+reward, `discount_t` gamma (or 0 at an episode's end under time_limit ``terminal``:
+`discounts`), `q_t` the target network's value of its next state. We write these few
+lines ourselves rather than take rlax's, whose Q-learning loss is a Huber TD error and
+not the thesis's mean squared error.
 """
 from __future__ import annotations
 

@@ -109,9 +109,10 @@ def make_actor(hidden=(400, 300), action_size=1, batch_norm="off", final_layer_i
     normalises each hidden pre-activation over its units; ``weight_norm`` parameterises
     each hidden layer's weights as g v / ||v|| (the final layer keeps its plain, small
     initialisation: its scale sets the initial policy, and normalising it would only
-    reparameterise one small layer). squash=False returns
-    the final layer's pre-activation z instead of tanh(z), with the same parameters: how
-    deep in the tanh's flat tails an actor sits (`ddpg.book.forensics.saturation`).
+    reparameterise one small layer). squash=False returns the final layer's
+    pre-activation z instead of tanh(z), with the same parameters: what the saturation
+    penalty charges (`ddpg.make_ddpg`), and how deep in the tanh's flat tails an actor
+    sits (`ddpg.book.forensics.saturation`).
     """
 
     def actor(obs, is_training):

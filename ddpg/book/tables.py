@@ -211,7 +211,7 @@ AUTHORS_CODE_ROWS = [
 ]
 
 # What the author's code did that the thesis does not describe and that belongs to his
-# other tasks: named in the book, not reproduced.
+# other tasks or to his memory's details: named in the book, not reproduced.
 AUTHORS_CODE_NOT_REPRODUCED = [
     ("Actions scaled by 2 before clipping",
      "run.py:31: env.step(np.clip(sc * a + c, l, h)) with sc = high - low = 2 for [-1, 1]"),
@@ -219,6 +219,9 @@ AUTHORS_CODE_NOT_REPRODUCED = [
      "ddpg.py:171-172: ra = -0.1 * mean(a^2); rint = external_reward + ra"),
     ("His own environments at 0.05 s per step, 200-step episodes",
      "run.py:50, 68: doublelink.DoubleLinkEnv, t_max = 200"),
+    ("The memory stores pi(s) + M unclipped; only the environment gets it clipped",
+     "ddpg.py:56, 140-152: act_expl = act_test + noise, stored as self.action; run.py:31 "
+     "clips the action env.step gets"),
     ("The memory never samples an episode's very last transition and marks the one before "
      "it as terminal",
      "replay_memory.py:46-59: an index i is refused when terminals[i]; t2 = terminals[i + 1]"),

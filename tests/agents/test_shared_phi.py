@@ -112,6 +112,8 @@ def test_a_shared_phi_agent_learns_in_the_loop_and_its_stored_policy_acts_the_sa
     (dict(shared_phi=True, critic_hidden=(300, 300)), "the first of one size"),
     (dict(shared_phi=True, critic_action_layer=0), "critic_action_layer 1 or more"),
     (dict(shared_phi=True, batch_norm="canonical"), "batch_norm 'off'"),
+    (dict(shared_phi=True, critic_activation="leaky_relu"), "critic_activation 'relu'"),
+    (dict(shared_phi=True, actor_saturation_penalty=1.0), "actor_saturation_penalty 0"),
 ])
 def test_a_setting_a_shared_layer_cannot_have_is_named(fields, message):
     with pytest.raises(ValueError, match=message):
