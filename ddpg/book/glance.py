@@ -293,15 +293,16 @@ def rows(shown: dict[str, Shown], objective=None, registry=None) -> list[GlanceR
         if all(n in shown for n in claim.experiments):
             verdict, measured = decide(claim, shown)
             out.append(GlanceRow(claim.figure, claim.anchor, claim.text, ("", as_hope(verdict), ""),
-                                 claim.measure, _without_test(measured), future=True,
+                                 claim.measure, _short_test(measured), future=True,
                                  fragile=(None, reversed_in_later_half(claim, shown), None)))
     return out
 
 
-def _without_test(measured: str) -> str:
-    """What a rule measured, less the rank-sum test's bracket: short enough for a glance
-    (the chapter and the summary give the test)."""
-    return re.sub(r" \(rank-sum [^)]*\)", "", measured)
+def _short_test(measured: str) -> str:
+    """What a rule measured, its rank-sum bracket cut to the p-value: short enough for a
+    glance, yet a verdict on two groups that barely differ says so where it is read (the
+    chapter and the summary give the trials counted too)."""
+    return re.sub(r" \(rank-sum (p = [^,)]*)[^)]*\)", r" (rank-sum \1)", measured)
 
 
 def findings(profile: str | None = None) -> list[GlanceRow]:

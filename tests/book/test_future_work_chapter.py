@@ -1,6 +1,8 @@
 """The future-work chapter's computations, on hand-built results: the claims' rows follow
 `claims.decide` and say which run is missing; the glance table gains their rows without
 counting them among the thesis's claims; the shared layer's parameters are counted once."""
+import re
+
 import numpy as np
 from test_book import _shown
 from test_glance import _everything
@@ -66,7 +68,9 @@ def test_the_glance_table_shows_the_hopes_apart_from_the_thesiss_claims():
     assert [r.finding for r in future] == [c.text for c in FUTURE_CLAIMS]
     for row in future:
         assert 0 < len(row.reason.split()) <= glance.REASON_WORDS, row.reason
-        assert "rank-sum" not in row.reason
+        # The rank-sum test's p-value, without its trial counts (the chapter gives those).
+        assert re.search(r"\(rank-sum p = [0-9.e-]+\)", row.reason), row.reason
+        assert " trials)" not in row.reason, row.reason
     held = sum(r.verdicts[1] == "reproduced" for r in found if r.figure and not r.future)
     assert glance.tally(found) == (f"On the chosen setting, {held} of the thesis's 9 claims "
                                    f"reproduce{'s' if held == 1 else ''}, {9 - held} "
