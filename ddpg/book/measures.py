@@ -165,6 +165,13 @@ def late_evaluations(result: ExperimentResult, since: float = 0.5) -> np.ndarray
     return np.flatnonzero(late)
 
 
+def trajectory_spacing(result: ExperimentResult) -> int | None:
+    """How many steps apart a test episode's trajectory is kept (the median gap), or None
+    where only one is kept (a smoke run may keep just the last)."""
+    gaps = np.diff(np.asarray(result.trajectory_steps))
+    return int(np.median(gaps)) if len(gaps) else None
+
+
 def late_balance_share(result: ExperimentResult, since: float = 0.5) -> np.ndarray:
     """Per trial, the share of its stored test episodes from `since` of training on (the
     evaluations `late_evaluations` gives) that balance. One last evaluation is a single

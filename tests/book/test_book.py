@@ -223,6 +223,14 @@ def test_the_later_half_column_counts_every_trials_balanced_tests():
     assert late_balance_text(_over_budget("baseline", [10, 10, 9], trials=2).result) == "6 of 6"
 
 
+def test_the_trajectory_spacing_is_the_median_gap_and_none_for_a_single_kept_test():
+    from types import SimpleNamespace
+
+    spacing = book.measures.trajectory_spacing
+    assert spacing(SimpleNamespace(trajectory_steps=np.array([0, 100, 200, 300, 500]))) == 100
+    assert spacing(SimpleNamespace(trajectory_steps=np.array([5000]))) is None  # a smoke run
+
+
 def test_as_of_cuts_a_result_at_a_kept_evaluation():
     from ddpg.book.measures import as_of, late_evaluations
 
