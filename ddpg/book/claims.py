@@ -380,19 +380,20 @@ def reproduction_rows(shown: dict[str, Shown], twins: dict[str, str] | None = No
 
 
 def reversed_in_later_half(claim: Claim, shown: dict[str, Shown]) -> tuple[int, int] | None:
-    """(evaluations at which the rule holds, evaluations) where most of the later half's
-    evaluations would reverse the claim's verdict, which then depends on where training
-    stopped; else None. Only a verdict on full-profile results counts."""
+    """(evaluations at which the rule holds, evaluations) where half or more of the later
+    half's evaluations would reverse the claim's verdict, which then depends on where
+    training stopped; else None. A tie counts: the later half then backs neither verdict.
+    Only a verdict on full-profile results counts."""
     verdict, _ = decide(claim, shown)
     if not verdict.startswith(("reproduced", "not reproduced")):
         return None
     held, late = later_half_holds(claim, shown)
     agree = held if verdict.startswith("reproduced") else late - held
-    return (held, late) if late and 2 * agree < late else None
+    return (held, late) if late and 2 * agree <= late else None
 
 
 def reversal_note(figure: str, held: int, late: int) -> str:
-    """A claim whose verdict the later half would mostly reverse, as a sentence lists it:
+    """A claim whose verdict the later half does not back, as a sentence lists it:
     "Figure 5.2 (its rule holds at 2 of 6)"."""
     named = f"Figure {figure}" if figure[:1].isdigit() else figure
     return f"{named} (its rule holds at {held} of {late})"

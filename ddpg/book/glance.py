@@ -77,7 +77,7 @@ def needed(registry=None) -> list[str]:
     return list(dict.fromkeys(names + future_claim_experiments()))
 
 
-# Said beside a verdict that most of the later half's evaluations would reverse
+# Said beside a verdict that half or more of the later half's evaluations would reverse
 # (`claims.reversed_in_later_half`), with its counts: it rests on where training stopped.
 # Its count is the summary's ("rule holds in the later half"), with a word of contrast:
 # "reproduced (its rule holds at 2 of 6 ...)" read as support.
@@ -95,7 +95,7 @@ def column_verdict(claim: Claim, shown: dict[str, Shown], mapping: dict[str, str
 
 def column_fragile(claim: Claim, shown: dict[str, Shown],
                    mapping: dict[str, str] | None) -> tuple[int, int] | None:
-    """Where most of the later half would reverse the column's verdict (as `column_verdict`
+    """Where the later half does not back the column's verdict (as `column_verdict`
     swaps its experiments), at how many of its evaluations the rule holds: the glance cell
     then says so (FRAGILE). Else None, and None where the column has no verdict."""
     if mapping is None or not all(m in shown for m in mapping.values()):
@@ -263,7 +263,7 @@ class GlanceRow:
     measure: str
     reason: str
     future: bool = False  # a hope of the thesis's future work, run here, not a finding of it
-    # Per COLUMNS: where most of the later half's evaluations would reverse the verdict, at
+    # Per COLUMNS: where half or more of the later half's evaluations would reverse it, at
     # how many of them the rule holds (held, evaluations); else None.
     fragile: tuple = (None, None, None)
 

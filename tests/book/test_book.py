@@ -196,16 +196,17 @@ def test_the_sparse_claims_count_upright_steps_not_the_return_over_k():
         book.upright_band_steps(_shown("baseline", "full", 0, 0.0).result)
 
 
-def _over_budget(name, balanced_per_evaluation, final_return=400.0, trials=10):
-    """A full-profile result kept at 0, 1/4, 1/2, 3/4 and all of its budget, with the given
-    number of trials balancing at each kept evaluation (the first three hang)."""
+def _over_budget(name, balanced_per_evaluation, final_return=400.0, trials=10, early=2):
+    """A full-profile result kept at `early` evenly spaced evaluations before half its budget
+    (none balancing) and at one per count from half of it to all of it, with the given
+    number of trials balancing at each: by default at 0, 1/4, 1/2, 3/4 and all of it."""
     experiment = load_registry().resolve(name, "full")
-    steps = np.linspace(0, experiment.run.total_steps, 5).astype(int)
+    counts = [0] * early + list(balanced_per_evaluation)
+    steps = np.linspace(0, experiment.run.total_steps, len(counts)).astype(int)
     up, down = _trajectory(np.zeros(STEPS)), _trajectory(np.full(STEPS, 0.99))
-    counts = [0, 0] + list(balanced_per_evaluation)
     trajectories = np.stack([np.stack([up if trial < n else down for n in counts])
                              for trial in range(trials)])
-    returns = np.full((trials, 5, 2), final_return, np.float32)
+    returns = np.full((trials, len(counts), 2), final_return, np.float32)
     returns[:, 0] = -500.0
     metrics = {"eval_steps": steps, "test_returns": returns, "test_trajectories": trajectories,
                "trajectory_steps": steps}
@@ -264,7 +265,7 @@ def test_the_later_half_check_applies_the_rule_at_each_late_evaluation():
     assert claims.later_half_holds(claim, {**shown, "no_target_network": variant}) == (1, 3)
 
 
-def test_a_verdict_is_named_as_reversed_only_where_most_late_evaluations_disagree():
+def test_a_verdict_is_named_as_reversed_only_where_half_or_more_late_evaluations_disagree():
     from ddpg.book import claims
 
     def reversed_figures(counts):
@@ -277,6 +278,11 @@ def test_a_verdict_is_named_as_reversed_only_where_most_late_evaluations_disagre
     assert "5.2" not in [f for f, _, _ in reversed_figures([9, 5, 8])]
     # Not reproduced at the end (5 of 10), and the rule holds at 2 of 3: reversed again.
     assert ("5.2", 2, 3) in reversed_figures([9, 9, 5])
+    # A tie, 2 of 4 late evaluations each way, backs neither verdict: it is named too.
+    shown = {**_all("full"), "baseline": _over_budget("baseline", [5, 9, 5, 9], early=3)}
+    assert ("5.2", 2, 4) in [(c.figure, h, n) for c, h, n in claims.reversed_later(shown)]
+    shown["baseline"] = _over_budget("baseline", [9, 5, 9, 9], early=3)  # 3 of 4 back it
+    assert "5.2" not in [c.figure for c, _, _ in claims.reversed_later(shown)]
     # The glance table flags such a verdict in its cell rather than stating it plainly.
     fragile = {**_all("full"), "baseline": _over_budget("baseline", [5, 5, 8])}
     (row,) = [r for r in glance.rows(fragile) if r.figure == "5.2"]

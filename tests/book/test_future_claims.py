@@ -74,6 +74,10 @@ def test_the_freed_reference_must_both_switch_less_and_score_higher():
     shown["baseline"] = shown["baseline"]._replace(result=dataclasses.replace(
         reference, metrics=dict(reference.metrics, test_trajectories=switching)))
     assert decide(_claim("baseline_freed"), shown)[0] == "reproduced"
+    # Switching less is not enough: a lower median return fails the second half.
+    shown["baseline_freed"] = _shown("baseline_freed", "full", 9, 300.0)
+    verdict, measured = decide(_claim("baseline_freed"), shown)
+    assert verdict == "not reproduced" and "final return median 300 vs 400" in measured
 
 
 def claims_in(source: str) -> set[tuple[str, str]]:

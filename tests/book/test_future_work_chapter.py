@@ -107,7 +107,7 @@ def test_the_speed_rows_read_the_newest_variants_record():
     assert device and np.isfinite(float(rows[1]["beside the reference"].rstrip("x")))
 
 
-def test_a_hope_that_most_of_the_later_half_reverses_is_counted_and_flagged():
+def test_a_hope_that_half_or_more_of_the_later_half_reverses_is_counted_and_flagged():
     from test_book import _over_budget
 
     # The shared layer's median final return reaches the reference's lower quartile (400)

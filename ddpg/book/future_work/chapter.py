@@ -54,7 +54,7 @@ def outcome(claim: Claim, shown: dict[str, Shown]) -> tuple[str, str]:
 
 def verdict_parts(claim: Claim, shown: dict[str, Shown]) -> tuple[str, str]:
     """A section's lines for one claim, as (head, rest): the hope and its verdict; then what
-    was measured, where most of the later half would reverse the verdict that count, and
+    was measured, where the later half does not back the verdict that count, and
     where the rule does not hold, what may explain it (`Claim.if_not`). The book sets the
     head in bold, so that each verdict is found at a glance."""
     verdict, measured = outcome(claim, shown)
@@ -90,7 +90,7 @@ def claim_rows(shown: dict[str, Shown]) -> list[dict[str, str]]:
 
 
 def fragile_hopes(shown: dict[str, Shown]) -> list[tuple[Claim, int, int]]:
-    """Each hope with full-length results whose verdict most of the later half's
+    """Each hope with full-length results whose verdict half or more of the later half's
     evaluations would reverse (`reversed_in_later_half`), with its two counts."""
     found = []
     for claim in FUTURE_CLAIMS:
