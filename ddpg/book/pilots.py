@@ -10,6 +10,7 @@ import numpy as np
 
 from ddpg.agents.config import DDPGConfig
 from ddpg.book.bridge import critic_estimates
+from ddpg.book.claims import REWARD_NAMES
 from ddpg.book.tables import TABLE_4_1_ROWS, agree, whole
 from ddpg.book.measures import final_outcomes, late_balance_share, turns_over_top
 from ddpg.book.reward_objective import Verdict, verdicts
@@ -124,6 +125,15 @@ def differs_in_words(experiment: Experiment) -> str:
     parts = [one(*change) for change in _changed_fields(experiment)]
     return ("; ".join(parts[:-1]) + "; and " if len(parts) > 1 else "") + parts[-1] \
         if parts else "nothing"
+
+
+def reference_setting(registry: Registry | None = None) -> tuple[str, str]:
+    """The chosen setting, as the implementation chapter and the conclusion both say it:
+    what the reference's declared experiment changes from Table 4.1 (`differs_in_words`),
+    and the name of the reward it trains on."""
+    reference = (registry or load_registry()).resolve("baseline", "full")
+    reward = reference.task.reward
+    return differs_in_words(reference), REWARD_NAMES.get(reward, reward)
 
 
 def title_of(experiment: Experiment) -> str:

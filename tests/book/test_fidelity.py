@@ -619,3 +619,15 @@ def test_the_reference_budget_check_reads_the_rule_off_the_references_own_curve(
                              "more than 1,000,000"]
 
 
+
+
+def test_the_reference_setting_names_each_changed_field_with_both_values_and_its_reward():
+    from ddpg.book.claims import REWARD_NAMES
+
+    reference = load_registry().resolve("baseline", "full")
+    changes, reward = pilots.reference_setting()
+    changed = pilots._changed_fields(reference)
+    assert changed and changes.count(" in place of ") == len(changed)
+    assert reward == REWARD_NAMES[reference.task.reward]
+    # The thesis's text taken literally keeps every field of Table 4.1.
+    assert pilots.differs_in_words(load_registry().resolve("baseline_literal", "full")) == "nothing"
