@@ -86,9 +86,12 @@ FRAGILE = {True: "but its rule holds at only {held} of {late} later-half evaluat
 
 
 def column_verdict(claim: Claim, shown: dict[str, Shown], mapping: dict[str, str] | None) -> str:
-    """The claim's verdict with its experiments swapped for a column's; ``not run`` where
-    the column has no counterpart of each (None) or they are not all stored."""
-    if mapping is None or not all(m in shown for m in mapping.values()):
+    """The claim's verdict with its experiments swapped for a column's; "" (a dash in the
+    table) where the column has no counterpart of each declared (None), and ``not run``
+    where they are declared but not all stored: the intro's key reads the two apart."""
+    if mapping is None:
+        return ""
+    if not all(m in shown for m in mapping.values()):
         return NOT_RUN
     return decide(claim, with_twins(shown, mapping))[0]
 

@@ -795,9 +795,9 @@ def test_counts_read_as_a_sentence_says_them():
 
 def test_a_column_without_runs_of_its_own_is_never_flagged_for_the_chosen_settings_runs():
     # 5.9 is fragile on the chosen setting (its rule holds at 1 of 3 late evaluations). No
-    # literal run is declared for it, so that column reads "not run" and has no flag.
+    # literal run is declared for it, so that column shows a dash and has no flag.
     shown = {**_all("full"),
              "sparse_k4_warmup100k": _over_budget("sparse_k4_warmup100k", [5, 5, 8])}
     (row,) = [r for r in glance.rows(shown) if r.figure == "5.9"]
     assert row.fragile[1] == (1, 3)
-    assert row.verdicts[0] == glance.NOT_RUN and row.fragile[0] is None
+    assert row.verdicts[0] == "" and row.fragile[0] is None

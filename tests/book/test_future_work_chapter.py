@@ -165,3 +165,25 @@ def test_the_published_range_spans_the_lowest_and_highest_mean_of_the_published_
                                                ("b", "790 ± 40", "500k", "y"),
                                                ("c", "850 ± 3", "100k", "z")))
     assert chapter.published_range() == (790.0, 850.0)
+
+
+def test_a_pair_the_suite_orders_against_its_final_returns_is_named(monkeypatch):
+    # The heads' run ends higher (400 vs 300) than the shared layer without heads.
+    shown = _future()
+    shown["shared_phi"] = _shown("shared_phi", "full", 10, 300.0)
+    heads = next(c for c in FUTURE_CLAIMS if c.experiments[:2] == ("shared_phi_model_value",
+                                                                   "shared_phi"))
+    suite = {"shared_phi_model_value": 250.0, "shared_phi": 280.0}  # the suite reverses them
+
+    def scores(name, profile):
+        return {0: np.array([suite.get(name, 400.0)] * 3), 1: np.array([suite.get(name, 400.0)] * 3)}
+
+    monkeypatch.setattr(chapter.loading, "swingup_scores", scores)
+    assert [(c, *v) for c, *v in chapter.native_reversals(shown)] == [
+        (heads, 400.0, 300.0, 250.0, 280.0)]
+    suite["shared_phi_model_value"] = 290.0  # the same order on both: nothing to say
+    assert chapter.native_reversals(shown) == []
+    # A smoke run in place of a full one is never compared.
+    suite["shared_phi_model_value"] = 250.0
+    shown["shared_phi"] = _shown("shared_phi", "smoke", 10, 300.0)
+    assert heads not in [c for c, *_ in chapter.native_reversals(shown)]

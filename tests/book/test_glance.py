@@ -47,8 +47,11 @@ def test_each_column_reads_its_own_setting_and_says_where_none_ran():
     near_optimal = _row(found, "5.9")
     assert near_optimal.verdicts[1] == "not reproduced"
     assert near_optimal.verdicts[remedied] == "reproduced"
-    # Batch normalization has no literal run and no remedied twin.
-    assert _row(found, "5.3").verdicts[0] == _row(found, "5.3").verdicts[remedied] == "not run"
+    # Batch normalization has no literal run and no remedied twin declared: a dash, which
+    # the key reads as "not declared", not "not run", which it reads as still to come.
+    assert _row(found, "5.3").verdicts[0] == _row(found, "5.3").verdicts[remedied] == ""
+    assert 'title="not declared on this setting">–</td>' in glance.table_html(
+        [_row(found, "5.3")])
     # A twin that is declared but not stored is "not run", and the reason leaves it out.
     del shown["sparse_k4_warmup100k_freed"]
     row = _row(glance.rows(shown), "5.9")

@@ -14,7 +14,7 @@ from ddpg.agents.networks import count_parameters
 from ddpg.book.claims import Claim, decide, later_half_holds, reversed_in_later_half
 from ddpg.book.future_work.claims import FUTURE_CLAIMS, HOPE_SIDES, REFERENCE, as_hope
 from ddpg.book.glance import NOT_RUN
-from ddpg.book.measures import trial_returns
+from ddpg.book.measures import trial_returns, unshifted_final_returns
 from ddpg.book.results import DEFAULT_PROFILE, Shown
 from ddpg.book.tables import whole
 from ddpg.experiments import loading, throughput
@@ -232,3 +232,25 @@ def best_variant(named: list[tuple[str, Shown]]) -> tuple[str, float]:
 __all__ = ["PUBLISHED", "Parameters", "REFERENCE", "SECTIONS", "best_variant", "claim_rows",
            "native_rows", "native_scores", "outcome", "parameter_rows", "parameters",
            "published_rows", "section_claims", "speed_rows", "verdict_sentence"]
+
+
+def native_reversals(shown: dict[str, Shown]) -> list[tuple[Claim, float, float, float, float]]:
+    """Each claim whose first two runs cartpole.swingup orders the other way from their
+    final returns: (claim, both median final returns, both median suite scores), the
+    claim's own run first. A rule reads the chosen setting's last tests; a reader comparing
+    with published scores reads the suite, and should know where the two disagree. Only
+    runs of the book's profile with scored trials count."""
+    found = []
+    for claim in FUTURE_CLAIMS:
+        pair = claim.experiments[:2]
+        if len(pair) < 2 or any(n not in shown or shown[n].profile != DEFAULT_PROFILE
+                                for n in pair):
+            continue
+        scores = [native_scores(shown[n]) for n in pair]
+        if any(len(s) == 0 for s in scores):
+            continue
+        finals = [float(np.median(unshifted_final_returns(shown[n].result))) for n in pair]
+        natives = [float(np.median(s)) for s in scores]
+        if (finals[0] - finals[1]) * (natives[0] - natives[1]) < 0:
+            found.append((claim, *finals, *natives))
+    return found
