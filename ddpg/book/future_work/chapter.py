@@ -229,11 +229,6 @@ def best_variant(named: list[tuple[str, Shown]]) -> tuple[str, float]:
     return max(medians, key=lambda m: m[1])
 
 
-__all__ = ["PUBLISHED", "Parameters", "REFERENCE", "SECTIONS", "best_variant", "claim_rows",
-           "native_rows", "native_scores", "outcome", "parameter_rows", "parameters",
-           "published_rows", "section_claims", "speed_rows", "verdict_sentence"]
-
-
 def native_reversals(shown: dict[str, Shown]) -> list[tuple[Claim, float, float, float, float]]:
     """Each claim whose first two runs cartpole.swingup orders the other way from their
     final returns: (claim, both median final returns, both median suite scores), the
@@ -254,3 +249,9 @@ def native_reversals(shown: dict[str, Shown]) -> list[tuple[Claim, float, float,
         if (finals[0] - finals[1]) * (natives[0] - natives[1]) < 0:
             found.append((claim, *finals, *natives))
     return found
+
+
+__all__ = ["PUBLISHED", "Parameters", "REFERENCE", "SECTIONS", "best_variant", "claim_rows",
+           "native_reversals", "native_rows", "native_scores", "outcome", "parameter_rows",
+           "parameters", "published_rows", "section_claims", "speed_rows", "verdict_sentence"]
+
