@@ -134,8 +134,8 @@ FUTURE_CLAIMS = (
           "budget",
           _sooner("prioritized_replay"),
           if_not=("Early on the critic is wrong everywhere, so the largest TD errors need not "
-                  "mark useful transitions. The importance weights correct least then, while "
-                  "their exponent is small."),
+                  "mark useful transitions. The importance weights' exponent is still small "
+                  "then, so they undo little of the sampling's bias."),
           figure="section 6", anchor="future_work#fig-prioritized",
           measure="mean test return over the first half",
           labels=("prioritized replay", "the reference")),
