@@ -15,6 +15,8 @@ its text M <- theta M + N(0, sigma), read literally, would have variance 0.041.
 """
 from __future__ import annotations
 
+import math
+
 import jax
 import jax.numpy as jnp
 
@@ -28,3 +30,9 @@ def ou_step(noise, key, sigma: float, theta: float, dt: float):
 def ou_stationary_variance(sigma: float, theta: float, dt: float) -> float:
     decay = 1.0 - theta * dt
     return sigma**2 * dt / (1.0 - decay**2)
+
+
+def ou_memory_steps(theta: float, dt: float) -> float:
+    """How many steps the process takes to forget itself: its autocorrelation at lag n is
+    (1 - theta dt)^n, which falls to 1/e at n = -1 / log(1 - theta dt)."""
+    return -1.0 / math.log1p(-theta * dt)

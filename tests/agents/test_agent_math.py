@@ -204,6 +204,14 @@ def test_default_noise_is_the_authors_once_per_control_step():
     np.testing.assert_allclose(ours, authors, rtol=1e-6)
 
 
+def test_ou_memory_is_where_the_autocorrelation_falls_to_one_over_e():
+    for dt in (1.0, 0.01):
+        n = noise.ou_memory_steps(0.15, dt)
+        assert (1 - 0.15 * dt) ** n == pytest.approx(np.exp(-1.0), rel=1e-12)
+    # The author's step forgets within a handful of steps; the 0.01 reading within hundreds.
+    assert 6 < noise.ou_memory_steps(0.15, 1.0) < 7 < 600 < noise.ou_memory_steps(0.15, 0.01)
+
+
 def test_ou_noise_at_dt_001_has_the_continuous_time_variance():
     """The stable-baselines3 reading (dt = 0.01): variance 0.133, memory ~670 steps."""
     sigma, theta, dt = 0.2, 0.15, 0.01
